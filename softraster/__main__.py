@@ -1,0 +1,5 @@
+import sys
+
+from softraster.cli import main
+
+sys.exit(main())
