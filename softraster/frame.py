@@ -1,0 +1,66 @@
+"""``Frame``: what a backend returns for one rendered ``Scene``.
+
+Every image here is ``arr[y, x]`` with row 0 at the **top** of the picture.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+
+@dataclass(eq=False)
+class Frame:
+    """One rendered frame.
+
+    Attributes
+    ----------
+    color : (H, W, 3) uint8
+        The framebuffer: sRGB-encoded when the scene asks for it (``GL_FRAMEBUFFER_SRGB``).
+    linear : (H, W, 3) float32
+        The colour the output stage encodes: fragment-shader output clamped to [0, 1], or
+        the clear colour.
+    depth : (H, W) float32
+        Window depth as the 24-bit depth buffer holds it (``d24 / (2**24 - 1)``); 1.0 where
+        cleared.
+    primitive : (H, W) int64
+        Submission index of the triangle that wrote the pixel (triangles of all draws
+        counted in order), -1 where none did. :meth:`draw_index` and
+        :meth:`triangle_index` split it.
+    draw_offsets : (D + 1,) int64
+        ``draw_offsets[d]`` is the submission index of draw ``d``'s first triangle.
+    renderer : str
+        Who rendered it (``"softraster numpy"``, or the GL renderer string).
+    """
+
+    color: np.ndarray
+    linear: np.ndarray
+    depth: np.ndarray
+    primitive: np.ndarray
+    draw_offsets: np.ndarray
+    renderer: str = "softraster"
+    extras: dict = field(default_factory=dict)
+
+    @property
+    def height(self) -> int:
+        return self.color.shape[0]
+
+    @property
+    def width(self) -> int:
+        return self.color.shape[1]
+
+    @property
+    def covered(self) -> np.ndarray:
+        """``(H, W) bool``: pixels some triangle wrote."""
+        return self.primitive >= 0
+
+    def draw_index(self) -> np.ndarray:
+        """``(H, W) int64``: which draw wrote each pixel, -1 for none."""
+        d = np.searchsorted(self.draw_offsets, self.primitive, side="right") - 1
+        return np.where(self.covered, d, -1)
+
+    def triangle_index(self) -> np.ndarray:
+        """``(H, W) int64``: the triangle's index within its draw, -1 for none."""
+        d = self.draw_index()
+        return np.where(self.covered, self.primitive - self.draw_offsets[np.maximum(d, 0)], -1)

@@ -1,0 +1,144 @@
+"""Stage 2: clipping in homogeneous clip space.
+
+A triangle entirely outside one plane is dropped. A triangle crossing the near
+(``z < -w``) or far (``z > w``) plane is clipped (Sutherland-Hodgman), its new vertices'
+attributes interpolated linearly in clip space. Against x and y there is a **guard band**:
+a triangle is only clipped where it reaches :data:`GUARD_BAND_PX` pixels beyond the
+viewport, so every triangle a GPU would rasterize unclipped keeps its exact coverage, and the
+snapped fixed-point coordinates always fit the integer edge functions.
+
+Every plane is a 4-vector ``p`` with "inside" meaning ``p . (x, y, z, w) >= 0``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+F32 = np.float32
+
+#: How far (in pixels) beyond each viewport edge a vertex may lie before x/y clipping.
+GUARD_BAND_PX = 16384
+
+
+def clip_planes(width: int, height: int) -> np.ndarray:
+    """``(6, 4) float32`` planes: near, far, then the x/y guard band (left, right, bottom, top)."""
+    gx = F32(1.0 + 2.0 * GUARD_BAND_PX / width)  # |x_ndc| <= gx  <=>  window x within the band
+    gy = F32(1.0 + 2.0 * GUARD_BAND_PX / height)
+    return np.array(
+        [[0, 0, 1, 1], [0, 0, -1, 1], [1, 0, 0, gx], [-1, 0, 0, gx], [0, 1, 0, gy], [0, -1, 0, gy]], dtype=F32
+    )
+
+
+def plane_distances(pos_clip: np.ndarray, planes: np.ndarray) -> np.ndarray:
+    """``(..., 4)`` clip positions -> ``(..., P)`` signed distances, float32, fixed order."""
+    x, y, z, w = (pos_clip[..., i, None] for i in range(4))
+    return ((planes[:, 0] * x + planes[:, 1] * y) + planes[:, 2] * z) + planes[:, 3] * w
+
+
+def classify(pos_clip: np.ndarray, tri: np.ndarray, planes: np.ndarray):
+    """Sort triangles into dropped, drawn as they are, and to be clipped.
+
+    Parameters
+    ----------
+    pos_clip : (V, 4) float32
+    tri : (T, 3) int64
+    planes : (P, 4) float32
+
+    Returns
+    -------
+    inside : (T,) bool -- wholly inside every plane: no clipping needed
+    crossing : (T,) bool -- straddles at least one plane and is outside none entirely
+    Triangles in neither are dropped: outside a plane, or with a non-finite coordinate
+    (NaN or infinite positions drop their triangle, nothing else).
+    """
+    with np.errstate(invalid="ignore", over="ignore"):
+        vertex_in = plane_distances(pos_clip, planes) >= 0  # (V, P)
+    vertex_finite = np.all(np.isfinite(pos_clip), axis=1)
+    corners_in = vertex_in[tri]  # (T, 3, P)
+    finite = np.all(vertex_finite[tri], axis=1)
+    all_in = np.all(corners_in, axis=1)  # (T, P)
+    none_out_entirely = np.all(np.any(corners_in, axis=1), axis=1)
+    inside = finite & np.all(all_in, axis=1)
+    crossing = finite & none_out_entirely & ~inside
+    return inside, crossing
+
+
+def clip_polygons(pos_clip: np.ndarray, varyings: np.ndarray, planes: np.ndarray):
+    """Clip triangles against every plane, all triangles at once.
+
+    Parameters
+    ----------
+    pos_clip : (C, 3, 4) float32 -- corner positions of C triangles
+    varyings : (C, 3, K) float32 -- their attributes
+    planes : (P, 4) float32
+
+    Returns
+    -------
+    pos : (C, M, 4) float32, var : (C, M, K) float32, count : (C,) int64
+        Each triangle's clipped convex polygon, vertices in the original winding,
+        ``count`` of them valid (``M = 3 + P``; each plane adds at most one vertex).
+    """
+    c, k = pos_clip.shape[0], varyings.shape[2]
+    m = 3 + planes.shape[0]
+    pos = np.zeros((c, m, 4), F32)
+    var = np.zeros((c, m, k), F32)
+    pos[:, :3], var[:, :3] = pos_clip, varyings
+    count = np.full(c, 3, dtype=np.int64)
+    slot = np.arange(m)
+    rows = np.arange(c)[:, None]
+    for plane in planes:
+        d = plane_distances(pos, plane[None])[..., 0]  # (C, M)
+        valid = slot[None, :] < count[:, None]
+        nxt = np.where(slot[None, :] + 1 < count[:, None], slot[None, :] + 1, 0)
+        d_nxt = d[rows, nxt]
+        cur_in, nxt_in = d >= 0, d_nxt >= 0
+        keep = valid & cur_in
+        cut = valid & (cur_in != nxt_in)
+        # Interpolate from the inside end towards the outside end, whichever edge
+        # direction this polygon walks: a neighbour sharing the edge gets the same point.
+        a = np.where(cur_in[..., None], pos, pos[rows, nxt])
+        b = np.where(cur_in[..., None], pos[rows, nxt], pos)
+        va = np.where(cur_in[..., None], var, var[rows, nxt])
+        vb = np.where(cur_in[..., None], var[rows, nxt], var)
+        da = np.where(cur_in, d, d_nxt)
+        db = np.where(cur_in, d_nxt, d)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            t = (da / (da - db))[..., None]
+        cut_pos = a + t * (b - a)
+        cut_var = va + t * (vb - va)
+        # slot 2j: vertex j if inside; slot 2j+1: where edge j leaves or enters
+        out_pos = np.stack([pos, cut_pos], axis=2).reshape(c, 2 * m, 4)
+        out_var = np.stack([var, cut_var], axis=2).reshape(c, 2 * m, k)
+        emit = np.stack([keep, cut], axis=2).reshape(c, 2 * m)
+        order = np.argsort(~emit, axis=1, kind="stable")[:, :m]  # emitted slots first, in order
+        pos, var = out_pos[rows, order], out_var[rows, order]
+        count = np.minimum(emit.sum(axis=1), m)
+    return pos, var, count
+
+
+def clip_triangles(pos_clip, varyings, tri, planes):
+    """Clip the triangles ``tri`` and fan-triangulate the pieces.
+
+    Parameters
+    ----------
+    pos_clip : (V, 4) float32, varyings : (V, K) float32 -- the draw's vertices
+    tri : (C, 3) int64 -- the triangles to clip
+    planes : (P, 4) float32
+
+    Returns
+    -------
+    new_pos : (N, 4) float32, new_var : (N, K) float32 -- the pieces' vertices
+    new_tri : (F, 3) int64 -- indices into ``new_pos``
+    source : (F,) int64 -- which row of ``tri`` each piece came from
+    """
+    poly_pos, poly_var, count = clip_polygons(pos_clip[tri], varyings[tri], planes)
+    c, m = count.shape[0], poly_pos.shape[1]
+    # fan (0, j, j+1) for j = 1 .. count-2, per polygon
+    j = np.arange(1, m - 1)
+    fan = j[None, :] < (count[:, None] - 1)  # (C, m-2)
+    source, jj = np.nonzero(fan)
+    base = source * m
+    new_tri = np.stack([base, base + jj + 1, base + jj + 2], axis=1)
+    new_pos = poly_pos.reshape(c * m, 4)
+    new_var = poly_var.reshape(c * m, -1)
+    return new_pos, new_var, new_tri.astype(np.int64), source.astype(np.int64)

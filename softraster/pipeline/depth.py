@@ -1,0 +1,49 @@
+"""Stage 5: the depth test, ``GL_LESS`` against a 24-bit buffer cleared to 1.0.
+
+GL tests fragments one after another; the survivor of a pixel is the first fragment, in
+submission order, with the smallest quantised depth. That is the lexicographic minimum of
+``(depth24, seq)`` over the pixel's fragments, with the cleared buffer counting as the
+earliest entry. The buffer therefore holds one ``uint64`` key per pixel,
+``depth24 << 40 | seq``, and the order in which chunks of fragments arrive does not matter.
+With the depth test off, the last fragment wins and the depth buffer is left alone.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .raster import DEPTH_BITS, DEPTH_MAX
+
+SEQ_BITS = 64 - DEPTH_BITS  # the key packs depth and submission index into one uint64
+SEQ_LIMIT = 1 << SEQ_BITS  # submission indices must stay below this
+CLEAR_KEY = np.uint64(DEPTH_MAX << SEQ_BITS)
+
+
+def fragment_keys(d24: np.ndarray, seq: np.ndarray, depth_test: bool) -> np.ndarray:
+    """``(F,) uint64`` keys; smaller wins. Depth off: the latest ``seq`` wins."""
+    if depth_test:
+        return (d24.astype(np.uint64) << np.uint64(SEQ_BITS)) | seq.astype(np.uint64)
+    return (np.uint64(SEQ_LIMIT - 1) - seq.astype(np.uint64))
+
+
+def clear_keys(n_pixels: int, depth_test: bool) -> np.ndarray:
+    """The key buffer of a cleared framebuffer, ``(H*W,) uint64``."""
+    return np.full(n_pixels, CLEAR_KEY if depth_test else np.uint64(SEQ_LIMIT), dtype=np.uint64)
+
+
+def depth_test(key_buffer: np.ndarray, pix: np.ndarray, key: np.ndarray) -> np.ndarray:
+    """Merge fragments into ``key_buffer`` (in place); return the ``(F,) bool`` new winners.
+
+    A fragment wins if its key beats what the pixel held and every other fragment of the
+    pixel in this batch. Winners of a later batch may overwrite those of an earlier one.
+    """
+    before = key_buffer[pix]
+    np.minimum.at(key_buffer, pix, key)
+    return (key < before) & (key == key_buffer[pix])
+
+
+def depth_from_keys(key_buffer: np.ndarray) -> np.ndarray:
+    """``(N,) float32`` window depth the 24-bit buffer holds (depth-test keys)."""
+    d24 = key_buffer >> np.uint64(SEQ_BITS)
+    return (d24.astype(np.float64) / DEPTH_MAX).astype(np.float32)
+

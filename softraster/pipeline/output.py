@@ -1,0 +1,42 @@
+"""Stage 7: the colour buffer's conversion: clamp to [0, 1], then sRGB (or linear) to 8 bits.
+
+The sRGB encoder is the exact formula (``12.92 c`` below 0.0031308, else
+``1.055 c^(1/2.4) - 0.055``), **exactly rounded**: rather than evaluating ``pow`` (whose
+last bit differs between libms), a float32 value is placed among the 255 linear values at
+which the exactly computed code crosses ``k + 1/2``. The thresholds are computed once in
+float64 from the inverse formula; the result is the same on every machine and backend.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+F32 = np.float32
+
+
+def srgb_to_linear(s: np.ndarray) -> np.ndarray:
+    """The inverse sRGB transfer function, float64 in, float64 out."""
+    s = np.asarray(s, dtype=np.float64)
+    return np.where(s <= 12.92 * 0.0031308, s / 12.92, ((s + 0.055) / 1.055) ** 2.4)
+
+
+def linear_to_srgb(c: np.ndarray) -> np.ndarray:
+    """The sRGB transfer function (the formula, unrounded), float64."""
+    c = np.asarray(c, dtype=np.float64)
+    return np.where(c < 0.0031308, 12.92 * c, 1.055 * np.power(np.maximum(c, 0.0031308), 1 / 2.4) - 0.055)
+
+
+#: ``(255,) float64``: code k+1 starts at linear value SRGB_THRESHOLDS[k].
+SRGB_THRESHOLDS = srgb_to_linear((np.arange(255) + 0.5) / 255.0)
+
+
+def clamp01(linear: np.ndarray) -> np.ndarray:
+    """Clamp colour to [0, 1] as a fixed-point colour buffer does; NaN becomes 0."""
+    return np.clip(np.where(np.isnan(linear), F32(0.0), linear), 0.0, 1.0).astype(F32)
+
+
+def encode(linear: np.ndarray, srgb: bool) -> np.ndarray:
+    """Clamped linear colour (any shape, float32) -> uint8 codes, sRGB or linear."""
+    if srgb:
+        return np.searchsorted(SRGB_THRESHOLDS, linear, side="right").astype(np.uint8)
+    return np.floor(linear.astype(np.float64) * 255.0 + 0.5).astype(np.uint8)

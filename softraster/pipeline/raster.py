@@ -1,0 +1,92 @@
+"""Stage 4: coverage and depth, for all triangles of a draw at once.
+
+Point sampling at pixel centres ``(i + 1/2, j + 1/2)``, exact int64 edge functions on the
+snapped corners, and the top-left rule for centres exactly on an edge, so that triangles
+sharing an edge cover each centre exactly once. Depth is screen-linear,
+``z = b0 z0 + b1 z1 + b2 z2``, computed in float64 (more than a GPU uses, so that the
+reference sits in the middle of what correct float32 hardware may produce) and quantised to
+the 24-bit depth buffer's steps.
+
+Candidates are generated per (triangle, pixel row) span of each bounding box and processed
+in chunks of about :data:`CHUNK_PIXELS` candidate pixels: memory stays bounded whatever the
+triangles' sizes, and no Python loop runs per triangle or per pixel.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Iterator
+
+import numpy as np
+
+from .setup import HALF, ONE, Triangles, edge_coefficients
+
+CHUNK_PIXELS = 1 << 20
+DEPTH_BITS = 24
+DEPTH_MAX = (1 << DEPTH_BITS) - 1
+
+
+@dataclass
+class Fragments:
+    """Covered pixel centres of some triangles.
+
+    tri : (F,) int64 -- row in the draw's :class:`~softraster.pipeline.setup.Triangles`
+    pix : (F,) int64 -- flat pixel index ``y * W + x`` (image orientation)
+    edge : (F, 3) int64 -- edge functions ``E_i``: barycentric weight ``b_i = E_i / area2``
+    """
+
+    tri: np.ndarray
+    pix: np.ndarray
+    edge: np.ndarray
+
+
+def _ranges(lengths: np.ndarray):
+    """For ``(N,) int64`` lengths: (owner, offset) of every element of the concatenated ranges."""
+    owner = np.repeat(np.arange(lengths.size), lengths)
+    starts = np.cumsum(lengths) - lengths
+    return owner, np.arange(owner.size) - starts[owner]
+
+
+def _chunks(sizes: np.ndarray, budget: int) -> Iterator[tuple[int, int]]:
+    """Consecutive ``[lo, hi)`` runs of items whose sizes sum to about ``budget``."""
+    if sizes.size == 0:
+        return
+    group = np.cumsum(sizes) // budget
+    cuts = np.flatnonzero(np.diff(group)) + 1
+    bounds = np.concatenate([[0], cuts, [sizes.size]])
+    for lo, hi in zip(bounds[:-1], bounds[1:]):
+        yield int(lo), int(hi)
+
+
+def rasterize(t: Triangles, width: int, chunk_pixels: int = CHUNK_PIXELS) -> Iterator[Fragments]:
+    """Yield the covered pixel centres of all triangles ``t``, chunk by chunk."""
+    a, b, c, top_left = edge_coefficients(t)
+    bias = top_left.astype(np.int64) - 1  # covered iff E + bias >= 0: E > 0, or E == 0 on a top-left edge
+    x0, x1, y0, y1 = t.bbox.T
+    span_w, span_h = x1 - x0 + 1, y1 - y0 + 1
+    for lo, hi in _chunks(span_w * span_h, chunk_pixels):
+        span_tri, row = _ranges(span_h[lo:hi])
+        span_tri += lo
+        span_y = y0[span_tri] + row
+        widths = span_w[span_tri]
+        for s_lo, s_hi in _chunks(widths, chunk_pixels):
+            owner, col = _ranges(widths[s_lo:s_hi])
+            owner += s_lo
+            tri = span_tri[owner]
+            px, py = x0[tri] + col, span_y[owner]
+            cx, cy = (px * ONE + HALF)[:, None], (py * ONE + HALF)[:, None]
+            edge = a[tri] * cx + b[tri] * cy + c[tri]
+            covered = np.all(edge + bias[tri] >= 0, axis=1)
+            yield Fragments(tri[covered], (py * width + px)[covered], edge[covered])
+
+
+def barycentrics(frags: Fragments, t: Triangles) -> np.ndarray:
+    """``(F, 3) float64`` screen-space barycentric weights at the fragments' centres."""
+    return frags.edge / t.area2[frags.tri, None].astype(np.float64)
+
+
+def depth24(bary: np.ndarray, z_corner: np.ndarray) -> np.ndarray:
+    """Screen-linear window depth, quantised: ``(F, 3) float64`` weights, ``(F, 3) float32``
+    corner depths -> ``(F,) int64`` in ``0 .. 2**24 - 1``."""
+    z = bary[:, 0] * z_corner[:, 0] + bary[:, 1] * z_corner[:, 1] + bary[:, 2] * z_corner[:, 2]
+    return np.rint(np.clip(z, 0.0, 1.0) * DEPTH_MAX).astype(np.int64)

@@ -1,0 +1,119 @@
+"""The whole reference pipeline for one ``Scene``: every stage, draw by draw, in order.
+
+Reading this module top to bottom follows a pixel from the scene to the PNG.
+"""
+
+from __future__ import annotations
+
+from typing import Callable
+
+import numpy as np
+
+from ..frame import Frame
+from ..scene import Draw, Scene
+from . import clip, depth, output, raster, setup, shade, vertex
+
+F32 = np.float32
+
+
+class FrameBuffers:
+    """Colour, depth/ordering key and winning primitive of every pixel, flat ``(H*W, ...)``."""
+
+    def __init__(self, scene: Scene):
+        n = scene.width * scene.height
+        self.depth_test = scene.depth_test
+        self.key = depth.clear_keys(n, scene.depth_test)
+        self.linear = np.empty((n, 3), F32)
+        self.linear[:] = output.clamp01(scene.clear_color)
+        self.primitive = np.full(n, -1, dtype=np.int64)
+
+    def to_frame(self, scene: Scene, draw_offsets: np.ndarray, renderer: str) -> Frame:
+        h, w = scene.height, scene.width
+        if self.depth_test:
+            depth_win = depth.depth_from_keys(self.key)
+        else:  # GL does not write depth while the test is off
+            depth_win = np.ones(h * w, F32)
+        linear = self.linear.reshape(h, w, 3)
+        return Frame(
+            color=output.encode(linear, scene.srgb),
+            linear=linear,
+            depth=depth_win.reshape(h, w),
+            primitive=self.primitive.reshape(h, w),
+            draw_offsets=draw_offsets,
+            renderer=renderer,
+        )
+
+
+def draw_offsets(scene: Scene) -> np.ndarray:
+    """``(D + 1,) int64``: submission index of each draw's first triangle, then the total."""
+    counts = [d.mesh.triangle_count for d in scene.draws]
+    offsets = np.concatenate([[0], np.cumsum(counts, dtype=np.int64)]).astype(np.int64)
+    if offsets[-1] >= depth.SEQ_LIMIT:
+        raise ValueError(f"scene has {offsets[-1]:,} triangles; at most {depth.SEQ_LIMIT - 1:,} are supported")
+    return offsets
+
+
+def render_draw(scene: Scene, draw: Draw, first_seq: int, fb: FrameBuffers) -> None:
+    """Run one draw call through every stage into ``fb``."""
+    width, height = scene.width, scene.height
+    proj_camera_world, normal_matrix = scene.uniforms(draw)
+
+    # 1. vertex shader, primitive assembly
+    vs = vertex.run_vertex_stage(draw.mesh, proj_camera_world, normal_matrix)
+    tri = vertex.assemble_triangles(draw.mesh)
+    seq = first_seq + np.arange(tri.shape[0], dtype=np.int64)
+
+    # 2. clipping: most triangles pass untouched; crossing ones become new vertices
+    planes = clip.clip_planes(width, height)
+    inside, crossing = clip.classify(vs.pos_clip, tri, planes)
+    pos_clip = vs.pos_clip
+    varyings = np.concatenate([vs.color, vs.normal_world], axis=1)  # (V, 6): v2fColor, v2fNormal
+    all_tri = tri
+    tri, tri_seq = tri[inside], seq[inside]
+    if np.any(crossing):
+        new_pos, new_var, new_tri, source = clip.clip_triangles(pos_clip, varyings, all_tri[crossing], planes)
+        tri = np.concatenate([tri, new_tri + pos_clip.shape[0]])
+        tri_seq = np.concatenate([tri_seq, seq[crossing][source]])
+        pos_clip = np.concatenate([pos_clip, new_pos])
+        varyings = np.concatenate([varyings, new_var])
+
+    # 3. divide, viewport, snap; facing, culling, bounding boxes
+    win = setup.to_window(pos_clip, width, height, clip.GUARD_BAND_PX)
+    tris = setup.setup_triangles(win, tri, tri_seq, scene.cull_back_faces, width, height)
+    if len(tris) == 0:
+        return
+
+    shader: Callable[[np.ndarray], np.ndarray]
+    if draw.shading == "lit":
+        def shader(v):
+            return shade.shade_lit(v[:, :3], v[:, 3:], scene.light)
+    else:
+        def shader(v):
+            return shade.shade_normals(v[:, 3:])
+
+    # 4.-6. coverage and depth, depth test, fragment shading of the survivors
+    for frags in raster.rasterize(tris, width):
+        corners = tris.tri[frags.tri]  # (F, 3) vertex indices
+        bary = raster.barycentrics(frags, tris)
+        d24 = raster.depth24(bary, win.z_win[corners])
+        key = depth.fragment_keys(d24, tris.seq[frags.tri], scene.depth_test)
+        won = depth.depth_test(fb.key, frags.pix, key)
+        if not np.any(won):
+            continue
+        corners, bary = corners[won], bary[won]
+        weights = shade.perspective_weights(bary, win.inv_w[corners])
+        v = shade.interpolate(weights, varyings[corners])
+        pix = frags.pix[won]
+        fb.linear[pix] = output.clamp01(shader(v))
+        fb.primitive[pix] = tris.seq[frags.tri[won]]
+
+
+def render_numpy(scene: Scene, progress=None, **_options) -> Frame:
+    """Render ``scene`` with the reference pipeline; ``progress(i, n)`` is called per draw."""
+    offsets = draw_offsets(scene)
+    fb = FrameBuffers(scene)
+    for i, draw in enumerate(scene.draws):
+        render_draw(scene, draw, int(offsets[i]), fb)
+        if progress is not None:
+            progress(i + 1, len(scene.draws))
+    return fb.to_frame(scene, offsets, "softraster numpy")

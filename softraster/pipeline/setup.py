@@ -1,0 +1,144 @@
+"""Stage 3: perspective divide, viewport, sub-pixel snapping, facing, edge functions.
+
+Window coordinates follow GL: ``x_w = (x_ndc + 1) W/2``, ``y_w = (y_ndc + 1) H/2`` (origin at
+the lower left), ``z_w = z_ndc/2 + 1/2``. They are snapped to a fixed-point grid of
+:data:`SUBPIXEL_BITS` bits (round to nearest, ties to even). From here on the rasterizer
+works in **image orientation**, ``y`` growing downwards from row 0 at the top:
+``Y_img = H * 2**bits - Y_gl``, an exact integer flip, so the snapped triangle is the one
+GL snapped.
+
+Flipping y flips orientation: a triangle that is counter-clockwise in GL's window space
+(front facing, ``glFrontFace(GL_CCW)``) is clockwise in image orientation and has a
+*negative* doubled area ``(Xb - Xa)(Yc - Ya) - (Yb - Ya)(Xc - Xa)``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+F32 = np.float32
+SUBPIXEL_BITS = 8
+ONE = 1 << SUBPIXEL_BITS  # one pixel in fixed point
+HALF = ONE >> 1  # a pixel centre is at i * ONE + HALF
+
+
+@dataclass
+class WindowVertices:
+    """Per-vertex window-space data of one draw.
+
+    x_fix, y_fix : (V,) int64 -- snapped window position, image orientation (y down)
+    z_win : (V,) float32 -- window depth in [0, 1]
+    inv_w : (V,) float32 -- 1 / w_clip, for perspective-correct interpolation
+    valid : (V,) bool -- finite, w > 0, inside the guard band (others are never rasterized)
+    """
+
+    x_fix: np.ndarray
+    y_fix: np.ndarray
+    z_win: np.ndarray
+    inv_w: np.ndarray
+    valid: np.ndarray
+
+
+def to_window(pos_clip: np.ndarray, width: int, height: int, guard_px: int) -> WindowVertices:
+    """Divide, viewport and snap ``(V, 4) float32`` clip positions."""
+    x, y, z, w = (pos_clip[:, i] for i in range(4))
+    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+        inv_w = F32(1.0) / w
+        x_win = (x / w + F32(1.0)) * F32(width / 2)
+        y_win = (y / w + F32(1.0)) * F32(height / 2)
+        z_win = F32(0.5) * (z / w) + F32(0.5)
+        # a guard-band vertex is inside the band up to rounding; allow one extra pixel
+        valid = (
+            (w > 0)
+            & (np.abs(x_win - F32(width / 2)) <= width / 2 + guard_px + 1)
+            & (np.abs(y_win - F32(height / 2)) <= height / 2 + guard_px + 1)
+            & np.isfinite(z_win)
+        )
+        x_fix = np.rint(np.where(valid, x_win, 0) * F32(ONE)).astype(np.int64)
+        y_fix = height * ONE - np.rint(np.where(valid, y_win, 0) * F32(ONE)).astype(np.int64)
+    return WindowVertices(x_fix, y_fix, np.clip(z_win, 0, 1).astype(F32), inv_w.astype(F32), valid)
+
+
+@dataclass
+class Triangles:
+    """Set-up triangles, ready for coverage.
+
+    tri : (T, 3) int64 -- vertex indices, reordered so that the doubled area is positive
+                          (clockwise in image orientation)
+    seq : (T,) int64 -- submission index (draw order, then triangle order)
+    x, y : (T, 3) int64 -- snapped corners, image orientation
+    area2 : (T,) int64 -- doubled signed area, > 0
+    bbox : (T, 4) int64 -- covered pixel-centre range ``x0, x1, y0, y1`` (inclusive)
+    """
+
+    tri: np.ndarray
+    seq: np.ndarray
+    x: np.ndarray
+    y: np.ndarray
+    area2: np.ndarray
+    bbox: np.ndarray
+
+    def __len__(self):
+        return self.tri.shape[0]
+
+
+def doubled_area(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """``(T, 3) int64`` corners -> ``(T,) int64`` doubled signed area (image orientation)."""
+    return (x[:, 1] - x[:, 0]) * (y[:, 2] - y[:, 0]) - (y[:, 1] - y[:, 0]) * (x[:, 2] - x[:, 0])
+
+
+def pixel_bbox(x: np.ndarray, y: np.ndarray, width: int, height: int) -> np.ndarray:
+    """``(T, 4) int64``: first and last pixel index whose centre lies in each triangle's box."""
+    # centre i*ONE + HALF >= lo  <=>  i >= ceil((lo - HALF) / ONE)
+    x0 = np.maximum(-((HALF - x.min(axis=1)) // ONE), 0)
+    x1 = np.minimum((x.max(axis=1) - HALF) // ONE, width - 1)
+    y0 = np.maximum(-((HALF - y.min(axis=1)) // ONE), 0)
+    y1 = np.minimum((y.max(axis=1) - HALF) // ONE, height - 1)
+    return np.stack([x0, x1, y0, y1], axis=1)
+
+
+def setup_triangles(win: WindowVertices, tri: np.ndarray, seq: np.ndarray, cull_back_faces: bool,
+                    width: int, height: int) -> Triangles:
+    """Facing, culling and bounding boxes for ``(T, 3) int64`` triangles.
+
+    Drops triangles with an invalid vertex, zero area (degenerate after snapping), back
+    faces when culling, and those whose bounding box holds no pixel centre. Front faces get
+    two corners swapped so that every edge function is positive inside (facing plays no
+    further part: the seed's shaders do not read ``gl_FrontFacing``).
+    """
+    keep = np.all(win.valid[tri], axis=1)
+    tri, seq = tri[keep], seq[keep]
+    x, y = win.x_fix[tri], win.y_fix[tri]
+    area2 = doubled_area(x, y)
+    front = area2 < 0  # see the module docstring: y points down here
+    keep = front if cull_back_faces else area2 != 0
+    tri, seq, x, y, area2, front = tri[keep], seq[keep], x[keep], y[keep], area2[keep], front[keep]
+    if np.any(front):  # swap two corners: every edge function is then positive inside
+        tri, x, y = tri.copy(), x.copy(), y.copy()
+        for a in (tri, x, y):
+            a[front, 1], a[front, 2] = a[front, 2], a[front, 1]
+        area2 = np.abs(area2)
+    bbox = pixel_bbox(x, y, width, height)
+    keep = (bbox[:, 0] <= bbox[:, 1]) & (bbox[:, 2] <= bbox[:, 3])
+    return Triangles(tri[keep], seq[keep], x[keep], y[keep], area2[keep], bbox[keep])
+
+
+def edge_coefficients(t: Triangles):
+    """Edge functions ``E_i(P) = a_i Px + b_i Py + c_i`` (int64), edge ``i`` opposite corner ``i``.
+
+    ``E_i / area2`` is corner ``i``'s barycentric weight. Returns ``(a, b, c, top_left)``,
+    each ``(T, 3)``; ``top_left`` marks the edges that own pixel centres lying exactly on
+    them (Direct3D's top-left rule in image orientation, which is what llvmpipe does).
+    """
+    # edge i runs from corner i+1 to corner i+2
+    xs, ys = np.roll(t.x, -1, axis=1), np.roll(t.y, -1, axis=1)  # start: corners 1, 2, 0
+    xe, ye = np.roll(t.x, -2, axis=1), np.roll(t.y, -2, axis=1)  # end:   corners 2, 0, 1
+    dx, dy = xe - xs, ye - ys
+    # E = dx (Py - ys) - dy (Px - xs)
+    a, b, c = -dy, dx, dy * xs - dx * ys
+    # positive area in y-down means clockwise on screen: a "top" edge runs right (dy == 0,
+    # dx > 0), a "left" edge runs up (dy < 0)
+    top_left = (dy < 0) | ((dy == 0) & (dx > 0))
+    return a, b, c, top_left

@@ -1,0 +1,83 @@
+"""Stage 1: the vertex shader (``assets/shaders/default.vert``), and primitive assembly.
+
+::
+
+    gl_Position = uProjCameraWorld * vec4(iPosition, 1.0);
+    v2fColor    = iColor;
+    v2fNormal   = normalize(uNormalMatrix * iNormal);
+
+All arithmetic is float32, in a fixed order (``((m0 x + m1 y) + m2 z) + m3``, no fused
+multiply-add) so that every backend that follows the same order gets the same bits.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+F32 = np.float32
+
+
+@dataclass
+class VertexOut:
+    """Vertex-stage output of one draw.
+
+    pos_clip : (V, 4) float32, gl_Position
+    color : (V, 3) float32, v2fColor
+    normal_world : (V, 3) float32, v2fNormal (unit length, world space)
+    """
+
+    pos_clip: np.ndarray
+    color: np.ndarray
+    normal_world: np.ndarray
+
+
+def transform_positions(pos_obj: np.ndarray, proj_camera_world: np.ndarray) -> np.ndarray:
+    """``(V, 3) float32`` object positions -> ``(V, 4) float32`` clip positions."""
+    x, y, z = pos_obj[:, 0], pos_obj[:, 1], pos_obj[:, 2]
+    m = proj_camera_world
+    out = np.empty((pos_obj.shape[0], 4), dtype=F32)
+    for r in range(4):  # w = 1: the last column is added as is
+        out[:, r] = ((m[r, 0] * x + m[r, 1] * y) + m[r, 2] * z) + m[r, 3]
+    return out
+
+
+def normalize_rows(v: np.ndarray) -> np.ndarray:
+    """GLSL ``normalize`` of ``(N, 3) float32`` rows: ``v / sqrt(dot(v, v))``.
+
+    A zero vector gives NaN, as GLSL leaves it undefined; the output stage turns NaN
+    into 0.
+    """
+    x, y, z = v[:, 0], v[:, 1], v[:, 2]
+    length = np.sqrt((x * x + y * y) + z * z)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return v / length[:, None]
+
+
+def transform_normals(normal_obj: np.ndarray, normal_matrix: np.ndarray) -> np.ndarray:
+    """``normalize(uNormalMatrix * iNormal)`` for ``(V, 3) float32`` rows."""
+    x, y, z = normal_obj[:, 0], normal_obj[:, 1], normal_obj[:, 2]
+    n = normal_matrix
+    out = np.empty_like(normal_obj)
+    for r in range(3):
+        out[:, r] = (n[r, 0] * x + n[r, 1] * y) + n[r, 2] * z
+    return normalize_rows(out)
+
+
+def run_vertex_stage(mesh, proj_camera_world: np.ndarray, normal_matrix: np.ndarray) -> VertexOut:
+    """The vertex shader once per stored vertex of ``mesh``.
+
+    For an indexed mesh that is once per vertex however many triangles share it (the
+    post-transform reuse the exercise measures); a soup runs it once per corner.
+    """
+    return VertexOut(
+        transform_positions(mesh.positions, proj_camera_world),
+        mesh.colors,
+        transform_normals(mesh.normals, normal_matrix),
+    )
+
+
+def assemble_triangles(mesh) -> np.ndarray:
+    """Primitive assembly for ``GL_TRIANGLES``: ``(T, 3) int64`` vertex indices."""
+    return mesh.triangles()

@@ -1,0 +1,190 @@
+"""The scene model: what to draw, from where, under which light and GL state.
+
+This is the contract every backend renders (``render(scene, backend=...)``) and every tool
+reads. Defaults are the exercise's program setup (``SCENES.md``): 1280 x 720, a 60 degree
+perspective with planes 0.1 and 100, the orbit camera at radius 10, the seed's light, clear
+colour 0.2, depth test and back-face culling on, sRGB output.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from . import vmlib
+from .errors import SceneError
+from .mesh import SimpleMeshData
+
+F32 = np.float32
+
+SHADINGS = ("lit", "normals")
+#: Largest accepted image side and pixel count; beyond them a render needs tens of GiB.
+MAX_SIDE = 16384
+MAX_PIXELS = 1 << 26
+
+
+def _matrix44(value, what: str) -> np.ndarray:
+    m = np.asarray(value, dtype=F32)
+    if m.shape != (4, 4):
+        raise SceneError(f"{what}: expected a (4, 4) matrix, got shape {m.shape}")
+    if not np.all(np.isfinite(m)):
+        raise SceneError(f"{what}: matrix has non-finite entries:\n{m}")
+    return np.ascontiguousarray(m)
+
+
+def _vec3(value, what: str) -> np.ndarray:
+    v = np.asarray(value, dtype=F32)
+    if v.shape != (3,) or not np.all(np.isfinite(v)):
+        raise SceneError(f"{what}: expected 3 finite numbers, got {value!r}")
+    return v
+
+
+@dataclass(frozen=True, eq=False)
+class Draw:
+    """One draw call: a mesh, its ``model2world`` (4, 4) float32, and its fragment shader.
+
+    A mesh with ``indices`` is drawn indexed (``glDrawElements``), otherwise as a soup
+    (``glDrawArrays``). ``shading`` is ``"lit"`` (``default.frag``) or ``"normals"`` (the
+    exercise's debug shader, section 1.2).
+    """
+
+    mesh: SimpleMeshData
+    model2world: np.ndarray = field(default_factory=vmlib.identity)
+    shading: str = "lit"
+
+    def __post_init__(self):
+        if not isinstance(self.mesh, SimpleMeshData):
+            raise SceneError(f"Draw.mesh: expected a SimpleMeshData, got {type(self.mesh).__name__}")
+        object.__setattr__(self, "model2world", _matrix44(self.model2world, "Draw.model2world"))
+        if self.shading not in SHADINGS:
+            raise SceneError(f"Draw.shading: expected one of {SHADINGS}, got {self.shading!r}")
+
+    def normal_matrix(self) -> np.ndarray:
+        """``(3, 3) float32`` normal matrix of ``model2world`` (raises if it is singular)."""
+        return vmlib.normal_matrix(self.model2world)
+
+
+@dataclass(frozen=True)
+class OrbitCamera:
+    """The G.4 arc-ball: ``world2camera = T(0, 0, -radius) @ Rx(theta) @ Ry(phi)``."""
+
+    phi: float = 0.0
+    theta: float = 0.0
+    radius: float = 10.0
+
+    def __post_init__(self):
+        for name in ("phi", "theta", "radius"):
+            if not np.isfinite(getattr(self, name)):
+                raise SceneError(f"OrbitCamera.{name} must be finite, got {getattr(self, name)!r}")
+
+    @property
+    def world2camera(self) -> np.ndarray:
+        return (
+            vmlib.make_translation((0.0, 0.0, -self.radius))
+            @ vmlib.make_rotation_x(self.theta)
+            @ vmlib.make_rotation_y(self.phi)
+        )
+
+
+@dataclass(frozen=True, eq=False)
+class DirectionalLight:
+    """Ambient + diffuse directional light, in world space.
+
+    ``direction`` points *towards* the light and is normalised on construction, as the
+    seed's caller does before ``glUniform3fv(2, ...)``.
+    """
+
+    direction: np.ndarray = (-1.0, 1.0, 0.5)
+    diffuse: np.ndarray = (0.9, 0.9, 0.6)
+    ambient: np.ndarray = (0.05, 0.05, 0.05)
+
+    def __post_init__(self):
+        d = _vec3(self.direction, "DirectionalLight.direction")
+        if not np.any(d):
+            raise SceneError("DirectionalLight.direction must not be the zero vector")
+        object.__setattr__(self, "direction", vmlib.normalize(d))
+        object.__setattr__(self, "diffuse", _vec3(self.diffuse, "DirectionalLight.diffuse"))
+        object.__setattr__(self, "ambient", _vec3(self.ambient, "DirectionalLight.ambient"))
+
+
+@dataclass(frozen=True, eq=False)
+class Scene:
+    """Everything one frame needs.
+
+    Parameters
+    ----------
+    draws : sequence of Draw
+        Drawn in order (order breaks depth ties: the earlier primitive wins).
+    width, height : int
+        Framebuffer size in pixels.
+    camera : OrbitCamera or (4, 4) array
+        The world-to-camera transform, or a camera that makes one.
+    projection : (4, 4) array or None
+        ``None``: ``make_perspective_projection(60 deg, width/height, 0.1, 100)``.
+    light : DirectionalLight
+    clear_color : 3 floats, linear
+        Encoded like any fragment (0.2 clears to sRGB 124).
+    depth_test, cull_back_faces, srgb : bool
+        ``GL_DEPTH_TEST`` (``GL_LESS``), ``GL_CULL_FACE`` (back, CCW front), ``GL_FRAMEBUFFER_SRGB``.
+    """
+
+    draws: tuple = ()
+    width: int = 1280
+    height: int = 720
+    camera: object = field(default_factory=OrbitCamera)
+    projection: np.ndarray | None = None
+    light: DirectionalLight = field(default_factory=DirectionalLight)
+    clear_color: np.ndarray = (0.2, 0.2, 0.2)
+    depth_test: bool = True
+    cull_back_faces: bool = True
+    srgb: bool = True
+
+    def __post_init__(self):
+        draws = (self.draws,) if isinstance(self.draws, Draw) else tuple(self.draws)
+        for i, d in enumerate(draws):
+            if not isinstance(d, Draw):
+                raise SceneError(f"Scene.draws[{i}]: expected a Draw, got {type(d).__name__}")
+        object.__setattr__(self, "draws", draws)
+        for name in ("width", "height"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or not 1 <= v <= MAX_SIDE:
+                raise SceneError(f"Scene.{name}: expected an integer in 1..{MAX_SIDE}, got {v!r}")
+        if self.width * self.height > MAX_PIXELS:
+            raise SceneError(
+                f"Scene: {self.width} x {self.height} is {self.width * self.height:,} pixels, "
+                f"more than the {MAX_PIXELS:,} this renderer accepts"
+            )
+        if not isinstance(self.camera, OrbitCamera):
+            object.__setattr__(self, "camera", _matrix44(self.camera, "Scene.camera"))
+        if self.projection is not None:
+            object.__setattr__(self, "projection", _matrix44(self.projection, "Scene.projection"))
+        if not isinstance(self.light, DirectionalLight):
+            raise SceneError(f"Scene.light: expected a DirectionalLight, got {type(self.light).__name__}")
+        object.__setattr__(self, "clear_color", _vec3(self.clear_color, "Scene.clear_color"))
+        for name in ("depth_test", "cull_back_faces", "srgb"):
+            if not isinstance(getattr(self, name), (bool, np.bool_)):
+                raise SceneError(f"Scene.{name}: expected true or false, got {getattr(self, name)!r}")
+
+    @property
+    def world2camera(self) -> np.ndarray:
+        """``(4, 4) float32``."""
+        return self.camera.world2camera if isinstance(self.camera, OrbitCamera) else self.camera
+
+    @property
+    def projection_matrix(self) -> np.ndarray:
+        """``(4, 4) float32``: the given projection or the exercise's default."""
+        if self.projection is not None:
+            return self.projection
+        return vmlib.make_perspective_projection(np.radians(60.0), self.width / self.height, 0.1, 100.0)
+
+    def uniforms(self, draw: Draw) -> tuple[np.ndarray, np.ndarray]:
+        """``(uProjCameraWorld (4, 4), uNormalMatrix (3, 3))`` for one draw, float32, row-major."""
+        proj_camera_world = self.projection_matrix @ self.world2camera @ draw.model2world
+        return proj_camera_world.astype(F32), draw.normal_matrix()
+
+    def replace(self, **changes) -> "Scene":
+        """A copy with some fields changed (validated again)."""
+        fields = {k: getattr(self, k) for k in self.__dataclass_fields__}
+        fields.update(changes)
+        return Scene(**fields)
