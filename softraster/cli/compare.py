@@ -1,0 +1,130 @@
+"""``softraster compare A B``: how two images differ, and whether within a tolerance."""
+
+from __future__ import annotations
+
+import argparse
+import math
+from pathlib import Path
+
+from ..compare import ComparisonReport, compare_images, diff_heatmap, load_image
+from ..fileio import atomic_output
+
+HELP = "compare two images pixel by pixel (exact statistics and the CTS tolerance test)"
+
+DESCRIPTION = """\
+Compare images A and B (PNG or .npy uint8 frames, the same size) pixel by pixel.
+
+Prints: pixels equal, the largest difference per channel (R G B), a histogram of
+each pixel's largest channel difference (in bins 0, 1, 2, 3-4, 5-8, ... 129-255),
+the pixels over the threshold, the PSNR (dB over all channels, peak 255), and the
+result of the Khronos CTS test (dEQP's threshold with position deviation):
+
+  a pixel of A passes if some pixel of B at most D pixels away in x and in y
+  (the window clipped at the border) differs by at most T on every channel;
+  the same for B against A; a position fails if either image's pixel fails.
+
+With --deviation 0 this is the plain per-pixel test |A - B| <= T. A difference
+equal to T passes. Alpha channels are ignored; a grayscale image counts as
+three equal channels.
+
+Also writes a diff heat-map PNG (black = equal; a logarithmic purple -> red ->
+yellow ramp for differences 1..255, so 1 is visible) and a JSON report. Unless
+--heatmap / --json say otherwise they go to the current folder as
+A_STEM-vs-B_STEM.diff.png and A_STEM-vs-B_STEM.diff.json; --no-output writes
+neither. An existing file is never replaced without --force. Files are written
+atomically: a failed run leaves none half-written.
+
+exit status:
+  0  the images agree within --threshold and --deviation
+  1  they do not
+  2  bad input: a missing or unreadable file, images of different sizes, a wrong
+     dtype or shape, an output file that exists (without --force)
+"""
+
+
+def _non_negative_int(text: str) -> int:
+    try:
+        n = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+    if n < 0:
+        raise argparse.ArgumentTypeError(f"must be >= 0, got {n}")
+    return n
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("a", metavar="A", type=Path, help="first image (e.g. the reference): .png or .npy")
+    parser.add_argument("b", metavar="B", type=Path, help="second image (e.g. the GPU's frame): .png or .npy")
+    parser.add_argument("--threshold", "-t", metavar="T", type=_non_negative_int, default=0,
+                        help="largest accepted difference per channel, 0-255 (default 0: exact)")  # fmt: skip
+    parser.add_argument("--deviation", "-d", metavar="D", type=_non_negative_int, default=0,
+                        help="how many pixels away a matching pixel may be (default 0)")  # fmt: skip
+    parser.add_argument("--heatmap", metavar="OUT.png", type=Path,
+                        help="where to write the diff heat-map (default ./A_STEM-vs-B_STEM.diff.png)")  # fmt: skip
+    parser.add_argument("--json", metavar="OUT.json", type=Path,
+                        help="where to write the JSON report (default ./A_STEM-vs-B_STEM.diff.json)")  # fmt: skip
+    parser.add_argument("--no-output", action="store_true", help="write no heat-map and no JSON report")
+    parser.add_argument("--force", "-f", action="store_true", help="replace output files that exist")
+
+
+# histogram bins shown in the summary: exact for 0..2, then powers of two
+_BUCKETS = [(0, 0), (1, 1), (2, 2), (3, 4), (5, 8), (9, 16), (17, 32), (33, 64), (65, 128), (129, 255)]
+
+
+def format_summary(report: ComparisonReport, name_a: str, name_b: str) -> str:
+    """The few lines ``softraster compare`` prints."""
+    r = report
+    bins = []
+    for lo, hi in _BUCKETS:
+        n = sum(r.histogram[lo : hi + 1])
+        if n:
+            bins.append(f"{lo if lo == hi else f'{lo}-{hi}'}: {n}")
+    psnr = "inf (identical)" if math.isinf(r.psnr) else f"{r.psnr:.2f} dB"
+    verdict = "PASS" if r.passed else f"FAIL, failing pixels {r.cts_failed_pixels}"
+    return "\n".join([
+        f"A: {name_a}  B: {name_b}  ({r.width}x{r.height}, {r.pixels} pixels)",
+        f"pixels equal:       {r.pixels_equal} ({100.0 * r.pixels_equal / r.pixels:.3f} %)",
+        "max diff R G B:     {} {} {}".format(*r.max_diff),
+        f"max-diff histogram: {'  '.join(bins)}",
+        f"over threshold {r.threshold}:   {r.count_over_threshold} pixels",
+        f"PSNR:               {psnr}",
+        f"CTS threshold {r.threshold}, deviation {r.deviation}: {verdict}"
+        + ("" if r.passed else f" (of A unmatched {r.cts_failed_a}, of B unmatched {r.cts_failed_b})"),
+    ])  # fmt: skip
+
+
+def run(args) -> int:
+    outputs = []  # (path, kind)
+    if not args.no_output:
+        stem = f"{args.a.stem}-vs-{args.b.stem}.diff"
+        heatmap = args.heatmap or Path(f"{stem}.png")
+        report_path = args.json or Path(f"{stem}.json")
+        if heatmap.resolve() == report_path.resolve():
+            raise ValueError(f"--heatmap and --json name the same file, {heatmap}")
+        outputs = [(heatmap, "heatmap"), (report_path, "json")]
+        # refuse before any work, so neither file is written when one would be refused
+        for path, _ in outputs:
+            if path.exists() and not args.force:
+                raise FileExistsError(f"{path} exists; pass --force to replace it")
+            if not path.parent.is_dir():
+                raise FileNotFoundError(f"cannot write {path}: folder {path.parent} does not exist")
+
+    a = load_image(args.a)
+    b = load_image(args.b)
+    report = compare_images(a, b, threshold=args.threshold, deviation=args.deviation)
+
+    written = []
+    for path, kind in outputs:
+        with atomic_output(path, overwrite=args.force) as tmp:
+            if kind == "heatmap":
+                from PIL import Image
+
+                Image.fromarray(diff_heatmap(a, b)).save(tmp, format="PNG")
+            else:
+                tmp.write_text(report.to_json(a=str(args.a), b=str(args.b)) + "\n", encoding="utf-8")
+        written.append(str(path))
+
+    print(format_summary(report, str(args.a), str(args.b)))
+    if written:
+        print("wrote " + ", ".join(written))
+    return 0 if report.ok else 1

@@ -1,0 +1,357 @@
+"""Comparing two 8-bit colour images: exact statistics and the Khronos CTS tolerance test.
+
+A GPU's frame and the reference's frame may legitimately differ (``spec/PIPELINE.md``,
+"Where two correct implementations may differ"): an edge moved by a sub-pixel step flips
+pixels along it, and rounding moves colours by 1. So besides plain statistics (equal pixels,
+per-channel maximum difference, a histogram, PSNR) this module implements the test the
+OpenGL conformance suite (dEQP, ``tcu::intThresholdPositionDeviationCompare``) uses for
+rasterised images: a pixel passes when a pixel of the *other* image, at most ``deviation``
+pixels away in x and in y, is within ``threshold`` on every channel, and this is checked in
+both directions.
+
+Images are ``img[y, x]``, row 0 at the top, ``(H, W, 3) uint8`` sRGB. Other shapes are
+normalised by :func:`as_rgb8`: an alpha channel is dropped (the comparison is of colour; GL
+read-backs often carry an alpha of 255 that a PNG writer may or may not keep), and a
+grayscale image is broadcast to three equal channels, as Pillow converts ``L`` to ``RGB``.
+"""
+
+from __future__ import annotations
+
+import math
+import operator
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+# Pillow modes that convert to RGB without losing or rescaling anything. 16-bit and float
+# modes ("I;16", "I", "F") are refused: Pillow clips them to 8 bits rather than scaling.
+_PIL_MODES_8BIT = {"1", "L", "LA", "La", "P", "PA", "RGB", "RGBA", "RGBa", "RGBX"}
+
+
+def as_rgb8(img, name: str = "image") -> np.ndarray:
+    """Return ``img`` as an ``(H, W, 3) uint8`` array, or raise ``ValueError`` naming it.
+
+    Parameters
+    ----------
+    img : (H, W, 3) or (H, W, 4) or (H, W) or (H, W, 1) uint8 array-like
+        ``(H, W, 4)`` loses its alpha channel; ``(H, W)`` and ``(H, W, 1)`` (grayscale)
+        are repeated into three equal channels.
+    name : str
+        What to call the image in an error message (a file name, ``"A"``).
+
+    Returns
+    -------
+    (H, W, 3) uint8 ndarray
+        A view of ``img`` where possible, never a modified copy of the caller's data.
+    """
+    arr = np.asarray(img)
+    if arr.dtype != np.uint8:
+        raise ValueError(f"{name}: expected uint8 pixels, got dtype {arr.dtype} with shape {arr.shape}")
+    if arr.ndim == 2:
+        arr = arr[:, :, None]
+    if arr.ndim != 3 or arr.shape[2] not in (1, 3, 4):
+        raise ValueError(f"{name}: expected shape (H, W, 3), (H, W, 4) or (H, W), got {arr.shape} (dtype uint8)")
+    if arr.shape[0] == 0 or arr.shape[1] == 0:
+        raise ValueError(f"{name}: empty image, shape {arr.shape}")
+    if arr.shape[2] == 1:
+        return np.broadcast_to(arr, arr.shape[:2] + (3,))
+    return arr[:, :, :3]
+
+
+def load_image(path) -> np.ndarray:
+    """Read an image file as ``(H, W, 3) uint8`` sRGB, row 0 at the top.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        A ``.npy`` file holding a uint8 array of a shape :func:`as_rgb8` accepts (a
+        softraster frame saved with ``np.save``), or any 8-bit image Pillow reads (PNG,
+        with or without alpha, grayscale or palette). Alpha is dropped, not composited.
+
+    Returns
+    -------
+    (H, W, 3) uint8 ndarray
+
+    Raises
+    ------
+    FileNotFoundError
+        ``path`` does not exist.
+    ValueError
+        The file is not a readable image, or holds the wrong dtype, shape or image mode;
+        the message names the file.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: no such file")
+    if path.suffix.lower() == ".npy":
+        try:
+            arr = np.load(path, allow_pickle=False)  # never run code from a data file
+        except (OSError, ValueError, EOFError) as exc:
+            raise ValueError(f"{path}: not a readable .npy file ({exc})") from None
+        return np.ascontiguousarray(as_rgb8(arr, name=str(path)))
+
+    from PIL import Image, UnidentifiedImageError  # Pillow only when a picture is read
+
+    try:
+        with Image.open(path) as im:
+            if im.mode not in _PIL_MODES_8BIT:
+                raise ValueError(f"{path}: image mode {im.mode!r} is not 8 bits per channel; expected an 8-bit RGB, RGBA, grayscale or palette image")
+            rgb = np.asarray(im.convert("RGB"), dtype=np.uint8)
+    except UnidentifiedImageError:
+        raise ValueError(f"{path}: not an image file Pillow can read") from None
+    except (OSError, SyntaxError, Image.DecompressionBombError) as exc:
+        # Pillow reports a truncated or corrupt PNG as OSError or SyntaxError
+        raise ValueError(f"{path}: cannot decode image ({exc})") from None
+    return as_rgb8(rgb, name=str(path))
+
+
+def _size(img: np.ndarray) -> str:
+    return f"{img.shape[1]}x{img.shape[0]}"
+
+
+def _check_pair(a, b):
+    a = as_rgb8(a, "A")
+    b = as_rgb8(b, "B")
+    if a.shape != b.shape:
+        raise ValueError(f"images differ in size: A is {_size(a)}, B is {_size(b)} (width x height)")
+    return a, b
+
+
+def _non_negative_int(value, what: str) -> int:
+    try:
+        n = operator.index(value)
+    except TypeError:
+        raise ValueError(f"{what} must be an integer, got {value!r}") from None
+    if n < 0:
+        raise ValueError(f"{what} must be >= 0, got {n}")
+    return n
+
+
+def max_channel_diff(a, b) -> np.ndarray:
+    """Per-pixel largest absolute channel difference.
+
+    Parameters
+    ----------
+    a, b : (H, W, 3) uint8 (or shapes :func:`as_rgb8` accepts), the same size
+
+    Returns
+    -------
+    (H, W) uint8 ndarray
+        ``max_c |a[y, x, c] - b[y, x, c]|``.
+    """
+    a, b = _check_pair(a, b)
+    return np.abs(a.astype(np.int16) - b.astype(np.int16)).max(axis=2).astype(np.uint8)
+
+
+def position_deviation_compare(a, b, threshold: int = 0, deviation: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """The dEQP threshold-with-position-deviation test, both directions.
+
+    A pixel ``a[y, x]`` is matched when some ``b[y + dy, x + dx]`` with
+    ``|dy|, |dx| <= deviation`` (the window clipped at the image border, not wrapped or
+    padded) has ``|a - b| <= threshold`` on every channel; likewise for pixels of ``b``
+    against ``a``. dEQP fails a position when either image's pixel there is unmatched.
+    Both directions matter: a one-pixel line present in ``b`` but missing in ``a`` leaves
+    every pixel of ``a`` matched (each has a background neighbour in ``b``) and is only
+    caught from ``b``'s side.
+
+    Parameters
+    ----------
+    a, b : (H, W, 3) uint8 (or shapes :func:`as_rgb8` accepts), the same size
+    threshold : int >= 0
+        Largest accepted per-channel difference (a difference equal to it passes).
+    deviation : int >= 0
+        Chebyshev search radius in pixels; 0 compares each pixel with its own position only.
+
+    Returns
+    -------
+    unmatched_a, unmatched_b : (H, W) bool ndarrays
+        Pixels of ``a`` with no match in ``b``, and pixels of ``b`` with no match in ``a``.
+        dEQP's failing pixels are ``unmatched_a | unmatched_b``.
+    """
+    a, b = _check_pair(a, b)
+    threshold = _non_negative_int(threshold, "threshold")
+    deviation = _non_negative_int(deviation, "deviation")
+    h, w = a.shape[:2]
+    # a radius beyond the image adds no candidates; clipping it only saves work
+    deviation = min(deviation, max(h, w) - 1)
+    a16, b16 = a.astype(np.int16), b.astype(np.int16)
+    matched_a = np.zeros((h, w), dtype=bool)
+    matched_b = np.zeros((h, w), dtype=bool)
+    # Loop over offsets only. |a[p] - b[p + o]| is symmetric, so one comparison per offset
+    # marks a[p] as matched (via b[p + o]) and b[p + o] as matched (via a[p]).
+    for dy in range(-deviation, deviation + 1):
+        for dx in range(-deviation, deviation + 1):
+            ya, yb = slice(max(0, -dy), h - max(0, dy)), slice(max(0, dy), h + min(0, dy))
+            xa, xb = slice(max(0, -dx), w - max(0, dx)), slice(max(0, dx), w + min(0, dx))
+            close = (np.abs(a16[ya, xa] - b16[yb, xb]) <= threshold).all(axis=2)
+            matched_a[ya, xa] |= close
+            matched_b[yb, xb] |= close
+    return ~matched_a, ~matched_b
+
+
+@dataclass(frozen=True)
+class ComparisonReport:
+    """What :func:`compare_images` found. All counts are pixels.
+
+    Attributes
+    ----------
+    width, height, pixels : int
+        Image size; ``pixels = width * height``.
+    threshold, deviation : int
+        The tolerance the verdict used.
+    pixels_equal : int
+        Pixels equal on all three channels.
+    max_diff : (int, int, int)
+        Largest absolute difference of R, G and B over the image.
+    histogram : list of 256 int
+        ``histogram[d]`` counts pixels whose largest channel difference is ``d``.
+    count_over_threshold : int
+        Pixels whose largest channel difference exceeds ``threshold`` (same position only).
+    psnr : float
+        Peak signal-to-noise ratio in dB over all channels, peak 255; ``inf`` when equal.
+    cts_failed_a, cts_failed_b : int
+        Pixels of A with no match in B within ``threshold`` and ``deviation``, and vice versa.
+    cts_failed_pixels : int
+        Positions failing in either direction (dEQP's failing-pixel count).
+    passed : bool
+        ``cts_failed_pixels == 0``: the images agree under ``threshold`` and ``deviation``.
+    """
+
+    width: int
+    height: int
+    pixels: int
+    threshold: int
+    deviation: int
+    pixels_equal: int
+    max_diff: tuple[int, int, int]
+    histogram: list[int] = field(repr=False)
+    count_over_threshold: int
+    psnr: float
+    cts_failed_a: int
+    cts_failed_b: int
+    cts_failed_pixels: int
+    passed: bool
+
+    @property
+    def ok(self) -> bool:
+        """The verdict (the CLI's exit code): ``passed``, i.e. within threshold and deviation."""
+        return self.passed
+
+    def to_dict(self) -> dict:
+        """A JSON-ready dict: the histogram as its nonzero bins, PSNR ``None`` when infinite."""
+        return {
+            "width": self.width,
+            "height": self.height,
+            "pixels": self.pixels,
+            "threshold": self.threshold,
+            "deviation": self.deviation,
+            "pixels_equal": self.pixels_equal,
+            "max_diff": dict(zip("RGB", self.max_diff)),
+            # keys are the difference (0..255) as a string, JSON keys being strings
+            "histogram": {str(d): n for d, n in enumerate(self.histogram) if n},
+            "count_over_threshold": self.count_over_threshold,
+            "psnr_db": None if math.isinf(self.psnr) else self.psnr,
+            "cts_failed_a": self.cts_failed_a,
+            "cts_failed_b": self.cts_failed_b,
+            "cts_failed_pixels": self.cts_failed_pixels,
+            "passed": self.passed,
+        }
+
+    def to_json(self, indent: int | None = 2, **extra) -> str:
+        """:meth:`to_dict` as strict JSON (no ``Infinity``), with ``extra`` keys first."""
+        import json
+
+        return json.dumps({**extra, **self.to_dict()}, indent=indent, allow_nan=False)
+
+
+def compare_images(a, b, threshold: int = 0, deviation: int = 0) -> ComparisonReport:
+    """Compare two images pixel by pixel; see :class:`ComparisonReport` for the fields.
+
+    Parameters
+    ----------
+    a, b : (H, W, 3) uint8 (or shapes :func:`as_rgb8` accepts)
+        The two images, the same size. The comparison is symmetric except that the
+        report's ``cts_failed_a`` / ``cts_failed_b`` swap.
+    threshold : int >= 0
+        Largest accepted per-channel difference; equal to it passes.
+    deviation : int >= 0
+        How far (pixels, in x and in y) a matching pixel may be, for the CTS-style test.
+
+    Returns
+    -------
+    ComparisonReport
+
+    Raises
+    ------
+    ValueError
+        Wrong dtype or shape, different sizes (the message gives both), bad threshold.
+    """
+    a, b = _check_pair(a, b)
+    threshold = _non_negative_int(threshold, "threshold")
+    deviation = _non_negative_int(deviation, "deviation")
+    h, w = a.shape[:2]
+    diff = np.abs(a.astype(np.int16) - b.astype(np.int16))  # (H, W, 3), 0..255
+    diff_px = diff.max(axis=2)
+    histogram = np.bincount(diff_px.ravel(), minlength=256)
+    # squared error summed exactly in integers; float only for the final ratio
+    sse = int((diff.astype(np.int64) ** 2).sum())
+    mse = sse / diff.size
+    psnr = math.inf if sse == 0 else 10.0 * math.log10(255.0**2 / mse)
+    unmatched_a, unmatched_b = position_deviation_compare(a, b, threshold, deviation)
+    failed = int((unmatched_a | unmatched_b).sum())
+    return ComparisonReport(
+        width=w,
+        height=h,
+        pixels=w * h,
+        threshold=threshold,
+        deviation=deviation,
+        pixels_equal=int(histogram[0]),
+        max_diff=tuple(int(m) for m in diff.max(axis=(0, 1))),
+        histogram=[int(n) for n in histogram],
+        count_over_threshold=int((diff_px > threshold).sum()),
+        psnr=psnr,
+        cts_failed_a=int(unmatched_a.sum()),
+        cts_failed_b=int(unmatched_b.sum()),
+        cts_failed_pixels=failed,
+        passed=failed == 0,
+    )
+
+
+def _heat_lut() -> np.ndarray:
+    # An inferno-like ramp (dark purple -> red -> orange -> pale yellow), brightness rising
+    # throughout. Difference d maps to t = 0.2 + 0.8 log(d) / log(255): logarithmic, so a
+    # difference of 1 (rounding) is a visible purple and 2, 4, 8 ... are distinct steps.
+    stops_t = np.array([0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0])
+    stops_rgb = np.array(
+        [[66, 10, 104], [106, 23, 110], [147, 38, 103], [188, 55, 84], [221, 81, 58],
+         [243, 120, 25], [252, 165, 10], [252, 215, 70], [252, 255, 164]], dtype=np.float64
+    )  # fmt: skip
+    d = np.arange(1, 256, dtype=np.float64)
+    t = 0.2 + 0.8 * np.log(d) / np.log(255.0)
+    lut = np.zeros((256, 3), dtype=np.uint8)  # d = 0 stays black
+    for c in range(3):
+        lut[1:, c] = np.rint(np.interp(t, stops_t, stops_rgb[:, c]))
+    return lut
+
+
+_HEAT_LUT = _heat_lut()  # a constant table, computed once at import
+
+
+def diff_heatmap(a, b) -> np.ndarray:
+    """A picture of where and how much two images differ, to save as PNG.
+
+    Each pixel shows the largest absolute channel difference ``d``: black when ``d = 0``,
+    otherwise a colour on a logarithmic dark-purple -> red -> yellow -> pale-yellow ramp
+    (``d = 1`` purple, about 16 orange-red, 255 pale yellow), so a difference of 1 is visible.
+
+    Parameters
+    ----------
+    a, b : (H, W, 3) uint8 (or shapes :func:`as_rgb8` accepts), the same size
+
+    Returns
+    -------
+    (H, W, 3) uint8 ndarray
+        Row 0 at the top, like the inputs.
+    """
+    return _HEAT_LUT[max_channel_diff(a, b)]
