@@ -96,7 +96,10 @@ def load_image(path) -> np.ndarray:
     try:
         with Image.open(path) as im:
             if im.mode not in _PIL_MODES_8BIT:
-                raise ValueError(f"{path}: image mode {im.mode!r} is not 8 bits per channel; expected an 8-bit RGB, RGBA, grayscale or palette image")
+                raise ValueError(
+                    f"{path}: image mode {im.mode!r} is not 8 bits per channel; "
+                    "expected an 8-bit RGB, RGBA, grayscale or palette image"
+                )
             rgb = np.asarray(im.convert("RGB"), dtype=np.uint8)
     except UnidentifiedImageError:
         raise ValueError(f"{path}: not an image file Pillow can read") from None
