@@ -5,6 +5,7 @@ Reading this module top to bottom follows a pixel from the scene to the PNG.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Callable
 
 import numpy as np
@@ -53,46 +54,75 @@ def draw_offsets(scene: Scene) -> np.ndarray:
     return offsets
 
 
-def render_draw(scene: Scene, draw: Draw, first_seq: int, fb: FrameBuffers) -> None:
-    """Run one draw call through every stage into ``fb``."""
+@dataclass
+class DrawGeometry:
+    """One draw after stages 1-3 (up to window space), before facing and coverage.
+
+    win : window-space vertices (the draw's own, then those clipping made)
+    tri : (T, 3) int64 -- triangles to set up, indices into ``win`` / ``varyings``
+    seq : (T,) int64 -- their submission indices (pieces of a clipped triangle share one)
+    varyings : (V, 6) float32 -- v2fColor, v2fNormal per vertex
+    clipped : (T,) bool -- the triangle was clipped here (or must be by a GPU without
+        a guard band, i.e. a corner lies outside the viewport)
+    """
+
+    win: setup.WindowVertices
+    tri: np.ndarray
+    seq: np.ndarray
+    varyings: np.ndarray
+    clipped: np.ndarray
+
+
+def draw_geometry(scene: Scene, draw: Draw, first_seq: int) -> DrawGeometry:
+    """Stages 1-3 of one draw: vertex shader, assembly, clipping, divide/viewport/snap."""
     width, height = scene.width, scene.height
     proj_camera_world, normal_matrix = scene.uniforms(draw)
 
     # 1. vertex shader, primitive assembly
     vs = vertex.run_vertex_stage(draw.mesh, proj_camera_world, normal_matrix)
-    tri = vertex.assemble_triangles(draw.mesh)
-    seq = first_seq + np.arange(tri.shape[0], dtype=np.int64)
+    all_tri = vertex.assemble_triangles(draw.mesh)
+    all_seq = first_seq + np.arange(all_tri.shape[0], dtype=np.int64)
 
     # 2. clipping: most triangles pass untouched; crossing ones become new vertices
     planes = clip.clip_planes(width, height)
-    inside, crossing = clip.classify(vs.pos_clip, tri, planes)
+    inside, crossing = clip.classify(vs.pos_clip, all_tri, planes)
     pos_clip = vs.pos_clip
     varyings = np.concatenate([vs.color, vs.normal_world], axis=1)  # (V, 6): v2fColor, v2fNormal
-    all_tri = tri
-    tri, tri_seq = tri[inside], seq[inside]
+    tri, seq = all_tri[inside], all_seq[inside]
+    clipped = np.zeros(tri.shape[0], dtype=bool)
     if np.any(crossing):
         new_pos, new_var, new_tri, source = clip.clip_triangles(pos_clip, varyings, all_tri[crossing], planes)
         tri = np.concatenate([tri, new_tri + pos_clip.shape[0]])
-        tri_seq = np.concatenate([tri_seq, seq[crossing][source]])
+        seq = np.concatenate([seq, all_seq[crossing][source]])
+        clipped = np.concatenate([clipped, np.ones(new_tri.shape[0], dtype=bool)])
         pos_clip = np.concatenate([pos_clip, new_pos])
         varyings = np.concatenate([varyings, new_var])
 
-    # 3. divide, viewport, snap; facing, culling, bounding boxes
+    # 3. divide, viewport, snap
     win = setup.to_window(pos_clip, width, height, clip.GUARD_BAND_PX)
-    tris = setup.setup_triangles(win, tri, tri_seq, scene.cull_back_faces, width, height)
+    return DrawGeometry(win, tri, seq, varyings, clipped)
+
+
+def fragment_shader(scene: Scene, draw: Draw) -> Callable[[np.ndarray], np.ndarray]:
+    """The draw's fragment shader as a function of ``(F, 6) float32`` interpolated varyings."""
+    if draw.shading == "lit":
+        return lambda v: shade.shade_lit(v[:, :3], v[:, 3:], scene.light)
+    return lambda v: shade.shade_normals(v[:, 3:])
+
+
+def render_draw(scene: Scene, draw: Draw, first_seq: int, fb: FrameBuffers) -> None:
+    """Run one draw call through every stage into ``fb``."""
+    geom = draw_geometry(scene, draw, first_seq)
+    win, varyings = geom.win, geom.varyings
+
+    # 3. (cont.) facing, culling, bounding boxes
+    tris = setup.setup_triangles(win, geom.tri, geom.seq, scene.cull_back_faces, scene.width, scene.height)
     if len(tris) == 0:
         return
-
-    shader: Callable[[np.ndarray], np.ndarray]
-    if draw.shading == "lit":
-        def shader(v):
-            return shade.shade_lit(v[:, :3], v[:, 3:], scene.light)
-    else:
-        def shader(v):
-            return shade.shade_normals(v[:, 3:])
+    shader = fragment_shader(scene, draw)
 
     # 4.-6. coverage and depth, depth test, fragment shading of the survivors
-    for frags in raster.rasterize(tris, width):
+    for frags in raster.rasterize(tris, scene.width):
         corners = tris.tri[frags.tri]  # (F, 3) vertex indices
         bary = raster.barycentrics(frags, tris)
         d24 = raster.depth24(bary, win.z_win[corners])
