@@ -58,10 +58,17 @@ def _chunks(sizes: np.ndarray, budget: int) -> Iterator[tuple[int, int]]:
         yield int(lo), int(hi)
 
 
-def rasterize(t: Triangles, width: int, chunk_pixels: int = CHUNK_PIXELS) -> Iterator[Fragments]:
-    """Yield the covered pixel centres of all triangles ``t``, chunk by chunk."""
+def rasterize(t: Triangles, width: int, chunk_pixels: int = CHUNK_PIXELS, slack=None) -> Iterator[Fragments]:
+    """Yield the covered pixel centres of all triangles ``t``, chunk by chunk.
+
+    ``slack`` ((T, 3) int64, optional) widens each edge: a centre counts as covered when
+    ``E_i + slack_i`` passes the test. The tolerance model uses it to find the centres a
+    slightly different snapping could cover; rendering never does.
+    """
     a, b, c, top_left = edge_coefficients(t)
     bias = top_left.astype(np.int64) - 1  # covered iff E + bias >= 0: E > 0, or E == 0 on a top-left edge
+    if slack is not None:
+        bias = bias + slack
     x0, x1, y0, y1 = t.bbox.T
     span_w, span_h = x1 - x0 + 1, y1 - y0 + 1
     for lo, hi in _chunks(span_w * span_h, chunk_pixels):
