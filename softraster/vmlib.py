@@ -21,8 +21,9 @@ from .errors import SingularMatrixError
 
 F32 = np.float32
 
-#: Largest condition number :func:`invert` accepts: beyond ``1 / eps(float32)`` the inverse
-#: has no correct float32 digit left, so a "successful" inverse would be noise.
+#: Largest condition number :func:`invert` accepts (after power-of-two row and column scaling,
+#: see there): beyond ``1 / eps(float32)`` the inverse has no correct float32 digit left, so a
+#: "successful" inverse would be noise.
 MAX_CONDITION = 1.0 / float(np.finfo(np.float32).eps)
 
 
@@ -98,19 +99,41 @@ def invert(m) -> np.ndarray:
     """General inverse of a ``(4, 4)`` matrix, ``float32``.
 
     Raises :class:`~softraster.errors.SingularMatrixError` (a ``ValueError``) when ``m`` holds
-    a non-finite value or is singular to float32 precision (condition number above
-    :data:`MAX_CONDITION`), instead of returning inf/nan as a cofactor program would.
+    a non-finite value, is singular to float32 precision, or has an inverse beyond float32's
+    range, instead of returning inf/nan as a cofactor program would.
+
+    "Singular to float32 precision" is a condition number above :data:`MAX_CONDITION` of ``m``
+    with its rows and columns first scaled by powers of two to a largest entry of about 1.
+    The scaling is exact and leaves the inverse as it is, but it keeps units out of the test:
+    the plain condition number of a translation by ``t`` is about ``t**2``, and that of a
+    uniform scaling by ``s`` is ``1/s``, yet both invert exactly.
     """
     m64 = _square(m, 4, "invert").astype(np.float64)
     if not np.all(np.isfinite(m64)):
         raise SingularMatrixError(f"invert: matrix has non-finite entries:\n{m64}")
-    cond = np.linalg.cond(m64)
+    cond = _equilibrated_condition(m64)
     if not np.isfinite(cond) or cond > MAX_CONDITION:
         raise SingularMatrixError(
             f"invert: matrix is singular to float32 precision (condition number {cond:.3g} "
-            f"> {MAX_CONDITION:.3g}):\n{m64}"
+            f"> {MAX_CONDITION:.3g} after row and column scaling):\n{m64}"
         )
-    return np.linalg.inv(m64).astype(F32)
+    with np.errstate(over="ignore"):
+        inv = np.linalg.inv(m64).astype(F32)
+    if not np.all(np.isfinite(inv)):
+        raise SingularMatrixError(f"invert: the inverse overflows float32:\n{m64}")
+    return inv
+
+
+def _equilibrated_condition(m64: np.ndarray) -> float:
+    """Condition number of ``D1 @ m64 @ D2``, ``D1``, ``D2`` powers of two (inf for a zero row/column)."""
+    a = m64.copy()
+    for axis in (1, 0):  # rows, then columns
+        peak = np.abs(a).max(axis=axis, keepdims=True)
+        if np.any(peak == 0):
+            return float("inf")
+        a = a * np.ldexp(1.0, -np.frexp(peak)[1])  # exact: only exponents change
+    with np.errstate(divide="ignore"):
+        return float(np.linalg.cond(a))
 
 
 def transpose(m) -> np.ndarray:
