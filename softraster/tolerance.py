@@ -169,7 +169,7 @@ def compute_tolerance(scene: Scene, subpixel_bits: int = 8) -> Tolerance:
             continue
         pix, corners = frags.pix[cand], tris.tri[frags.tri[cand]]
         weights = shade.perspective_weights(bary[cand], geom.win.inv_w[corners])
-        colour = output.clamp01(fragment_shader(scene, draw)(shade.interpolate(weights, geom.varyings[corners])))
+        colour = output.clamp01(fragment_shader(scene, draw)(shade.interpolate(weights, geom.varyings_at(corners))))
         code = output.encode(colour, scene.srgb).astype(np.int16)
         np.minimum.at(lo, pix, code)
         np.maximum.at(hi, pix, code)

@@ -35,31 +35,46 @@ def plane_distances(pos_clip: np.ndarray, planes: np.ndarray) -> np.ndarray:
     return ((planes[:, 0] * x + planes[:, 1] * y) + planes[:, 2] * z) + planes[:, 3] * w
 
 
+def outcodes(pos_clip: np.ndarray, planes: np.ndarray) -> np.ndarray:
+    """``(V,) uint8`` per vertex: bit ``p`` set when outside plane ``p``; bit 7 when not finite.
+
+    Outside means ``plane_distances < 0``. For these axis planes the comparison is done
+    directly (``z + w < 0`` iff ``z < -w``: a rounded sum keeps the exact sum's sign), which
+    gives the same bits without forming the (V, P) distances.
+    """
+    x, y, z, w = (pos_clip[:, i] for i in range(4))
+    gx_w, gy_w = planes[2, 3] * w, planes[4, 3] * w
+    with np.errstate(invalid="ignore"):
+        outside = (z < -w, z > w, x < -gx_w, x > gx_w, y < -gy_w, y > gy_w)
+    code = np.zeros(pos_clip.shape[0], dtype=np.uint8)
+    for p, out in enumerate(outside):
+        code |= out.view(np.uint8) << np.uint8(p)
+    code |= (~np.isfinite(pos_clip).all(axis=1)).view(np.uint8) << np.uint8(7)
+    return code
+
+
 def classify(pos_clip: np.ndarray, tri: np.ndarray, planes: np.ndarray):
-    """Sort triangles into dropped, drawn as they are, and to be clipped.
+    """Sort triangles into dropped, drawn as they are, and to be clipped (Cohen-Sutherland).
 
     Parameters
     ----------
     pos_clip : (V, 4) float32
     tri : (T, 3) int64
-    planes : (P, 4) float32
+    planes : (P, 4) float32, P <= 7
 
     Returns
     -------
     inside : (T,) bool -- wholly inside every plane: no clipping needed
     crossing : (T,) bool -- straddles at least one plane and is outside none entirely
-    Triangles in neither are dropped: outside a plane, or with a non-finite coordinate
-    (NaN or infinite positions drop their triangle, nothing else).
+    Triangles in neither are dropped: all corners outside one plane, or a non-finite
+    coordinate (NaN or infinite positions drop their triangle, nothing else).
     """
-    with np.errstate(invalid="ignore", over="ignore"):
-        vertex_in = plane_distances(pos_clip, planes) >= 0  # (V, P)
-    vertex_finite = np.all(np.isfinite(pos_clip), axis=1)
-    corners_in = vertex_in[tri]  # (T, 3, P)
-    finite = np.all(vertex_finite[tri], axis=1)
-    all_in = np.all(corners_in, axis=1)  # (T, P)
-    none_out_entirely = np.all(np.any(corners_in, axis=1), axis=1)
-    inside = finite & np.all(all_in, axis=1)
-    crossing = finite & none_out_entirely & ~inside
+    code = outcodes(pos_clip, planes)
+    c0, c1, c2 = code[tri[:, 0]], code[tri[:, 1]], code[tri[:, 2]]
+    any_out = c0 | c1 | c2
+    all_out = c0 & c1 & c2
+    inside = any_out == 0
+    crossing = (all_out == 0) & (any_out != 0) & (any_out < 128)
     return inside, crossing
 
 
@@ -87,6 +102,16 @@ def clip_polygons(pos_clip: np.ndarray, varyings: np.ndarray, planes: np.ndarray
     slot = np.arange(m)
     rows = np.arange(c)[:, None]
     for plane in planes:
+        pos, var, count = _clip_against(pos, var, count, plane, slot, rows)
+    return pos, var, count
+
+
+def _clip_against(pos, var, count, plane, slot, rows):
+    """One Sutherland-Hodgman step of :func:`clip_polygons` (unused slots hold junk: no
+    warnings for their NaNs)."""
+    c, m = count.shape[0], pos.shape[1]
+    k = var.shape[2]
+    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
         d = plane_distances(pos, plane[None])[..., 0]  # (C, M)
         valid = slot[None, :] < count[:, None]
         nxt = np.where(slot[None, :] + 1 < count[:, None], slot[None, :] + 1, 0)
@@ -102,8 +127,7 @@ def clip_polygons(pos_clip: np.ndarray, varyings: np.ndarray, planes: np.ndarray
         vb = np.where(cur_in[..., None], var[rows, nxt], var)
         da = np.where(cur_in, d, d_nxt)
         db = np.where(cur_in, d_nxt, d)
-        with np.errstate(invalid="ignore", divide="ignore"):
-            t = (da / (da - db))[..., None]
+        t = (da / (da - db))[..., None]
         cut_pos = a + t * (b - a)
         cut_var = va + t * (vb - va)
         # slot 2j: vertex j if inside; slot 2j+1: where edge j leaves or enters
@@ -111,27 +135,25 @@ def clip_polygons(pos_clip: np.ndarray, varyings: np.ndarray, planes: np.ndarray
         out_var = np.stack([var, cut_var], axis=2).reshape(c, 2 * m, k)
         emit = np.stack([keep, cut], axis=2).reshape(c, 2 * m)
         order = np.argsort(~emit, axis=1, kind="stable")[:, :m]  # emitted slots first, in order
-        pos, var = out_pos[rows, order], out_var[rows, order]
-        count = np.minimum(emit.sum(axis=1), m)
+    return out_pos[rows, order], out_var[rows, order], np.minimum(emit.sum(axis=1), m)
     return pos, var, count
 
 
-def clip_triangles(pos_clip, varyings, tri, planes):
-    """Clip the triangles ``tri`` and fan-triangulate the pieces.
+def clip_triangles(corner_pos: np.ndarray, corner_var: np.ndarray, planes: np.ndarray):
+    """Clip triangles and fan-triangulate the pieces.
 
     Parameters
     ----------
-    pos_clip : (V, 4) float32, varyings : (V, K) float32 -- the draw's vertices
-    tri : (C, 3) int64 -- the triangles to clip
+    corner_pos : (C, 3, 4) float32, corner_var : (C, 3, K) float32 -- the triangles to clip
     planes : (P, 4) float32
 
     Returns
     -------
     new_pos : (N, 4) float32, new_var : (N, K) float32 -- the pieces' vertices
     new_tri : (F, 3) int64 -- indices into ``new_pos``
-    source : (F,) int64 -- which row of ``tri`` each piece came from
+    source : (F,) int64 -- which of the C triangles each piece came from
     """
-    poly_pos, poly_var, count = clip_polygons(pos_clip[tri], varyings[tri], planes)
+    poly_pos, poly_var, count = clip_polygons(corner_pos, corner_var, planes)
     c, m = count.shape[0], poly_pos.shape[1]
     # fan (0, j, j+1) for j = 1 .. count-2, per polygon
     j = np.arange(1, m - 1)

@@ -58,19 +58,31 @@ def draw_offsets(scene: Scene) -> np.ndarray:
 class DrawGeometry:
     """One draw after stages 1-3 (up to window space), before facing and coverage.
 
-    win : window-space vertices (the draw's own, then those clipping made)
-    tri : (T, 3) int64 -- triangles to set up, indices into ``win`` / ``varyings``
+    win : window-space vertices: the draw's own ``V``, then those clipping made
+    tri : (T, 3) int64 -- triangles to set up, indices into ``win``
     seq : (T,) int64 -- their submission indices (pieces of a clipped triangle share one)
-    varyings : (V, 6) float32 -- v2fColor, v2fNormal per vertex
-    clipped : (T,) bool -- the triangle was clipped here (or must be by a GPU without
-        a guard band, i.e. a corner lies outside the viewport)
+    clipped : (T,) bool -- the triangle is a piece that clipping made
     """
 
     win: setup.WindowVertices
     tri: np.ndarray
     seq: np.ndarray
-    varyings: np.ndarray
     clipped: np.ndarray
+    vs: vertex.VertexOut
+    clip_varyings: np.ndarray  # (N - V, 6) float32, varyings of the vertices clipping made
+
+    def varyings_at(self, idx: np.ndarray) -> np.ndarray:
+        """``(..., 6) float32`` v2fColor, v2fNormal of vertices ``idx`` (any int array shape)."""
+        flat = idx.ravel()
+        n_own = self.vs.pos_clip.shape[0]
+        own = flat < n_own
+        if own.all():
+            out = self.vs.varyings(flat)
+        else:
+            out = np.empty((flat.size, 6), np.float32)
+            out[own] = self.vs.varyings(flat[own])
+            out[~own] = self.clip_varyings[flat[~own] - n_own]
+        return out.reshape(idx.shape + (6,))
 
 
 def draw_geometry(scene: Scene, draw: Draw, first_seq: int) -> DrawGeometry:
@@ -87,20 +99,21 @@ def draw_geometry(scene: Scene, draw: Draw, first_seq: int) -> DrawGeometry:
     planes = clip.clip_planes(width, height)
     inside, crossing = clip.classify(vs.pos_clip, all_tri, planes)
     pos_clip = vs.pos_clip
-    varyings = np.concatenate([vs.color, vs.normal_world], axis=1)  # (V, 6): v2fColor, v2fNormal
     tri, seq = all_tri[inside], all_seq[inside]
     clipped = np.zeros(tri.shape[0], dtype=bool)
+    clip_varyings = np.empty((0, 6), np.float32)
     if np.any(crossing):
-        new_pos, new_var, new_tri, source = clip.clip_triangles(pos_clip, varyings, all_tri[crossing], planes)
+        cross_tri = all_tri[crossing]
+        new_pos, clip_varyings, new_tri, source = clip.clip_triangles(
+            pos_clip[cross_tri], vs.varyings(cross_tri.ravel()).reshape(-1, 3, 6), planes)
         tri = np.concatenate([tri, new_tri + pos_clip.shape[0]])
         seq = np.concatenate([seq, all_seq[crossing][source]])
         clipped = np.concatenate([clipped, np.ones(new_tri.shape[0], dtype=bool)])
         pos_clip = np.concatenate([pos_clip, new_pos])
-        varyings = np.concatenate([varyings, new_var])
 
     # 3. divide, viewport, snap
     win = setup.to_window(pos_clip, width, height, clip.GUARD_BAND_PX)
-    return DrawGeometry(win, tri, seq, varyings, clipped)
+    return DrawGeometry(win, tri, seq, clipped, vs, clip_varyings)
 
 
 def fragment_shader(scene: Scene, draw: Draw) -> Callable[[np.ndarray], np.ndarray]:
@@ -113,7 +126,7 @@ def fragment_shader(scene: Scene, draw: Draw) -> Callable[[np.ndarray], np.ndarr
 def render_draw(scene: Scene, draw: Draw, first_seq: int, fb: FrameBuffers) -> None:
     """Run one draw call through every stage into ``fb``."""
     geom = draw_geometry(scene, draw, first_seq)
-    win, varyings = geom.win, geom.varyings
+    win = geom.win
 
     # 3. (cont.) facing, culling, bounding boxes
     tris = setup.setup_triangles(win, geom.tri, geom.seq, scene.cull_back_faces, scene.width, scene.height)
@@ -132,7 +145,7 @@ def render_draw(scene: Scene, draw: Draw, first_seq: int, fb: FrameBuffers) -> N
             continue
         corners, bary = corners[won], bary[won]
         weights = shade.perspective_weights(bary, win.inv_w[corners])
-        v = shade.interpolate(weights, varyings[corners])
+        v = shade.interpolate(weights, geom.varyings_at(corners))
         pix = frags.pix[won]
         fb.linear[pix] = output.clamp01(shader(v))
         fb.primitive[pix] = tris.seq[frags.tri[won]]

@@ -23,14 +23,23 @@ F32 = np.float32
 class VertexOut:
     """Vertex-stage output of one draw.
 
-    pos_clip : (V, 4) float32, gl_Position
-    color : (V, 3) float32, v2fColor
-    normal_world : (V, 3) float32, v2fNormal (unit length, world space)
+    pos_clip : (V, 4) float32 -- gl_Position of every vertex
+    colors, normals_obj : (V, 3) float32 -- the attributes v2fColor and v2fNormal come from
+    normal_matrix : (3, 3) float32 -- uNormalMatrix
+
+    The varyings are evaluated on demand (:meth:`varyings`) for the vertices that fragments
+    or clipping need. A vertex shader is a pure function of its vertex, so this gives the
+    same bits as running it on every vertex, at a fraction of the cost for a distant mesh.
     """
 
     pos_clip: np.ndarray
-    color: np.ndarray
-    normal_world: np.ndarray
+    colors: np.ndarray
+    normals_obj: np.ndarray
+    normal_matrix: np.ndarray
+
+    def varyings(self, idx: np.ndarray) -> np.ndarray:
+        """``(N, 6) float32`` ``(v2fColor, v2fNormal)`` of the vertices ``idx`` ((N,) int)."""
+        return np.concatenate([self.colors[idx], transform_normals(self.normals_obj[idx], self.normal_matrix)], axis=1)
 
 
 def transform_positions(pos_obj: np.ndarray, proj_camera_world: np.ndarray) -> np.ndarray:
@@ -71,11 +80,7 @@ def run_vertex_stage(mesh, proj_camera_world: np.ndarray, normal_matrix: np.ndar
     For an indexed mesh that is once per vertex however many triangles share it (the
     post-transform reuse the exercise measures); a soup runs it once per corner.
     """
-    return VertexOut(
-        transform_positions(mesh.positions, proj_camera_world),
-        mesh.colors,
-        transform_normals(mesh.normals, normal_matrix),
-    )
+    return VertexOut(transform_positions(mesh.positions, proj_camera_world), mesh.colors, mesh.normals, normal_matrix)
 
 
 def assemble_triangles(mesh) -> np.ndarray:
