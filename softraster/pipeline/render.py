@@ -99,7 +99,7 @@ def draw_geometry(scene: Scene, draw: Draw, first_seq: int) -> DrawGeometry:
     planes = clip.clip_planes(width, height)
     inside, crossing = clip.classify(vs.pos_clip, all_tri, planes)
     pos_clip = vs.pos_clip
-    tri, seq = all_tri[inside], all_seq[inside]
+    tri, seq = (all_tri, all_seq) if inside.all() else (all_tri[inside], all_seq[inside])
     clipped = np.zeros(tri.shape[0], dtype=bool)
     clip_varyings = np.empty((0, 6), np.float32)
     if np.any(crossing):

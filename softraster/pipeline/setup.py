@@ -89,26 +89,26 @@ def doubled_area(x: np.ndarray, y: np.ndarray) -> np.ndarray:
     return (x[:, 1] - x[:, 0]) * (y[:, 2] - y[:, 0]) - (y[:, 1] - y[:, 0]) * (x[:, 2] - x[:, 0])
 
 
-def _min3(a: np.ndarray) -> np.ndarray:
-    return np.minimum(np.minimum(a[:, 0], a[:, 1]), a[:, 2])
+def _min3(a, b, c):
+    return np.minimum(np.minimum(a, b), c)
 
 
-def _max3(a: np.ndarray) -> np.ndarray:
-    return np.maximum(np.maximum(a[:, 0], a[:, 1]), a[:, 2])
+def _max3(a, b, c):
+    return np.maximum(np.maximum(a, b), c)
+
+
+def centre_range(lo: np.ndarray, hi: np.ndarray, size: int):
+    """First and last pixel index whose centre ``i * ONE + HALF`` lies in ``[lo, hi]`` (fixed
+    point, int64 arrays), clamped to ``0 .. size-1``; empty where first > last."""
+    first = np.maximum(-((HALF - lo) // ONE), 0)  # ceil((lo - HALF) / ONE)
+    last = np.minimum((hi - HALF) // ONE, size - 1)
+    return first, last
 
 
 def pixel_bbox(x: np.ndarray, y: np.ndarray, width: int, height: int) -> np.ndarray:
-    """``(T, 4) int64``: first and last pixel index whose centre lies in each triangle's box.
-
-    ``x``, ``y`` are ``(T, K) int64`` corners (K = 3, or more for a widened box).
-    """
-    lo_x, hi_x = (_min3(x), _max3(x)) if x.shape[1] == 3 else (x.min(axis=1), x.max(axis=1))
-    lo_y, hi_y = (_min3(y), _max3(y)) if y.shape[1] == 3 else (y.min(axis=1), y.max(axis=1))
-    # centre i*ONE + HALF >= lo  <=>  i >= ceil((lo - HALF) / ONE)
-    x0 = np.maximum(-((HALF - lo_x) // ONE), 0)
-    x1 = np.minimum((hi_x - HALF) // ONE, width - 1)
-    y0 = np.maximum(-((HALF - lo_y) // ONE), 0)
-    y1 = np.minimum((hi_y - HALF) // ONE, height - 1)
+    """``(T, 4) int64`` pixel-centre box ``x0, x1, y0, y1`` of ``(T, K) int64`` corners."""
+    x0, x1 = centre_range(x.min(axis=1), x.max(axis=1), width)
+    y0, y1 = centre_range(y.min(axis=1), y.max(axis=1), height)
     return np.stack([x0, x1, y0, y1], axis=1)
 
 
@@ -117,25 +117,28 @@ def setup_triangles(win: WindowVertices, tri: np.ndarray, seq: np.ndarray, cull_
     """Facing, culling and bounding boxes for ``(T, 3) int64`` triangles.
 
     Drops triangles with an invalid vertex, those whose bounding box holds no pixel centre
-    (most triangles of a distant mesh: rejected before any other work), zero area
-    (degenerate after snapping) and back faces when culling. Front faces get two corners
-    swapped so that every edge function is positive inside (facing plays no further part:
-    the seed's shaders do not read ``gl_FrontFacing``).
+    (most triangles of a distant mesh: rejected first, one axis at a time, before any other
+    work), zero area (degenerate after snapping) and back faces when culling. Front faces
+    get two corners swapped so that every edge function is positive inside (facing plays no
+    further part: the seed's shaders do not read ``gl_FrontFacing``).
     """
-    valid = win.valid
-    keep = valid[tri[:, 0]] & valid[tri[:, 1]] & valid[tri[:, 2]]
-    tri, seq = tri[keep], seq[keep]
-    x, y = win.x_fix[tri], win.y_fix[tri]
-    bbox = pixel_bbox(x, y, width, height)
-    keep = (bbox[:, 0] <= bbox[:, 1]) & (bbox[:, 2] <= bbox[:, 3])
-    tri, seq, x, y, bbox = tri[keep], seq[keep], x[keep], y[keep], bbox[keep]
+    valid, xv, yv = win.valid, win.x_fix, win.y_fix
+    t0, t1, t2 = tri[:, 0], tri[:, 1], tri[:, 2]
+    x0, x1 = centre_range(_min3(xv[t0], xv[t1], xv[t2]), _max3(xv[t0], xv[t1], xv[t2]), width)
+    idx = np.flatnonzero((x0 <= x1) & valid[t0] & valid[t1] & valid[t2])
+    t0, t1, t2 = t0[idx], t1[idx], t2[idx]
+    y0, y1 = centre_range(_min3(yv[t0], yv[t1], yv[t2]), _max3(yv[t0], yv[t1], yv[t2]), height)
+    idx = idx[y0 <= y1]
+
+    tri, seq = tri[idx], seq[idx]
+    x, y = xv[tri], yv[tri]
     area2 = doubled_area(x, y)
     front = area2 < 0  # see the module docstring: y points down here
     keep = front if cull_back_faces else area2 != 0
-    tri, seq, x, y, area2, front, bbox = (a[keep] for a in (tri, seq, x, y, area2, front, bbox))
+    tri, seq, x, y, area2, front = (a[keep] for a in (tri, seq, x, y, area2, front))
     for a in (tri, x, y):  # swap two corners: every edge function is then positive inside
         a[front, 1], a[front, 2] = a[front, 2], a[front, 1]
-    return Triangles(tri, seq, x, y, np.abs(area2), bbox)
+    return Triangles(tri, seq, x, y, np.abs(area2), pixel_bbox(x, y, width, height))
 
 
 def edge_coefficients(t: Triangles):
