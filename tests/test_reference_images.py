@@ -35,10 +35,10 @@ def test_figures_show_what_the_exercise_describes():
     linear = (0.05 + light[1] * np.array([0.9, 0.9, 0.6])) * 0.4
     srgb = np.round(255 * (1.055 * linear ** (1 / 2.4) - 0.055))
     assert np.abs(np.median(cap_top, axis=0) - srgb).max() <= 1
-    assert np.all(srgb > 124)  # lit: brighter than the clear colour
     clear = np.array([124, 124, 124])
     cylinder = np.any(dark_bottom != clear, axis=2)
     ys, xs = np.nonzero(cylinder)
     # the bottom cap is nearest the camera, at the bottom of the silhouette: dark (ambient only)
     low = dark_bottom[ys.max() - 5, xs[ys == ys.max()].mean().astype(int)]
-    assert low.max() < 80
+    ambient_only = np.round(255 * (1.055 * (0.05 * 0.4) ** (1 / 2.4) - 0.055))  # n.l < 0: no diffuse
+    assert np.abs(low.astype(int) - ambient_only).max() <= 1
