@@ -164,3 +164,37 @@ def clip_triangles(corner_pos: np.ndarray, corner_var: np.ndarray, planes: np.nd
     new_pos = poly_pos.reshape(c * m, 4)
     new_var = poly_var.reshape(c * m, -1)
     return new_pos, new_var, new_tri.astype(np.int64), source.astype(np.int64)
+
+
+#: Relative margin of :func:`bounds_outside_frustum`, in units of the magnitude of the terms
+#: summed. float32 rounding in ``vertex.transform_positions`` and in a plane test is below
+#: ``8 * 2**-24`` (about 5e-7) of that magnitude; the margin is 20 times more.
+BOUNDS_MARGIN = 1e-5
+
+
+def bounds_outside_frustum(lo: np.ndarray, hi: np.ndarray, proj_camera_world: np.ndarray,
+                           planes: np.ndarray) -> bool:
+    """Whether every point of the object-space box ``lo .. hi`` lies outside one plane.
+
+    Parameters
+    ----------
+    lo, hi : (3,) float -- a mesh's bounding box (``positions.min(axis=0)``, ``.max(axis=0)``)
+    proj_camera_world : (4, 4) float32 -- uProjCameraWorld
+    planes : (P, 4) float32 -- :func:`clip_planes`
+
+    Returns ``True`` only when :func:`classify` would drop every triangle of any mesh inside
+    the box: then the draw can be skipped without changing a pixel. A plane's signed
+    distance is linear in the position, so its largest value over the box is at one of the
+    8 corners; they are tested in float64 with a margin (:data:`BOUNDS_MARGIN`) far above
+    the float32 rounding of the clip positions the pipeline computes. A non-finite box is
+    never outside.
+    """
+    lo, hi = np.asarray(lo, np.float64), np.asarray(hi, np.float64)
+    if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi))):
+        return False
+    corners = np.array([[x, y, z, 1.0] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
+    m, p = proj_camera_world.astype(np.float64), planes.astype(np.float64)
+    distance = (corners @ m.T) @ p.T  # (8, P)
+    magnitude = (np.abs(corners) @ np.abs(m).T) @ np.abs(p).T  # bound of the summed terms' sizes
+    margin = BOUNDS_MARGIN * magnitude.max(axis=0) + 1e-30
+    return bool(np.any(np.all(distance < -margin, axis=0)))

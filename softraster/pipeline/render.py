@@ -5,8 +5,10 @@ Reading this module top to bottom follows a pixel from the scene to the PNG.
 
 from __future__ import annotations
 
+from contextlib import nullcontext
 from dataclasses import dataclass
-from typing import Callable
+from time import perf_counter
+from typing import Callable, Iterable, Iterator
 
 import numpy as np
 
@@ -15,6 +17,64 @@ from ..scene import Draw, Scene
 from . import clip, depth, output, raster, setup, shade, vertex
 
 F32 = np.float32
+
+#: The stages a :class:`StageTimer` reports, in pipeline order.
+STAGES = ("vertex", "clip and setup", "raster", "shade", "output")
+
+
+class StageTimer:
+    """Wall-clock seconds per pipeline stage, summed over a frame's draws (for ``softraster bench``).
+
+    ``with timer("raster"): ...`` times a block; ``timer.iterate("raster", gen)`` times the
+    work done inside a generator. Render without a timer (the default, :data:`NO_TIMER`) and
+    each of these is one call that does nothing.
+    """
+
+    def __init__(self):
+        self.seconds = dict.fromkeys(STAGES, 0.0)
+
+    def __call__(self, stage: str):
+        return _Timed(self.seconds, stage)
+
+    def iterate(self, stage: str, items: Iterable) -> Iterator:
+        it = iter(items)
+        while True:
+            t0 = perf_counter()
+            try:
+                item = next(it)
+            except StopIteration:
+                self.seconds[stage] += perf_counter() - t0
+                return
+            self.seconds[stage] += perf_counter() - t0
+            yield item
+
+
+class _Timed:
+    __slots__ = ("seconds", "stage", "t0")
+
+    def __init__(self, seconds: dict, stage: str):
+        self.seconds, self.stage = seconds, stage
+
+    def __enter__(self):
+        self.t0 = perf_counter()
+
+    def __exit__(self, *exc):
+        self.seconds[self.stage] += perf_counter() - self.t0
+
+
+class _NoTimer:
+    """The timer that is not there: ``with NO_TIMER(stage)`` and ``NO_TIMER.iterate`` cost nothing."""
+
+    _null = nullcontext()
+
+    def __call__(self, stage: str):
+        return self._null
+
+    def iterate(self, stage: str, items: Iterable) -> Iterable:
+        return items
+
+
+NO_TIMER = _NoTimer()
 
 
 class FrameBuffers:
@@ -85,16 +145,22 @@ class DrawGeometry:
         return out.reshape(idx.shape + (6,))
 
 
-def draw_geometry(scene: Scene, draw: Draw, first_seq: int) -> DrawGeometry:
+def draw_geometry(scene: Scene, draw: Draw, first_seq: int, timer=NO_TIMER) -> DrawGeometry:
     """Stages 1-3 of one draw: vertex shader, assembly, clipping, divide/viewport/snap."""
     width, height = scene.width, scene.height
     proj_camera_world, normal_matrix = scene.uniforms(draw)
 
     # 1. vertex shader, primitive assembly
-    vs = vertex.run_vertex_stage(draw.mesh, proj_camera_world, normal_matrix)
-    all_tri = vertex.assemble_triangles(draw.mesh)
-    all_seq = first_seq + np.arange(all_tri.shape[0], dtype=np.int64)
+    with timer("vertex"):
+        vs = vertex.run_vertex_stage(draw.mesh, proj_camera_world, normal_matrix)
+        all_tri = vertex.assemble_triangles(draw.mesh)
+        all_seq = first_seq + np.arange(all_tri.shape[0], dtype=np.int64)
+    with timer("clip and setup"):
+        return _clip_and_window(vs, all_tri, all_seq, width, height)
 
+
+def _clip_and_window(vs: vertex.VertexOut, all_tri: np.ndarray, all_seq: np.ndarray, width: int,
+                     height: int) -> DrawGeometry:
     # 2. clipping: most triangles pass untouched; crossing ones become new vertices
     planes = clip.clip_planes(width, height)
     inside, crossing = clip.classify(vs.pos_clip, all_tri, planes)
@@ -123,40 +189,62 @@ def fragment_shader(scene: Scene, draw: Draw) -> Callable[[np.ndarray], np.ndarr
     return lambda v: shade.shade_normals(v[:, 3:])
 
 
-def render_draw(scene: Scene, draw: Draw, first_seq: int, fb: FrameBuffers) -> None:
-    """Run one draw call through every stage into ``fb``."""
-    geom = draw_geometry(scene, draw, first_seq)
+def draw_outside_frustum(scene: Scene, draw: Draw) -> bool:
+    """Whether the whole draw lies outside one frustum plane, so that skipping it changes
+    no pixel (:func:`clip.bounds_outside_frustum` on the mesh's bounding box)."""
+    positions = draw.mesh.positions
+    if positions.shape[0] == 0:
+        return True
+    proj_camera_world, _ = scene.uniforms(draw)
+    return clip.bounds_outside_frustum(positions.min(axis=0), positions.max(axis=0), proj_camera_world,
+                                       clip.clip_planes(scene.width, scene.height))
+
+
+def render_draw(scene: Scene, draw: Draw, first_seq: int, fb: FrameBuffers, timer=NO_TIMER) -> None:
+    """Run one draw call through every stage into ``fb`` (``timer``: a :class:`StageTimer`)."""
+    with timer("clip and setup"):
+        if draw_outside_frustum(scene, draw):
+            return
+    geom = draw_geometry(scene, draw, first_seq, timer)
     win = geom.win
 
     # 3. (cont.) facing, culling, bounding boxes
-    tris = setup.setup_triangles(win, geom.tri, geom.seq, scene.cull_back_faces, scene.width, scene.height)
+    with timer("clip and setup"):
+        tris = setup.setup_triangles(win, geom.tri, geom.seq, scene.cull_back_faces, scene.width, scene.height)
     if len(tris) == 0:
         return
     shader = fragment_shader(scene, draw)
 
     # 4.-6. coverage and depth, depth test, fragment shading of the survivors
-    for frags in raster.rasterize(tris, scene.width):
-        corners = tris.tri[frags.tri]  # (F, 3) vertex indices
-        bary = raster.barycentrics(frags, tris)
-        d24 = raster.depth24(bary, win.z_win[corners])
-        key = depth.fragment_keys(d24, tris.seq[frags.tri], scene.depth_test)
-        won = depth.depth_test(fb.key, frags.pix, key)
+    for frags in timer.iterate("raster", raster.rasterize(tris, scene.width)):
+        with timer("raster"):
+            corners = tris.tri[frags.tri]  # (F, 3) vertex indices
+            bary = raster.barycentrics(frags, tris)
+            d24 = raster.depth24(bary, win.z_win[corners])
+            key = depth.fragment_keys(d24, tris.seq[frags.tri], scene.depth_test)
+            won = depth.depth_test(fb.key, frags.pix, key)
         if not np.any(won):
             continue
-        corners, bary = corners[won], bary[won]
-        weights = shade.perspective_weights(bary, win.inv_w[corners])
-        v = shade.interpolate(weights, geom.varyings_at(corners))
-        pix = frags.pix[won]
-        fb.linear[pix] = output.clamp01(shader(v))
-        fb.primitive[pix] = tris.seq[frags.tri[won]]
+        with timer("shade"):
+            corners, bary = corners[won], bary[won]
+            weights = shade.perspective_weights(bary, win.inv_w[corners])
+            v = shade.interpolate(weights, geom.varyings_at(corners))
+            pix = frags.pix[won]
+            fb.linear[pix] = output.clamp01(shader(v))
+            fb.primitive[pix] = tris.seq[frags.tri[won]]
 
 
-def render_numpy(scene: Scene, progress=None, **_options) -> Frame:
-    """Render ``scene`` with the reference pipeline; ``progress(i, n)`` is called per draw."""
+def render_numpy(scene: Scene, progress=None, timer=None, **_options) -> Frame:
+    """Render ``scene`` with the reference pipeline; ``progress(i, n)`` is called per draw.
+
+    ``timer``, a :class:`StageTimer`, collects the seconds spent in each stage.
+    """
+    timer = NO_TIMER if timer is None else timer
     offsets = draw_offsets(scene)
     fb = FrameBuffers(scene)
     for i, draw in enumerate(scene.draws):
-        render_draw(scene, draw, int(offsets[i]), fb)
+        render_draw(scene, draw, int(offsets[i]), fb, timer)
         if progress is not None:
             progress(i + 1, len(scene.draws))
-    return fb.to_frame(scene, offsets, "softraster numpy")
+    with timer("output"):
+        return fb.to_frame(scene, offsets, "softraster numpy")
