@@ -7,6 +7,8 @@ Every pixel where the other image differs from the reference is sorted into
                    an edge (snapping precision may flip it);
 * ``depth``     -- within the bounds of a pixel where surfaces lie within the depth
                    resolution of each other;
+* ``interpolation`` -- within the bounds of a pixel whose colour changes when the
+                   attributes are set up on slightly different (unsnapped) corners;
 * ``unexplained`` -- outside every admissible value: a real error.
 
 (``equal`` pixels need no explanation.) The bounds come from :mod:`softraster.tolerance`.
@@ -23,12 +25,12 @@ import numpy as np
 
 from .frame import Frame
 from .scene import Scene
-from .tolerance import DEPTH, EDGE, Tolerance, compute_tolerance
+from .tolerance import DEPTH, EDGE, INTERP, Tolerance, compute_tolerance
 
-CLASSES = ("equal", "rounding", "edge", "depth", "unexplained")
-EQUAL, ROUNDING, EDGE_CLASS, DEPTH_CLASS, UNEXPLAINED = range(len(CLASSES))
+CLASSES = ("equal", "rounding", "edge", "depth", "interpolation", "unexplained")
+EQUAL, ROUNDING, EDGE_CLASS, DEPTH_CLASS, INTERP_CLASS, UNEXPLAINED = range(len(CLASSES))
 #: class -> colour in the class map (equal pixels show the reference, darkened)
-CLASS_COLOURS = np.array([[0, 0, 0], [40, 90, 220], [255, 200, 0], [0, 220, 220], [255, 0, 40]], dtype=np.uint8)
+CLASS_COLOURS = np.array([[0, 0, 0], [40, 90, 220], [255, 200, 0], [0, 220, 220], [190, 80, 255], [255, 0, 40]], dtype=np.uint8)
 
 
 @dataclass
@@ -108,6 +110,7 @@ def classify(reference: np.ndarray, other: np.ndarray, tolerance: Tolerance) -> 
     diff = np.abs(reference.astype(np.int16) - other.astype(np.int16)).max(axis=2)
     admitted = tolerance.admits(other)
     classes = np.full(diff.shape, UNEXPLAINED, dtype=np.uint8)
+    classes[admitted & (tolerance.reason & INTERP).astype(bool)] = INTERP_CLASS
     classes[admitted & (tolerance.reason & DEPTH).astype(bool)] = DEPTH_CLASS
     classes[admitted & (tolerance.reason & EDGE).astype(bool)] = EDGE_CLASS
     classes[admitted & (diff <= 1)] = ROUNDING
@@ -182,7 +185,7 @@ margin-right:.4em;vertical-align:middle;border:1px solid #888}} td{{padding:.2em
 <p>{html.escape(result.summary())}</p><table>{rows}</table>{figures}
 {'<h2>First unexplained pixels</h2><table><tr><th>x</th><th>y</th><th>reference</th><th>other</th><th>admissible</th></tr>' + bad + '</table>' if bad else ''}
 <p>Classes: <b>rounding</b> = off by one code; <b>edge</b> = the pixel centre lies within a sub-pixel step of an edge;
-<b>depth</b> = surfaces within the depth buffer's resolution; <b>unexplained</b> = no correct implementation produces it.</p>
+<b>depth</b> = surfaces within the depth buffer's resolution; <b>interpolation</b> = attributes set up on slightly different corners; <b>unexplained</b> = no correct implementation produces it.</p>
 </body></html>"""
     write_bytes_atomic(index, page.encode())
     return index

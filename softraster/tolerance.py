@@ -12,6 +12,10 @@ values a correct implementation could legally put there:
   A sliver whose facing a step could flip counts as uncertain wholesale.
 * **depth** -- surfaces whose depths lie within the depth buffer's resolution (plus
   interpolation rounding, :data:`DEPTH_SLACK`) may swap which one wins.
+* **interpolation** -- an implementation may set up its attribute planes on unsnapped
+  corners (llvmpipe does), so barycentrics may differ by what a shift of the sample by half
+  a sub-pixel step gives;
+  on tiny triangles with very different corner normals that changes the colour.
 * **rounding** -- shader arithmetic and float-to-8-bit (approximate sRGB encoders: llvmpipe
   is off by one on about 7 % of values), so every admissible colour may be off by one code.
 
@@ -20,8 +24,9 @@ margin (the centres it *could* cover) and once pulled **in** (the centres it *mu
 A pixel's candidates are the fragments that could be there and are not certainly hidden
 behind a fragment that must be there; the cleared colour is a candidate where nothing must
 be drawn. Each candidate is shaded with the reference's own shaders; the bounds are the
-per-channel minimum and maximum candidate code, widened by one. A pixel with one certain
-candidate therefore admits exactly its code +-1.
+per-channel span of the candidates' exact (unrounded) codes, widened by one code each side
+(:data:`ROUNDING_CODES`). A pixel with one certain candidate therefore admits at most its
+code +-1 (often only two values: the exact code ``123.3`` admits 123 and 124).
 """
 
 from __future__ import annotations
@@ -35,9 +40,11 @@ from .pipeline.render import draw_geometry, draw_offsets, fragment_shader
 from .scene import Scene
 
 #: reason flags of :attr:`Tolerance.reason`
-EDGE, DEPTH = 1, 2
+EDGE, DEPTH, INTERP = 1, 2, 4
 #: window-depth difference under which two surfaces may swap (4 steps of 24 bits)
 DEPTH_SLACK = 4.0 / (1 << 24)
+#: how far (in 8-bit codes) an encoder may land from the exact, unrounded code
+ROUNDING_CODES = 1.0
 #: extra margin, in pixels, for triangles another implementation may clip differently
 CLIP_SLACK_PX = 1.0 / 16
 #: reference sub-pixel precision (its own rounding is half of one of its steps)
@@ -50,7 +57,8 @@ class Tolerance:
 
     lower, upper : (H, W, 3) uint8 -- a value ``v`` is admissible iff ``lower <= v <= upper``
     reason : (H, W) uint8 -- bit flags :data:`EDGE` (a fragment near an edge is a candidate),
-        :data:`DEPTH` (several surfaces within the depth resolution); 0 = exact (+-1)
+        :data:`DEPTH` (several surfaces within the depth resolution), :data:`INTERP` (the
+        colour changes within the attribute-setup margin); 0 = exact (+-1)
     subpixel_bits : int -- the precision assumed for the implementation under test
     """
 
@@ -74,6 +82,15 @@ def _margin_px(subpixel_bits: int) -> float:
     if not 1 <= subpixel_bits <= 16:
         raise ValueError(f"subpixel_bits must be in 1..16, got {subpixel_bits}")
     return 2.0 ** -subpixel_bits + 0.5 * _OWN_STEP_PX
+
+
+def _interp_reach_px(subpixel_bits: int) -> float:
+    """How far the corners another implementation sets up its attribute planes on may lie
+    from the reference's snapped ones: half a reference step (llvmpipe, like many GPUs, uses
+    the unsnapped float positions), plus half the other's step if it snaps more coarsely
+    and interpolates on its snapped corners."""
+    coarser = 0.5 * 2.0 ** -subpixel_bits if subpixel_bits < setup.SUBPIXEL_BITS else 0.0
+    return 0.5 * _OWN_STEP_PX + coarser
 
 
 def _uncertain_triangles(scene: Scene, geom, margin_px: float):
@@ -112,81 +129,138 @@ def _uncertain_triangles(scene: Scene, geom, margin_px: float):
                             width, height)
     inside = (bbox[:, 0] <= bbox[:, 1]) & (bbox[:, 2] <= bbox[:, 3])
     tris = setup.Triangles(tri[inside], seq[inside], x[inside], y[inside], area2[inside], bbox[inside])
-    a, b, _, _ = setup.edge_coefficients(tris)
-    slack = np.ceil(3 * delta[inside, None] * (np.abs(a) + np.abs(b)) / setup.ONE).astype(np.int64)
-    return tris, slack, sure_facing[inside]
+    return tris, delta[inside], sure_facing[inside]
 
 
-def _fragments(scene: Scene, margin_px: float):
-    """Yield ``(draw, geom, tris, frags, sure, bary, z)`` for every fragment that some correct
-    implementation could produce, draw by draw.
+@dataclass
+class _Batch:
+    """Fragments some correct implementation could produce, from one draw.
 
-    ``sure`` (F,) bool: every correct implementation covers it; ``bary`` (F, 3) float64:
-    screen-space weights (slightly outside [0, 1] beyond an edge); ``z`` (F,) float64: its
-    window depth, unquantised.
+    sure : (F,) bool -- every correct implementation covers the centre
+    bary : (F, 3) float64 -- screen-space weights (slightly outside [0, 1] beyond an edge)
+    z : (F,) float64 -- window depth, unquantised
+    jitter : (a, b, reach) -- the fragments' edge coefficients ((F, 3) int64) and how far
+        (fixed point, (F,) float64) the sample may effectively sit from the centre when
+        another implementation sets up its attribute planes
     """
+
+    draw: object
+    geom: object
+    tris: setup.Triangles
+    frags: raster.Fragments
+    sure: np.ndarray
+    bary: np.ndarray
+    z: np.ndarray
+    jitter: np.ndarray
+
+
+def _fragments(scene: Scene, subpixel_bits: int):
+    """Yield a :class:`_Batch` per chunk of every draw's tolerant rasterization."""
+    margin_px = _margin_px(subpixel_bits)
     offsets = draw_offsets(scene)
     for d, draw in enumerate(scene.draws):
         geom = draw_geometry(scene, draw, int(offsets[d]))
-        tris, slack, sure_facing = _uncertain_triangles(scene, geom, margin_px)
+        tris, delta, sure_facing = _uncertain_triangles(scene, geom, margin_px)
         if len(tris) == 0:
             continue
+        a, b, _, _ = setup.edge_coefficients(tris)
+        # moving each corner by delta moves an edge function by at most delta (|a| + |b|)
+        # for the line's shift, and as much again twice for its turn
+        slack = np.ceil(3 * delta[:, None] * (np.abs(a) + np.abs(b)) / setup.ONE).astype(np.int64)
+        # attribute planes: corners off by the interpolation reach (plus, where a GPU may
+        # clip differently, the clipping margin)
+        reach = _interp_reach_px(subpixel_bits) * setup.ONE + (delta - margin_px * setup.ONE)
         for frags in raster.rasterize(tris, scene.width, slack=slack):
-            sure = sure_facing[frags.tri] & np.all(frags.edge - slack[frags.tri] > 0, axis=1)
+            t = frags.tri
+            sure = sure_facing[t] & np.all(frags.edge - slack[t] > 0, axis=1)
             bary = raster.barycentrics(frags, tris)
-            zc = geom.win.z_win[tris.tri[frags.tri]]
+            zc = geom.win.z_win[tris.tri[t]]
             z = bary[:, 0] * zc[:, 0] + bary[:, 1] * zc[:, 1] + bary[:, 2] * zc[:, 2]
-            yield draw, geom, tris, frags, sure, bary, z
+            yield _Batch(draw, geom, tris, frags, sure, bary, z, (a[t], b[t], reach[t]))
+
+
+def _code_units(colour: np.ndarray, srgb: bool) -> np.ndarray:
+    """Clamped linear colour -> the exact, unrounded 8-bit code ``255 * encode(c)``, float64."""
+    return 255.0 * (output.linear_to_srgb(colour) if srgb else colour.astype(np.float64))
+
+
+def _code_range(scene: Scene, batch: _Batch, cand: np.ndarray):
+    """Unrounded codes ``(umin, umax)``, each ``(C, 3) float64``, of the candidate fragments.
+
+    Besides the centre, the attributes are evaluated as if the sample sat up to the
+    interpolation reach away in x and y (the corners of that box bound the change, since
+    barycentrics are affine in the sample and in each corner): an implementation that sets up its attribute planes on unsnapped (or
+    otherwise rounded) corners sees slightly different barycentrics, which matters on tiny
+    triangles whose corners' normals differ a lot (the Armadillo's creases).
+    """
+    geom, tris = batch.geom, batch.tris
+    corners = tris.tri[batch.frags.tri[cand]]
+    inv_w, varyings = geom.win.inv_w[corners], geom.varyings_at(corners)
+    shader = fragment_shader(scene, batch.draw)
+    a, b, reach = (v[cand] for v in batch.jitter)
+    area2 = tris.area2[batch.frags.tri[cand], None].astype(np.float64)
+    edge = batch.frags.edge[cand].astype(np.float64)
+    umin = umax = None
+    for sx, sy in ((0, 0), (1, 1), (1, -1), (-1, 1), (-1, -1)):
+        bary = (edge + (a * sx + b * sy) * reach[:, None]) / area2
+        weights = shade.perspective_weights(bary, inv_w)
+        u = _code_units(output.clamp01(shader(shade.interpolate(weights, varyings))), scene.srgb)
+        umin = u if umin is None else np.minimum(umin, u)
+        umax = u if umax is None else np.maximum(umax, u)
+    return umin, umax
 
 
 def compute_tolerance(scene: Scene, subpixel_bits: int = 8) -> Tolerance:
     """Per-pixel admissible colour bounds for ``scene`` (see the module docstring)."""
-    margin = _margin_px(subpixel_bits)
+    _margin_px(subpixel_bits)  # validates
     n = scene.width * scene.height
 
     # pass 1: what certainly blocks each pixel (nearest sure depth; or, depth test off,
     # the latest sure submission, which paints over everything before it)
     if scene.depth_test:
         blocker = np.full(n, np.inf)
-        for *_, frags, sure, _bary, z in _fragments(scene, margin):
-            np.minimum.at(blocker, frags.pix[sure], z[sure])
+        for bt in _fragments(scene, subpixel_bits):
+            np.minimum.at(blocker, bt.frags.pix[bt.sure], bt.z[bt.sure])
     else:
         blocker = np.full(n, -1, dtype=np.int64)
-        for _d, _g, tris, frags, sure, _b, _z in _fragments(scene, margin):
-            np.maximum.at(blocker, frags.pix[sure], tris.seq[frags.tri[sure]])
+        for bt in _fragments(scene, subpixel_bits):
+            np.maximum.at(blocker, bt.frags.pix[bt.sure], bt.tris.seq[bt.frags.tri[bt.sure]])
 
-    # pass 2: shade every candidate that the blocker does not certainly hide
-    lo = np.full((n, 3), 255, dtype=np.int16)
-    hi = np.zeros((n, 3), dtype=np.int16)
+    # pass 2: shade every candidate that the blocker does not certainly hide; keep the
+    # range of unrounded codes (u) they span
+    lo = np.full((n, 3), np.inf)
+    hi = np.full((n, 3), -np.inf)
     reason = np.zeros(n, dtype=np.uint8)
     n_sure = np.zeros(n, dtype=np.int32)
-    for draw, geom, tris, frags, sure, bary, z in _fragments(scene, margin):
+    for bt in _fragments(scene, subpixel_bits):
+        pix = bt.frags.pix
         if scene.depth_test:
-            cand = z <= blocker[frags.pix] + 2 * DEPTH_SLACK
+            cand = bt.z <= blocker[pix] + 2 * DEPTH_SLACK
         else:
-            cand = tris.seq[frags.tri] >= blocker[frags.pix]
+            cand = bt.tris.seq[bt.frags.tri] >= blocker[pix]
         if not np.any(cand):
             continue
-        pix, corners = frags.pix[cand], tris.tri[frags.tri[cand]]
-        weights = shade.perspective_weights(bary[cand], geom.win.inv_w[corners])
-        colour = output.clamp01(fragment_shader(scene, draw)(shade.interpolate(weights, geom.varyings_at(corners))))
-        code = output.encode(colour, scene.srgb).astype(np.int16)
-        np.minimum.at(lo, pix, code)
-        np.maximum.at(hi, pix, code)
-        np.maximum.at(reason, pix[~sure[cand]], np.uint8(EDGE))
-        np.add.at(n_sure, pix[sure[cand]], 1)
+        umin, umax = _code_range(scene, bt, cand)
+        pix = pix[cand]
+        np.minimum.at(lo, pix, umin)
+        np.maximum.at(hi, pix, umax)
+        np.bitwise_or.at(reason, pix[np.any(umax - umin > 0.5, axis=1)], np.uint8(INTERP))
+        np.bitwise_or.at(reason, pix[~bt.sure[cand]], np.uint8(EDGE))
+        np.add.at(n_sure, pix[bt.sure[cand]], 1)
     if scene.depth_test:
         reason[n_sure > 1] |= DEPTH
     # where nothing must be drawn, the cleared colour may show
     unblocked = ~np.isfinite(blocker) if scene.depth_test else blocker < 0
-    clear = output.encode(output.clamp01(scene.clear_color), scene.srgb).astype(np.int16)
+    clear = _code_units(output.clamp01(scene.clear_color)[None], scene.srgb)
     lo[unblocked] = np.minimum(lo[unblocked], clear)
     hi[unblocked] = np.maximum(hi[unblocked], clear)
 
     h, w = scene.height, scene.width
     return Tolerance(
-        lower=np.clip(lo - 1, 0, 255).astype(np.uint8).reshape(h, w, 3),
-        upper=np.clip(hi + 1, 0, 255).astype(np.uint8).reshape(h, w, 3),
+        # an encoder may be off by one near a rounding boundary: admit every code within one
+        # of the span (an exact pixel then admits its code and at most one more each side)
+        lower=np.clip(np.ceil(lo - ROUNDING_CODES), 0, 255).astype(np.uint8).reshape(h, w, 3),
+        upper=np.clip(np.floor(hi + ROUNDING_CODES), 0, 255).astype(np.uint8).reshape(h, w, 3),
         reason=reason.reshape(h, w),
         subpixel_bits=subpixel_bits,
     )

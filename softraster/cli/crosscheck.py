@@ -1,0 +1,94 @@
+"""``softraster crosscheck SCENE [--against gl | IMAGE.png]``: is another image of SCENE right?"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from ..figures import MODES
+from ..scene import SHADINGS
+from .render import _side, resolve_scene
+
+HELP = "check a GPU's (or OpenGL's) image of a scene pixel by pixel against the reference"
+
+DESCRIPTION = """\
+Render SCENE with the reference, take the other image (render it with the GL backend,
+or read IMAGE.png), and sort every pixel where the two differ:
+
+  rounding     off by one code: shader arithmetic, float-to-8-bit, inexact sRGB encoders
+  edge         the pixel centre lies within one sub-pixel step of an edge (another
+               implementation's snapping may flip it); --subpixel-bits 4 for hardware
+               that snaps to 1/16 pixel
+  depth        surfaces lie within the depth buffer's resolution of each other
+  interpolation  the colour changes if the attributes are set up on slightly different
+               (e.g. unsnapped) corners: tiny triangles whose normals differ a lot
+  unexplained  no correct implementation puts that value there: a real error
+
+Writes an HTML report (index.html: the reference, the other image, the difference and a
+map of the classes, with report.json) into --report DIR, one folder per view.
+
+SCENE is a figure view (fig2-top), a figure sheet (fig3: every view of it) or a .toml
+scene file, as for 'softraster render'. IMAGE must be the same size, row 0 at the top
+(flip glReadPixels output), sRGB as the framebuffer stores it.
+
+examples:
+  softraster crosscheck fig2-top                       # against OpenGL on this machine
+  softraster crosscheck fig3 --report out/fig3
+  softraster crosscheck fig3-lit-front --against my-gpu.png --subpixel-bits 4
+
+exit status: 0 every difference explained; 1 unexplained pixels; 2 bad input
+(unreadable image, different size, unknown scene, no OpenGL for --against gl)
+"""
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("scene", metavar="SCENE", help="figure view, figure sheet (fig1..fig4) or scene.toml")
+    parser.add_argument("--against", default="gl", metavar="gl|IMAGE",
+                        help="'gl' (default): render with the GL backend; or a PNG / .npy image to check")
+    parser.add_argument("--subpixel-bits", type=int, default=8, choices=range(1, 17), metavar="BITS",
+                        help="sub-pixel precision of the implementation under test (default 8; 4 on some GPUs)")
+    parser.add_argument("--report", type=Path, metavar="DIR",
+                        help="folder for the HTML report (default: ./crosscheck-SCENE); one subfolder per view of a sheet")
+    parser.add_argument("--no-report", action="store_true", help="write no report, only print the verdict")
+    parser.add_argument("--force", "-f", action="store_true", help="replace a report that exists")
+    parser.add_argument("--width", type=_side, metavar="W", help="image width (default: the scene's)")
+    parser.add_argument("--height", type=_side, metavar="H", help="image height (default: the scene's)")
+    parser.add_argument("--mode", choices=MODES, help="draw meshes indexed or as a triangle soup (same image)")
+    parser.add_argument("--shading", choices=SHADINGS, help="override every draw's shading")
+
+
+def _other_image(args, scene, view: str):
+    if args.against == "gl":
+        from ..render import render
+
+        frame = render(scene, "gl")
+        return frame.color, frame.renderer
+    from ..compare import load_image
+
+    if len(args.views) > 1:
+        raise ValueError("--against IMAGE checks one view: name a figure view, not a sheet")
+    return load_image(args.against), str(args.against)
+
+
+def run(args) -> int:
+    from ..crosscheck import crosscheck, write_report
+
+    job = resolve_scene(args)
+    args.views = job.views
+    folder = args.report or Path(f"crosscheck-{Path(job.label).stem}")
+    if not args.no_report and len(job.views) == 1 and (folder / "index.html").exists() and not args.force:
+        raise FileExistsError(f"{folder / 'index.html'} exists; pass --force to replace the report")
+    failed = 0
+    for view, scene in job.views:
+        other, name = _other_image(args, scene, view)
+        result = crosscheck(scene, other, other_name=name, subpixel_bits=args.subpixel_bits)
+        line = f"{view}: {result.summary()}"
+        if not args.no_report:
+            target = folder if len(job.views) == 1 else folder / view
+            line += f"\n  report: {write_report(result, target, overwrite=args.force)}"
+        print(line)
+        failed += not result.ok
+    if failed:
+        print(f"{failed} of {len(job.views)} views have unexplained pixels", file=sys.stderr)
+    return 1 if failed else 0
