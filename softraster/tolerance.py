@@ -13,8 +13,7 @@ values a correct implementation could legally put there:
 * **depth** -- surfaces whose depths lie within the depth buffer's resolution (plus
   interpolation rounding, :data:`DEPTH_SLACK`) may swap which one wins.
 * **interpolation** -- an implementation may set up its attribute planes on unsnapped
-  corners (llvmpipe does), so barycentrics may differ by what a shift of the sample by half
-  a sub-pixel step gives;
+  corners (llvmpipe does) or on its own snapped ones, so the centre's barycentrics differ;
   on tiny triangles with very different corner normals that changes the colour.
 * **rounding** -- shader arithmetic and float-to-8-bit (approximate sRGB encoders: llvmpipe
   is off by one on about 7 % of values), so every admissible colour may be off by one code.
@@ -45,8 +44,10 @@ EDGE, DEPTH, INTERP = 1, 2, 4
 DEPTH_SLACK = 4.0 / (1 << 24)
 #: how far (in 8-bit codes) an encoder may land from the exact, unrounded code
 ROUNDING_CODES = 1.0
+#: sample jitter (in reference steps) covering float rounding of the attribute set-up
+INTERP_REACH_STEPS = 0.125
 #: extra margin, in pixels, for triangles another implementation may clip differently
-CLIP_SLACK_PX = 1.0 / 16
+CLIP_SLACK_PX = 1.0 / 64
 #: reference sub-pixel precision (its own rounding is half of one of its steps)
 _OWN_STEP_PX = 1.0 / setup.ONE
 
@@ -82,15 +83,6 @@ def _margin_px(subpixel_bits: int) -> float:
     if not 1 <= subpixel_bits <= 16:
         raise ValueError(f"subpixel_bits must be in 1..16, got {subpixel_bits}")
     return 2.0 ** -subpixel_bits + 0.5 * _OWN_STEP_PX
-
-
-def _interp_reach_px(subpixel_bits: int) -> float:
-    """How far the corners another implementation sets up its attribute planes on may lie
-    from the reference's snapped ones: half a reference step (llvmpipe, like many GPUs, uses
-    the unsnapped float positions), plus half the other's step if it snaps more coarsely
-    and interpolates on its snapped corners."""
-    coarser = 0.5 * 2.0 ** -subpixel_bits if subpixel_bits < setup.SUBPIXEL_BITS else 0.0
-    return 0.5 * _OWN_STEP_PX + coarser
 
 
 def _uncertain_triangles(scene: Scene, geom, margin_px: float):
@@ -169,7 +161,7 @@ def _fragments(scene: Scene, subpixel_bits: int):
         slack = np.ceil(3 * delta[:, None] * (np.abs(a) + np.abs(b)) / setup.ONE).astype(np.int64)
         # attribute planes: corners off by the interpolation reach (plus, where a GPU may
         # clip differently, the clipping margin)
-        reach = _interp_reach_px(subpixel_bits) * setup.ONE + (delta - margin_px * setup.ONE)
+        reach = INTERP_REACH_STEPS + (delta - margin_px * setup.ONE)
         for frags in raster.rasterize(tris, scene.width, slack=slack):
             t = frags.tri
             sure = sure_facing[t] & np.all(frags.edge - slack[t] > 0, axis=1)
@@ -184,26 +176,50 @@ def _code_units(colour: np.ndarray, srgb: bool) -> np.ndarray:
     return 255.0 * (output.linear_to_srgb(colour) if srgb else colour.astype(np.float64))
 
 
-def _code_range(scene: Scene, batch: _Batch, cand: np.ndarray):
+def _bary_float(px, py, cx, cy) -> np.ndarray:
+    """``(F, 3) float64`` barycentrics of points ``(F,)`` in triangles with corners ``(F, 3)``."""
+    x0, x1, x2 = cx[:, 0], cx[:, 1], cx[:, 2]
+    y0, y1, y2 = cy[:, 0], cy[:, 1], cy[:, 2]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        area = (x1 - x0) * (y2 - y0) - (y1 - y0) * (x2 - x0)
+        b1 = ((px - x0) * (y2 - y0) - (py - y0) * (x2 - x0)) / area
+        b2 = ((x1 - x0) * (py - y0) - (y1 - y0) * (px - x0)) / area
+    return np.stack([1.0 - b1 - b2, b1, b2], axis=1)
+
+
+def _code_range(scene: Scene, batch: _Batch, cand: np.ndarray, subpixel_bits: int):
     """Unrounded codes ``(umin, umax)``, each ``(C, 3) float64``, of the candidate fragments.
 
-    Besides the centre, the attributes are evaluated as if the sample sat up to the
-    interpolation reach away in x and y (the corners of that box bound the change, since
-    barycentrics are affine in the sample and in each corner): an implementation that sets up its attribute planes on unsnapped (or
-    otherwise rounded) corners sees slightly different barycentrics, which matters on tiny
-    triangles whose corners' normals differ a lot (the Armadillo's creases).
+    The attributes are evaluated with the barycentrics of the centre in the triangle as the
+    reference snaps it, as unsnapped float corners give it (llvmpipe, like many GPUs, sets
+    up its attribute planes on those), and as snapped to the other implementation's grid;
+    on the reference's triangle also with the sample moved by :data:`INTERP_REACH_STEPS`
+    of a step in x and y (float rounding of the vertex stage; barycentrics are affine in
+    the sample, so the box's corners bound them). That matters on tiny triangles whose
+    corners' normals differ a lot: the Armadillo's creases, the roll's 0.02 px triangles.
     """
     geom, tris = batch.geom, batch.tris
-    corners = tris.tri[batch.frags.tri[cand]]
+    t = batch.frags.tri[cand]
+    corners = tris.tri[t]
     inv_w, varyings = geom.win.inv_w[corners], geom.varyings_at(corners)
     shader = fragment_shader(scene, batch.draw)
     a, b, reach = (v[cand] for v in batch.jitter)
-    area2 = tris.area2[batch.frags.tri[cand], None].astype(np.float64)
+    area2 = tris.area2[t, None].astype(np.float64)
     edge = batch.frags.edge[cand].astype(np.float64)
+    candidates = [(edge + (a * sx + b * sy) * reach[:, None]) / area2
+                  for sx, sy in ((0, 0), (1, 1), (1, -1), (-1, 1), (-1, -1))]
+    # the centre in pixels, image orientation; corners unsnapped and on the other grid
+    pix = batch.frags.pix[cand]
+    px, py = pix % scene.width + 0.5, pix // scene.width + 0.5
+    xw = geom.win.x_win[corners].astype(np.float64)
+    yw = scene.height - geom.win.y_win[corners].astype(np.float64)
+    candidates.append(_bary_float(px, py, xw, yw))
+    if subpixel_bits != setup.SUBPIXEL_BITS:
+        grid = 2.0 ** subpixel_bits
+        candidates.append(_bary_float(px, py, np.rint(xw * grid) / grid, np.rint(yw * grid) / grid))
     umin = umax = None
-    for sx, sy in ((0, 0), (1, 1), (1, -1), (-1, 1), (-1, -1)):
-        bary = (edge + (a * sx + b * sy) * reach[:, None]) / area2
-        weights = shade.perspective_weights(bary, inv_w)
+    for bary in candidates:
+        weights = shade.perspective_weights(np.nan_to_num(bary), inv_w)
         u = _code_units(output.clamp01(shader(shade.interpolate(weights, varyings))), scene.srgb)
         umin = u if umin is None else np.minimum(umin, u)
         umax = u if umax is None else np.maximum(umax, u)
@@ -240,7 +256,7 @@ def compute_tolerance(scene: Scene, subpixel_bits: int = 8) -> Tolerance:
             cand = bt.tris.seq[bt.frags.tri] >= blocker[pix]
         if not np.any(cand):
             continue
-        umin, umax = _code_range(scene, bt, cand)
+        umin, umax = _code_range(scene, bt, cand, subpixel_bits)
         pix = pix[cand]
         np.minimum.at(lo, pix, umin)
         np.maximum.at(hi, pix, umax)

@@ -32,6 +32,8 @@ class WindowVertices:
     z_win : (V,) float32 -- window depth in [0, 1]
     inv_w : (V,) float32 -- 1 / w_clip, for perspective-correct interpolation
     valid : (V,) bool -- finite, w > 0, inside the guard band (others are never rasterized)
+    x_win, y_win : (V,) float32 -- the unsnapped window position, GL orientation (y up); the
+        tolerance model uses it (many GPUs set up attribute planes on unsnapped corners)
     """
 
     x_fix: np.ndarray
@@ -39,6 +41,8 @@ class WindowVertices:
     z_win: np.ndarray
     inv_w: np.ndarray
     valid: np.ndarray
+    x_win: np.ndarray
+    y_win: np.ndarray
 
 
 def to_window(pos_clip: np.ndarray, width: int, height: int, guard_px: int) -> WindowVertices:
@@ -58,7 +62,7 @@ def to_window(pos_clip: np.ndarray, width: int, height: int, guard_px: int) -> W
         )
         x_fix = np.rint(np.where(valid, x_win, 0) * F32(ONE)).astype(np.int64)
         y_fix = height * ONE - np.rint(np.where(valid, y_win, 0) * F32(ONE)).astype(np.int64)
-    return WindowVertices(x_fix, y_fix, np.clip(z_win, 0, 1).astype(F32), inv_w.astype(F32), valid)
+    return WindowVertices(x_fix, y_fix, np.clip(z_win, 0, 1).astype(F32), inv_w.astype(F32), valid, x_win, y_win)
 
 
 @dataclass
