@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import vmlib
-from .errors import SceneError
+from .errors import SceneError, SingularMatrixError
 from .mesh import SimpleMeshData
 
 F32 = np.float32
@@ -24,8 +24,16 @@ MAX_SIDE = 16384
 MAX_PIXELS = 1 << 26
 
 
+def _floats(value, what: str) -> np.ndarray:
+    try:
+        with np.errstate(over="ignore"):
+            return np.asarray(value, dtype=F32)
+    except (TypeError, ValueError):
+        raise SceneError(f"{what}: expected numbers, got {value!r}") from None
+
+
 def _matrix44(value, what: str) -> np.ndarray:
-    m = np.asarray(value, dtype=F32)
+    m = _floats(value, what)
     if m.shape != (4, 4):
         raise SceneError(f"{what}: expected a (4, 4) matrix, got shape {m.shape}")
     if not np.all(np.isfinite(m)):
@@ -34,7 +42,7 @@ def _matrix44(value, what: str) -> np.ndarray:
 
 
 def _vec3(value, what: str) -> np.ndarray:
-    v = np.asarray(value, dtype=F32)
+    v = _floats(value, what)
     if v.shape != (3,) or not np.all(np.isfinite(v)):
         raise SceneError(f"{what}: expected 3 finite numbers, got {value!r}")
     return v
@@ -62,7 +70,10 @@ class Draw:
 
     def normal_matrix(self) -> np.ndarray:
         """``(3, 3) float32`` normal matrix of ``model2world`` (raises if it is singular)."""
-        return vmlib.normal_matrix(self.model2world)
+        try:
+            return vmlib.normal_matrix(self.model2world)
+        except SingularMatrixError as exc:
+            raise SingularMatrixError(f"Draw.model2world has no normal matrix: {exc}") from None
 
 
 @dataclass(frozen=True)
@@ -75,8 +86,10 @@ class OrbitCamera:
 
     def __post_init__(self):
         for name in ("phi", "theta", "radius"):
-            if not np.isfinite(getattr(self, name)):
-                raise SceneError(f"OrbitCamera.{name} must be finite, got {getattr(self, name)!r}")
+            v = getattr(self, name)
+            # finite as float32: the matrices are float32
+            if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)) or not abs(v) < 3.4e38:
+                raise SceneError(f"OrbitCamera.{name} must be a finite number, got {v!r}")
 
     @property
     def world2camera(self) -> np.ndarray:
@@ -103,7 +116,10 @@ class DirectionalLight:
         d = _vec3(self.direction, "DirectionalLight.direction")
         if not np.any(d):
             raise SceneError("DirectionalLight.direction must not be the zero vector")
-        object.__setattr__(self, "direction", vmlib.normalize(d))
+        # scale by a power of two first (exact, so ordinary directions keep their bits) so
+        # that the float32 squared length neither overflows nor underflows
+        scale = np.ldexp(F32(1.0), -int(np.frexp(np.abs(d).max())[1]))
+        object.__setattr__(self, "direction", vmlib.normalize(d * scale))
         object.__setattr__(self, "diffuse", _vec3(self.diffuse, "DirectionalLight.diffuse"))
         object.__setattr__(self, "ambient", _vec3(self.ambient, "DirectionalLight.ambient"))
 
@@ -141,7 +157,10 @@ class Scene:
     srgb: bool = True
 
     def __post_init__(self):
-        draws = (self.draws,) if isinstance(self.draws, Draw) else tuple(self.draws)
+        try:
+            draws = (self.draws,) if isinstance(self.draws, Draw) else tuple(self.draws)
+        except TypeError:
+            raise SceneError(f"Scene.draws: expected a sequence of Draw, got {self.draws!r}") from None
         for i, d in enumerate(draws):
             if not isinstance(d, Draw):
                 raise SceneError(f"Scene.draws[{i}]: expected a Draw, got {type(d).__name__}")

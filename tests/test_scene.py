@@ -59,8 +59,9 @@ BAD = {
     "replace re-validates": (lambda: sr.Scene().replace(width=0), "Scene.width"),
 }
 
-# Found by these tests: inputs that escape validation with a bare NumPy/Python error (no
-# field named) or none at all. Each is a strict xfail until the scene model handles it.
+# Found by these tests (they escaped validation with a bare NumPy/Python error, or none at
+# all, until the scene model was fixed): each must now raise a SceneError naming the field,
+# or be accepted and usable.
 BAD_UNHANDLED = {
     "model2world not numbers": (lambda: sr.Draw(MESH, model2world="identity"), "Draw.model2world"),
     "camera not numbers": (lambda: sr.Scene(camera="orbit"), "Scene.camera"),
@@ -81,11 +82,8 @@ def test_invalid_input_raises_scene_error_naming_the_field(case):
     assert isinstance(info.value, ValueError)  # every softraster input error is a ValueError
 
 
-@pytest.mark.parametrize("case", [
-    pytest.param(k, marks=pytest.mark.xfail(strict=True, reason="escapes validation: no SceneError naming the field"))
-    for k in BAD_UNHANDLED
-])
-def test_unhandled_invalid_input_should_raise_scene_error_naming_the_field(case):
+@pytest.mark.parametrize("case", list(BAD_UNHANDLED))
+def test_formerly_unhandled_input_raises_scene_error_naming_the_field_or_works(case):
     make, field = BAD_UNHANDLED[case]
     with np.errstate(all="ignore"):  # (float32 overflow warnings are not the point)
         try:
@@ -120,8 +118,7 @@ def test_a_singular_model2world_raises_at_render():
         flat.normal_matrix()
 
 
-@pytest.mark.xfail(strict=True, reason="the SingularMatrixError comes from vmlib.invert and does not say which draw")
-def test_a_singular_model2world_error_names_the_draw():
+def test_a_singular_model2world_error_names_the_field():
     scene = sr.Scene([sr.Draw(MESH), sr.Draw(MESH, model2world=vmlib.make_scaling(1, 1, 0))], width=8, height=8)
     with pytest.raises(SingularMatrixError) as info:
         sr.render(scene, "numpy")

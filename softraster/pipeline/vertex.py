@@ -47,8 +47,9 @@ def transform_positions(pos_obj: np.ndarray, proj_camera_world: np.ndarray) -> n
     x, y, z = pos_obj[:, 0], pos_obj[:, 1], pos_obj[:, 2]
     m = proj_camera_world
     out = np.empty((pos_obj.shape[0], 4), dtype=F32)
-    for r in range(4):  # w = 1: the last column is added as is
-        out[:, r] = ((m[r, 0] * x + m[r, 1] * y) + m[r, 2] * z) + m[r, 3]
+    with np.errstate(invalid="ignore", over="ignore"):  # inf * 0: clipping drops such triangles
+        for r in range(4):  # w = 1: the last column is added as is
+            out[:, r] = ((m[r, 0] * x + m[r, 1] * y) + m[r, 2] * z) + m[r, 3]
     return out
 
 
