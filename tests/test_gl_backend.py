@@ -2,7 +2,7 @@
 
 What must agree exactly, and why (``spec/PIPELINE.md``, ``spec/GL-ORACLE.md``):
 
-* coverage (which pixel centres a triangle owns, the top-left tie rule, 8-bit sub-pixel
+* coverage (which pixel centres a triangle owns, the tie rule (llvmpipe's: left and bottom edges own their centres, in the picture), 8-bit sub-pixel
   snapping) of every triangle llvmpipe does not clip. llvmpipe clips against all six planes
   with no guard band, so a triangle reaching outside the viewport gets new, differently
   rounded vertices there: only its union with its neighbours is compared;
@@ -157,28 +157,15 @@ def test_figure_3_matches_reference(gl_ctx, reference, name):
 
 # -- (b) random triangles: the tie rule and the snapping ---------------------------------------
 
-#: Known reference bug (reported, not fixed here: the pipeline is not this module's to edit).
-#: Rendering into a framebuffer object, llvmpipe gives a pixel centre lying exactly on a
-#: *horizontal* edge to the triangle above the edge (in the picture, row 0 at the top), i.e.
-#: the *bottom*-left rule in image orientation (top-left in GL's bottom-up row order); the
-#: reference (``pipeline/setup.py: edge_coefficients``) gives it to the triangle below
-#: (``(dy == 0) & (dx > 0)``; llvmpipe's rule is ``(dy == 0) & (dx < 0)``). Vertical and
-#: sloped edges agree. Remove this marker when the reference is fixed: strict, so the
-#: fixed tests then fail as XPASS until it is.
-REFERENCE_HAS_HORIZONTAL_TIE_BUG = True
-HORIZONTAL_TIE_BUG = pytest.mark.xfail(
-    REFERENCE_HAS_HORIZONTAL_TIE_BUG, strict=True,
-    reason="reference owns horizontal-edge ties on top edges, llvmpipe on bottom edges (image rows)")
-
 #: Single triangles in GL window coordinates (pixels, y up) on a 16 x 16 target, each with
 #: one edge running exactly through a line of pixel centres.
 TIE_CASES = {
     "vertical-edge-triangle-right": ([(4.5, 1.2), (4.5, 12.7), (11.1, 6.3)], None),
     "vertical-edge-triangle-left": ([(4.5, 1.2), (4.5, 12.7), (0.2, 6.3)], None),
-    "horizontal-edge-triangle-above": ([(1.2, 4.5), (12.7, 4.5), (6.3, 11.1)], HORIZONTAL_TIE_BUG),
-    "horizontal-edge-triangle-below": ([(1.2, 4.5), (12.7, 4.5), (6.3, 0.2)], HORIZONTAL_TIE_BUG),
+    "horizontal-edge-triangle-above": ([(1.2, 4.5), (12.7, 4.5), (6.3, 11.1)], None),
+    "horizontal-edge-triangle-below": ([(1.2, 4.5), (12.7, 4.5), (6.3, 0.2)], None),
     # the smallest case hypothesis found: legs on pixel-centre lines, corner on centre (0, 0)
-    "corner-on-a-centre": ([(0.5, 0.5), (1.5, 0.5), (0.5, 1.5)], HORIZONTAL_TIE_BUG),
+    "corner-on-a-centre": ([(0.5, 0.5), (1.5, 0.5), (0.5, 1.5)], None),
 }
 
 
@@ -296,10 +283,7 @@ SCENE_ARGS = dict(depth_test=st.booleans(), cull=st.booleans(), shading=st.sampl
 
 
 @pytest.mark.gl
-@HORIZONTAL_TIE_BUG
-# no shrinking while the marker is on: an expected failure need not be minimised (it costs seconds)
-@settings(max_examples=50, deadline=None, suppress_health_check=[HealthCheck.too_slow],
-          phases=[Phase.explicit, Phase.reuse, Phase.generate])
+@settings(max_examples=50, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(groups=st.lists(triangle_group(), min_size=1, max_size=5), data=st.data(), z_flat=st.booleans(), **SCENE_ARGS)
 def test_random_triangles_on_the_subpixel_grid(gl_ctx, groups, data, z_flat, depth_test, cull, shading, split,
                                                indexed):
@@ -321,21 +305,7 @@ def test_random_triangles_off_grid(gl_ctx, coords, data, depth_test, cull, shadi
     k = len(coords) // 3
     groups = [[[(x * SUB, y * SUB) for x, y in coords[3 * i:3 * i + 3]]] for i in range(k)]
     scene = build_scene(groups, data.draw, depth_test, cull, shading, split, indexed, z_flat=False)
-    if REFERENCE_HAS_HORIZONTAL_TIE_BUG:  # that bug is the other tests' subject; keep this one on snapping
-        assume(not horizontal_edge_on_pixel_centres(scene))
     check_random_scene(gl_ctx, scene, exact_colour=False)
-
-
-def horizontal_edge_on_pixel_centres(scene: Scene) -> bool:
-    """Does a triangle have a horizontal edge, after the reference's snapping, on a row of
-    pixel centres (where the known tie-rule bug shows)?"""
-    for draw in scene.draws:
-        pos_clip = vertex.run_vertex_stage(draw.mesh, *scene.uniforms(draw)).pos_clip
-        y = setup.to_window(pos_clip, scene.width, scene.height, clip.GUARD_BAND_PX).y_fix[draw.mesh.triangles()]
-        for a, b in ((0, 1), (1, 2), (2, 0)):
-            if np.any((y[:, a] == y[:, b]) & (y[:, a] % setup.ONE == setup.HALF)):
-                return True
-    return False
 
 
 # -- (c) the clear colour -----------------------------------------------------------------------

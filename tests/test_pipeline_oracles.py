@@ -62,18 +62,23 @@ def test_full_viewport_quad_covers_every_pixel_exactly_once(size, diagonal):
     np.testing.assert_array_equal(together.primitive, np.where(alone[0], 0, 1))
 
 
-# --- hand-placed triangles: the top-left rule in image orientation -----------------------
+# --- hand-placed triangles: llvmpipe's tie rule, seen in the picture -------------------
 
+# A centre exactly on an edge belongs to the triangle for which that edge is a *left* edge
+# (not horizontal, interior on its +x side) or a *bottom* edge (horizontal, interior above
+# it in the picture). That is Direct3D's top-left rule with GL's window y counted as growing
+# downwards, as llvmpipe rasterizes into framebuffer objects (tests/test_gl_backend.py shows
+# it against llvmpipe).
 # Vertices on pixel centres of an 8 x 8 image (x right, y down, in pixels). The four right
 # triangles tile the square with corners at the centres (1.5, 1.5) and (5.5, 5.5); that
-# square, like any axis-aligned rectangle under the top-left rule, owns the centres with
-# 1.5 <= x < 5.5 and 1.5 <= y < 5.5: its top and left edges are in, right and bottom out.
+# square, like any axis-aligned rectangle under this rule, owns the centres with
+# 1.5 <= x < 5.5 and 1.5 < y <= 5.5: its left and bottom edges are in, right and top out.
 HAND_CASES = {
-    # right angle at the top left: top edge y = 1.5 (in), left edge x = 1.5 (in), the
-    # hypotenuse x + y = 7 is a bottom-right edge (centres on it, i + j = 6, out)
+    # right angle at the top left: top edge y = 1.5 (out), left edge x = 1.5 (in), the
+    # hypotenuse x + y = 7 has the triangle on its left: a right edge (centres on it out)
     "top-left corner": ([(1.5, 1.5), (5.5, 1.5), (1.5, 5.5)], [
         "........",
-        ".####...",
+        "........",
         ".###....",
         ".##.....",
         ".#......",
@@ -81,23 +86,23 @@ HAND_CASES = {
         "........",
         "........",
     ]),
-    # right angle at the bottom right: bottom edge y = 5.5 and right edge x = 5.5 (out), the
-    # hypotenuse x + y = 7 has the triangle on its right: a left edge (in)
+    # right angle at the bottom right: bottom edge y = 5.5 (in), right edge x = 5.5 (out),
+    # the hypotenuse x + y = 7 has the triangle on its right: a left edge (in)
     "bottom-right corner": ([(5.5, 5.5), (1.5, 5.5), (5.5, 1.5)], [
         "........",
         "........",
         "....#...",
         "...##...",
         "..###...",
-        "........",
+        ".####...",
         "........",
         "........",
     ]),
-    # right angle at the top right: top edge (in), right edge (out), the diagonal y = x has
+    # right angle at the top right: top edge (out), right edge (out), the diagonal y = x has
     # the triangle on its right: a left edge (in)
     "top-right corner": ([(1.5, 1.5), (5.5, 1.5), (5.5, 5.5)], [
         "........",
-        ".####...",
+        "........",
         "..###...",
         "...##...",
         "....#...",
@@ -105,7 +110,7 @@ HAND_CASES = {
         "........",
         "........",
     ]),
-    # right angle at the bottom left: left edge (in), bottom edge (out), the diagonal y = x
+    # right angle at the bottom left: left edge (in), bottom edge (in), the diagonal y = x
     # has the triangle on its left: a right edge (out)
     "bottom-left corner": ([(1.5, 1.5), (1.5, 5.5), (5.5, 5.5)], [
         "........",
@@ -113,12 +118,12 @@ HAND_CASES = {
         ".#......",
         ".##.....",
         ".###....",
-        "........",
+        ".####...",
         "........",
         "........",
     ]),
     # corners on pixel corners: no centre on the legs; the hypotenuse x + y = 4 passes
-    # through the centres with i + j = 3 and is a bottom-right edge (out)
+    # through the centres with i + j = 3 and is a right edge (out)
     "pixel corners": ([(0, 0), (4, 0), (0, 4)], [
         "###.....",
         "##......",
@@ -129,17 +134,17 @@ HAND_CASES = {
         "........",
         "........",
     ]),
-    # a horizontal bottom edge through centres (out) and a vertex exactly on a centre: the
+    # a horizontal bottom edge through centres (in) and a vertex exactly on a centre: the
     # apex (3.5, 1.5) lies on two edges, a left one and a right one: out. The legs have
     # slopes of 3/4 px per row: at row j (y = j + 1/2) they run from x = 3.5 - 0.75 (j - 1)
-    # to x = 3.5 + 0.75 (j - 1)
+    # (the left leg: in) to x = 3.5 + 0.75 (j - 1) (the right leg: out)
     "apex on a centre": ([(3.5, 1.5), (6.5, 5.5), (0.5, 5.5)], [
         "........",
         "........",
         "...#....",
         "..###...",
         ".#####..",
-        "........",
+        "######..",
         "........",
         "........",
     ]),
@@ -161,7 +166,7 @@ def test_hand_triangles_tile_their_square():
     m = [mask(HAND_CASES[k][1]).astype(int) for k in ("top-left corner", "bottom-right corner")]
     n = [mask(HAND_CASES[k][1]).astype(int) for k in ("top-right corner", "bottom-left corner")]
     square = np.zeros((8, 8), int)
-    square[1:5, 1:5] = 1
+    square[2:6, 1:5] = 1
     np.testing.assert_array_equal(m[0] + m[1], square)
     np.testing.assert_array_equal(n[0] + n[1], square)
 

@@ -42,11 +42,12 @@ def orient(p, q, r, px, py):
 
 
 def oracle_coverage(tri, width, height) -> np.ndarray:
-    """``(H, W) bool``: Direct3D's top-left rule, from its geometric definition.
+    """``(H, W) bool``: llvmpipe's tie rule, from its geometric definition.
 
     A centre is covered if it is strictly inside, or on an edge that owns its centres: a
-    *top* edge (horizontal, the third corner below it in the image) or a *left* edge (not
-    horizontal, the triangle's interior on its +x side). Written from scratch, without the
+    *bottom* edge (horizontal, the third corner above it in the image) or a *left* edge (not
+    horizontal, the triangle's interior on its +x side). (Direct3D's top-left rule with GL's
+    window y counted downwards.) Written from scratch, without the
     rasterizer's winding bookkeeping: each edge's function is signed so that the third
     corner is positive.
     """
@@ -59,7 +60,7 @@ def oracle_coverage(tri, width, height) -> np.ndarray:
         s = 1 if orient(p, q, r, *r) > 0 else -1
         g = s * orient(p, q, r, px, py)
         if q[1] == p[1]:
-            owns = r[1] > p[1]  # top edge: the triangle lies below it (y down)
+            owns = r[1] < p[1]  # bottom edge: the triangle lies above it (y down)
         else:
             owns = s * -(q[1] - p[1]) > 0  # dg/dx > 0: the interior is to the right: a left edge
         covered &= (g > 0) | ((g == 0) & owns)
@@ -141,12 +142,12 @@ def test_off_grid_corners_snap_to_the_nearest_step(args, frac, past_half):
     np.testing.assert_array_equal(got, oracle_coverage(want, w, h))
 
 
-# --- coverage against the independent top-left oracle ------------------------------------
+# --- coverage against the independent tie-rule oracle ------------------------------------
 
 
 @settings(PROPS, max_examples=50)
 @given(sst.image_sizes.flatmap(lambda s: st.tuples(st.just(s), sst.fixed_point_triangles(*s))))
-def test_coverage_is_the_top_left_rule(args):
+def test_coverage_is_the_tie_rule(args):
     (w, h), tri = args
     got = render_fixed([tri], w, h).covered
     np.testing.assert_array_equal(got, oracle_coverage(tri, w, h))

@@ -1,7 +1,8 @@
 """Stage 4: coverage and depth, for all triangles of a draw at once.
 
 Point sampling at pixel centres ``(i + 1/2, j + 1/2)``, exact int64 edge functions on the
-snapped corners, and the top-left rule for centres exactly on an edge, so that triangles
+snapped corners, and llvmpipe's tie rule for centres exactly on an edge (see
+:func:`~softraster.pipeline.setup.edge_coefficients`), so that triangles
 sharing an edge cover each centre exactly once. Depth is screen-linear,
 ``z = b0 z0 + b1 z1 + b2 z2``, computed in float64 (more than a GPU uses, so that the
 reference sits in the middle of what correct float32 hardware may produce) and quantised to
@@ -65,8 +66,8 @@ def rasterize(t: Triangles, width: int, chunk_pixels: int = CHUNK_PIXELS, slack=
     ``E_i + slack_i`` passes the test. The tolerance model uses it to find the centres a
     slightly different snapping could cover; rendering never does.
     """
-    a, b, c, top_left = edge_coefficients(t)
-    bias = top_left.astype(np.int64) - 1  # covered iff E + bias >= 0: E > 0, or E == 0 on a top-left edge
+    a, b, c, owns_ties = edge_coefficients(t)
+    bias = owns_ties.astype(np.int64) - 1  # covered iff E + bias >= 0: E > 0, or E == 0 on an owning edge
     if slack is not None:
         bias = bias + slack
     x0, x1, y0, y1 = t.bbox.T

@@ -148,9 +148,14 @@ def setup_triangles(win: WindowVertices, tri: np.ndarray, seq: np.ndarray, cull_
 def edge_coefficients(t: Triangles):
     """Edge functions ``E_i(P) = a_i Px + b_i Py + c_i`` (int64), edge ``i`` opposite corner ``i``.
 
-    ``E_i / area2`` is corner ``i``'s barycentric weight. Returns ``(a, b, c, top_left)``,
-    each ``(T, 3)``; ``top_left`` marks the edges that own pixel centres lying exactly on
-    them (Direct3D's top-left rule in image orientation, which is what llvmpipe does).
+    ``E_i / area2`` is corner ``i``'s barycentric weight. Returns ``(a, b, c, owns_ties)``,
+    each ``(T, 3)``; ``owns_ties`` marks the edges that own pixel centres lying exactly on
+    them. The rule is llvmpipe's (shown against it by ``tests/test_gl_backend.py``):
+    Direct3D's top-left rule applied with GL's window ``y`` counted as growing *downwards*,
+    as Mesa's rasterizer counts framebuffer rows. In the picture (row 0 at the top) that
+    means: a centre on a vertical or sloped shared edge belongs to the triangle on its
+    right (the edge is that triangle's *left* edge), a centre on a horizontal shared edge
+    to the triangle *above* it (the edge is that triangle's *bottom* edge).
     """
     # edge i runs from corner i+1 to corner i+2
     xs, ys = np.roll(t.x, -1, axis=1), np.roll(t.y, -1, axis=1)  # start: corners 1, 2, 0
@@ -158,7 +163,7 @@ def edge_coefficients(t: Triangles):
     dx, dy = xe - xs, ye - ys
     # E = dx (Py - ys) - dy (Px - xs)
     a, b, c = -dy, dx, dy * xs - dx * ys
-    # positive area in y-down means clockwise on screen: a "top" edge runs right (dy == 0,
-    # dx > 0), a "left" edge runs up (dy < 0)
-    top_left = (dy < 0) | ((dy == 0) & (dx > 0))
-    return a, b, c, top_left
+    # Positive area in the picture (y down) means clockwise there: a left edge runs up
+    # (dy < 0), a bottom edge runs left (dy == 0, dx < 0).
+    owns_ties = (dy < 0) | ((dy == 0) & (dx < 0))
+    return a, b, c, owns_ties
