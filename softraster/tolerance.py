@@ -120,15 +120,45 @@ def _uncertain_triangles(scene: Scene, geom, margin_px: float):
     bbox = setup.pixel_bbox(np.concatenate([x - reach, x + reach], 1), np.concatenate([y - reach, y + reach], 1),
                             width, height)
     inside = (bbox[:, 0] <= bbox[:, 1]) & (bbox[:, 2] <= bbox[:, 3])
+    # shared edges between triangles that are drawn for sure (a sliver of uncertain facing
+    # may vanish, leaving a gap)
+    shared = np.zeros(x.shape, dtype=bool)
+    shared[sure_facing] = _shared_edges(x[sure_facing], y[sure_facing])
+    shared = shared[inside]
     tris = setup.Triangles(tri[inside], seq[inside], x[inside], y[inside], area2[inside], bbox[inside])
-    return tris, delta[inside], sure_facing[inside]
+    return tris, delta[inside], sure_facing[inside], shared
+
+
+def _shared_edges(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """``(T, 3) bool``: edge ``i`` (as :func:`~softraster.pipeline.setup.edge_coefficients`
+    numbers them) is also an edge of another of these triangles, run the other way.
+
+    Such an edge lies inside a surface: whichever way a correct implementation snaps it, the
+    centres beside it are covered by one of the two triangles (the fill rule is
+    watertight), so neither the clear colour nor a surface behind can show there. Edges are
+    keyed by their snapped corners (a soup's shared corners snap alike) through a 64-bit
+    hash of both ends.
+    """
+    off = np.int64(1 << 26)  # corners lie within +-2**26 fixed-point steps (the guard band)
+
+    def point(px, py):
+        return ((px + off).astype(np.uint64) << np.uint64(27)) | (py + off).astype(np.uint64)
+
+    start = point(np.roll(x, -1, axis=1), np.roll(y, -1, axis=1))
+    end = point(np.roll(x, -2, axis=1), np.roll(y, -2, axis=1))
+    mix = np.uint64(0x9E3779B97F4A7C15)
+    with np.errstate(over="ignore"):
+        forward = start * mix ^ end
+        backward = end * mix ^ start
+    return np.isin(forward, backward)
 
 
 @dataclass
 class _Batch:
     """Fragments some correct implementation could produce, from one draw.
 
-    sure : (F,) bool -- every correct implementation covers the centre
+    sure : (F,) bool -- every correct implementation covers the centre with this triangle
+    blocks : (F,) bool -- ... with this triangle or its neighbour across a shared edge
     bary : (F, 3) float64 -- screen-space weights (slightly outside [0, 1] beyond an edge)
     z : (F,) float64 -- window depth, unquantised
     jitter : (a, b, reach) -- the fragments' edge coefficients ((F, 3) int64) and how far
@@ -141,6 +171,7 @@ class _Batch:
     tris: setup.Triangles
     frags: raster.Fragments
     sure: np.ndarray
+    blocks: np.ndarray
     bary: np.ndarray
     z: np.ndarray
     jitter: np.ndarray
@@ -152,23 +183,30 @@ def _fragments(scene: Scene, subpixel_bits: int):
     offsets = draw_offsets(scene)
     for d, draw in enumerate(scene.draws):
         geom = draw_geometry(scene, draw, int(offsets[d]))
-        tris, delta, sure_facing = _uncertain_triangles(scene, geom, margin_px)
+        tris, delta, sure_facing, shared = _uncertain_triangles(scene, geom, margin_px)
         if len(tris) == 0:
             continue
         a, b, _, _ = setup.edge_coefficients(tris)
         # moving each corner by delta moves an edge function by at most delta (|a| + |b|)
         # for the line's shift, and as much again twice for its turn
-        slack = np.ceil(3 * delta[:, None] * (np.abs(a) + np.abs(b)) / setup.ONE).astype(np.int64)
+        slack = np.ceil(3 * delta[:, None] * (np.abs(a) + np.abs(b))).astype(np.int64)
         # attribute planes: corners off by the interpolation reach (plus, where a GPU may
         # clip differently, the clipping margin)
         reach = INTERP_REACH_STEPS + (delta - margin_px * setup.ONE)
         for frags in raster.rasterize(tris, scene.width, slack=slack):
             t = frags.tri
-            sure = sure_facing[t] & np.all(frags.edge - slack[t] > 0, axis=1)
+            clear_of_edges = frags.edge - slack[t] > 0
+            sure = sure_facing[t] & np.all(clear_of_edges, axis=1)
+            # drawn for sure by this triangle or its neighbour across a shared edge: the
+            # centre is inside this triangle and near that one edge only (near a corner, a
+            # third triangle, perhaps culled, may own it)
+            near = ~clear_of_edges
+            blocks = sure | (sure_facing[t] & np.all(frags.edge >= 0, axis=1) & (near.sum(axis=1) == 1)
+                             & ~np.any(near & ~shared[t], axis=1))
             bary = raster.barycentrics(frags, tris)
             zc = geom.win.z_win[tris.tri[t]]
             z = bary[:, 0] * zc[:, 0] + bary[:, 1] * zc[:, 1] + bary[:, 2] * zc[:, 2]
-            yield _Batch(draw, geom, tris, frags, sure, bary, z, (a[t], b[t], reach[t]))
+            yield _Batch(draw, geom, tris, frags, sure, blocks, bary, z, (a[t], b[t], reach[t]))
 
 
 def _code_units(colour: np.ndarray, srgb: bool) -> np.ndarray:
@@ -231,16 +269,30 @@ def compute_tolerance(scene: Scene, subpixel_bits: int = 8) -> Tolerance:
     _margin_px(subpixel_bits)  # validates
     n = scene.width * scene.height
 
-    # pass 1: what certainly blocks each pixel (nearest sure depth; or, depth test off,
-    # the latest sure submission, which paints over everything before it)
-    if scene.depth_test:
-        blocker = np.full(n, np.inf)
-        for bt in _fragments(scene, subpixel_bits):
-            np.minimum.at(blocker, bt.frags.pix[bt.sure], bt.z[bt.sure])
+    # pass 1: what certainly blocks each pixel: the nearest sure fragment; where only "one
+    # of two neighbours across a shared edge" is sure, the farthest fragment that may be
+    # there. (Depth test off: the latest sure submission paints over everything before it;
+    # for a pair, the earliest that may be there.)
+    depth_test = scene.depth_test
+    paired = np.zeros(n, dtype=bool)
+    if depth_test:
+        blocker, farthest = np.full(n, np.inf), np.full(n, -np.inf)
     else:
-        blocker = np.full(n, -1, dtype=np.int64)
-        for bt in _fragments(scene, subpixel_bits):
-            np.maximum.at(blocker, bt.frags.pix[bt.sure], bt.tris.seq[bt.frags.tri[bt.sure]])
+        blocker, farthest = np.full(n, -1, dtype=np.int64), np.full(n, np.iinfo(np.int64).max)
+    for bt in _fragments(scene, subpixel_bits):
+        pix, unsure = bt.frags.pix, ~bt.sure
+        paired[pix[bt.blocks & unsure]] = True
+        key = bt.z if depth_test else bt.tris.seq[bt.frags.tri]
+        if depth_test:
+            np.minimum.at(blocker, pix[bt.sure], key[bt.sure])
+            np.maximum.at(farthest, pix[unsure], key[unsure])
+        else:
+            np.maximum.at(blocker, pix[bt.sure], key[bt.sure])
+            np.minimum.at(farthest, pix[unsure], key[unsure])
+    if depth_test:
+        blocker[paired] = np.minimum(blocker[paired], farthest[paired])
+    else:
+        blocker[paired] = np.maximum(blocker[paired], farthest[paired])
 
     # pass 2: shade every candidate that the blocker does not certainly hide; keep the
     # range of unrounded codes (u) they span
