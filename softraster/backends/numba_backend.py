@@ -1,0 +1,333 @@
+"""The Numba backend: the reference pipeline compiled, with bit-identical frames.
+
+``render(scene)`` runs the stages of :func:`softraster.pipeline.render.render_numpy`, draw by
+draw, with the kernels of :mod:`softraster.backends.numba_kernels` (each the twin of NumPy
+stage functions, named in its docstring). Per draw:
+
+1. skip the draw if its mesh's bounding box lies outside one frustum plane
+   (:func:`softraster.pipeline.clip.bounds_outside_frustum`, as the reference does);
+2. ``vertex_stage``: once per stored vertex (indexed drawing reuses every transformed
+   vertex; a soup transforms every corner): clip position, outcodes, window position, snap;
+3. ``setup_triangles``: the pixel-centre box first (most triangles of the roll hold no pixel
+   centre and cost three 8-byte loads), then classification, facing and culling. The rare
+   triangles that cross the near/far plane (or the guard band) are clipped by the
+   reference's own code (:func:`clip.clip_triangles`, :func:`setup.to_window`) and set up
+   after the others, as in the reference;
+4. ``rasterize``: coverage, depth and the depth test, parallel over interleaved bands;
+5. ``shade_pixels``: the fragment shader, once per pixel the draw won (the shader is pure,
+   so shading a draw's final winners equals the reference's shading of every winner).
+
+Then the output stage (``encode``, ``depth_from_keys``), twins of the reference's. Scratch
+buffers are made once per ``render`` call, grown to the largest mesh drawn and reused by
+every draw; memory is a few bytes per pixel and per vertex of the largest mesh.
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+
+from ..frame import Frame
+from ..pipeline import clip, depth, output, setup, vertex
+from ..pipeline.render import NO_TIMER, draw_offsets
+from ..scene import Scene
+from . import numba_kernels as K
+
+F32 = np.float32
+#: Pixel rows per band, as a power of two; bands are dealt to the threads in turn.
+BAND_SHIFT = 3
+#: Vertices / triangles per parallel work item, at least.
+MIN_CHUNK = 4096
+#: Vertex (or triangle) scratch entries a batch of draws may use: 16 bytes each (64 MiB).
+BATCH_VERTICES = 1 << 22
+#: Frames with less work than this (vertices + triangles + pixels / 4) run on one thread:
+#: a parallel region costs more than it saves there (and much more when the cores are busy).
+SMALL_WORK = 1 << 18
+RENDERER = "softraster numba"
+
+_EMPTY_VAR = np.zeros((0, 6), F32)
+_EMPTY_DEPTH = np.zeros((0, 2), F32)
+_EMPTY_PIECES = np.zeros((0, K.REC_COLUMNS), np.int32)
+
+
+class _Frame:
+    """The frame's buffers (the reference's ``FrameBuffers``, flat ``(H*W, ...)``) and the
+    backend's per-pixel bookkeeping."""
+
+    def __init__(self, scene: Scene, n_groups: int):
+        w, h = scene.width, scene.height
+        n = w * h
+        self.key = np.empty(n, np.uint64)
+        self.linear = np.empty((n, 3), F32)
+        self.primitive = np.empty(n, np.int64)
+        self.stamp = np.empty(n, np.int32)  # last draw that won each pixel
+        clear_key = depth.clear_keys(1, scene.depth_test)[0]
+        K.clear_frame(self.key, self.linear, self.primitive, self.stamp, clear_key,
+                      output.clamp01(scene.clear_color))
+        self.winner = np.zeros(n, np.int32)  # record holding each pixel (where stamp = draw)
+        self.won = np.zeros(n, np.int32)  # pixels won by the current draw, per group
+        rows = np.arange(h)
+        rows_per_group = np.bincount((rows >> BAND_SHIFT) % n_groups, minlength=n_groups)
+        self.won_start = np.concatenate([[0], np.cumsum(rows_per_group * w)[:-1]]).astype(np.int64)
+        self.won_count = np.zeros(n_groups, np.int64)
+
+    def to_frame(self, scene: Scene, offsets: np.ndarray) -> Frame:
+        """Twin of ``FrameBuffers.to_frame``."""
+        h, w = scene.height, scene.width
+        if scene.depth_test:
+            depth_win = np.empty(h * w, F32)
+            K.depth_from_keys(self.key, depth_win)
+        else:  # GL does not write depth while the test is off
+            depth_win = np.ones(h * w, F32)
+        color = np.empty((h * w, 3), np.uint8)
+        K.encode(self.linear, bool(scene.srgb), output.SRGB_THRESHOLDS, color)
+        return Frame(color=color.reshape(h, w, 3), linear=self.linear.reshape(h, w, 3),
+                     depth=depth_win.reshape(h, w), primitive=self.primitive.reshape(h, w),
+                     draw_offsets=offsets, renderer=RENDERER)
+
+
+class _Scratch:
+    """Per-vertex and per-triangle buffers, grown to the largest batch and reused by every
+    batch, and each mesh's positions as three coordinate arrays (the vertex loop vectorises)."""
+
+    def __init__(self):
+        self.xy = np.zeros(0, np.int64)
+        self.bb = np.zeros(0, np.int64)
+        self.rec = np.zeros(0, np.int32)
+        self.crossing = np.zeros(0, np.int32)
+        self._meshes = {}  # id(mesh) -> (mesh, (px, py, pz), indices, bounds)
+
+    def reserve(self, n_vertices: int, n_triangles: int):
+        if self.xy.shape[0] < n_vertices:
+            self.xy = np.zeros(n_vertices, np.int64)
+            self.bb = np.zeros(n_vertices, np.int64)
+        if self.rec.shape[0] < n_triangles:
+            self.rec = np.zeros(n_triangles, np.int32)
+            self.crossing = np.zeros(n_triangles, np.int32)
+
+    def grow_vertices(self, n_vertices: int, keep: int):
+        """At least ``n_vertices`` entries in ``xy`` / ``bb``, the first ``keep`` kept."""
+        if self.xy.shape[0] < n_vertices:
+            xy, bb = self.xy, self.bb
+            self.xy, self.bb = np.zeros(n_vertices, np.int64), np.zeros(n_vertices, np.int64)
+            self.xy[:keep], self.bb[:keep] = xy[:keep], bb[:keep]
+
+    def mesh_data(self, mesh):
+        """``((px, py, pz), indices, bounds)``: coordinate arrays, the index buffer (a soup's:
+        ``0, 1, 2, ...``, primitive assembly of ``GL_TRIANGLES`` from an array) and the
+        ``(lo, hi)`` object-space box (None if the mesh is empty)."""
+        entry = self._meshes.get(id(mesh))
+        if entry is None or entry[0] is not mesh:
+            pos = mesh.positions
+            columns = tuple(np.ascontiguousarray(pos[:, i]) for i in range(3))
+            indices = mesh.indices if mesh.is_indexed else np.arange(mesh.vertex_count, dtype=np.uint32)
+            bounds = (pos.min(axis=0), pos.max(axis=0)) if pos.shape[0] else None
+            entry = self._meshes[id(mesh)] = (mesh, columns, indices, bounds)
+        return entry[1:]
+
+
+class _View:
+    """``setup.to_window``'s float32 constants for one framebuffer, as the kernels' ``view``."""
+
+    def __init__(self, width: int, height: int):
+        planes = clip.clip_planes(width, height)
+        lim_x = width / 2 + clip.GUARD_BAND_PX + 1
+        lim_y = height / 2 + clip.GUARD_BAND_PX + 1
+        if float(F32(lim_x)) != lim_x or float(F32(lim_y)) != lim_y:  # to_window compares in float32
+            raise ValueError(f"numba backend: guard-band limits {lim_x}, {lim_y} are not exact in float32")
+        # the kernels test the planes as clip.outcodes does: near/far z vs w, x and y vs g * w
+        expected = np.array([[0, 0, 1, 1], [0, 0, -1, 1], [1, 0, 0, 0], [-1, 0, 0, 0], [0, 1, 0, 0], [0, -1, 0, 0]], F32)
+        if not (np.array_equal(planes[:, :3], expected[:, :3]) and np.array_equal(planes[:2, 3], expected[:2, 3])
+                and planes[2, 3] == planes[3, 3] and planes[4, 3] == planes[5, 3]):
+            raise ValueError("numba backend: clip.clip_planes is not the near/far/guard-band set the kernels test")
+        self.planes = planes
+        self.view = np.array([planes[2, 3], planes[4, 3], width / 2, height / 2, lim_x, lim_y], F32)
+
+
+class _Batch:
+    """Consecutive draws of one mesh, run through the stages together (fewer parallel regions
+    and kernel calls: the roll is 400 draws of one mesh)."""
+
+    def __init__(self, mesh, columns, indices):
+        self.mesh, self.columns, self.indices = mesh, columns, indices
+        self.draw_ids, self.first_seq, self.mats, self.normal_mats, self.lit = [], [], [], [], []
+
+    def add(self, draw_id, first_seq, proj_camera_world, normal_matrix, lit):
+        self.draw_ids.append(draw_id)
+        self.first_seq.append(first_seq)
+        self.mats.append(proj_camera_world)
+        self.normal_mats.append(normal_matrix)
+        self.lit.append(lit)
+
+    def __len__(self):
+        return len(self.draw_ids)
+
+
+def _n_chunks(n_items: int, n_work: int) -> int:
+    return int(max(1, min(4 * n_work, n_items // MIN_CHUNK)))
+
+
+def render(scene: Scene, progress=None, timer=None, **_options) -> Frame:
+    """Render ``scene``; the frame is bit-identical to the NumPy reference's.
+
+    ``progress(i, n)`` is called after each draw; ``timer`` (a
+    :class:`~softraster.pipeline.render.StageTimer`) collects seconds per stage.
+    """
+    timer = NO_TIMER if timer is None else timer
+    offsets = draw_offsets(scene)
+    threads = numba.get_num_threads()
+    work = scene.width * scene.height // 4 + sum(d.mesh.vertex_count + d.mesh.triangle_count for d in scene.draws)
+    n_groups = 1 if work < SMALL_WORK else threads
+    numba.set_num_threads(n_groups)  # (numba's thread count is per calling thread)
+    try:
+        return _render(scene, progress, timer, offsets, n_groups)
+    finally:
+        numba.set_num_threads(threads)
+
+
+def _render(scene, progress, timer, offsets, n_groups):
+    with timer("output"):  # the clear
+        fb = _Frame(scene, n_groups)
+    scratch = _Scratch()
+    view = _View(scene.width, scene.height)
+    n_draws = len(scene.draws)
+    batch, n_batches, reported = None, 0, 0
+    for i, draw in enumerate(scene.draws):
+        mesh = draw.mesh
+        with timer("clip and setup"):
+            columns, indices, bounds = scratch.mesh_data(mesh)
+            proj_camera_world, normal_matrix = scene.uniforms(draw)
+            skip = mesh.triangle_count == 0 or bounds is None or \
+                clip.bounds_outside_frustum(*bounds, proj_camera_world, view.planes)
+        if skip:
+            continue
+        if batch is not None and (batch.mesh is not mesh or len(batch) >= _batch_limit(mesh)):
+            _render_batch(scene, batch, n_batches, view, fb, scratch, n_groups, timer)
+            n_batches += 1
+            reported = _report(progress, reported, batch.draw_ids[-1] + 1, n_draws)
+            batch = None
+        if batch is None:
+            batch = _Batch(mesh, columns, indices)
+        batch.add(i, int(offsets[i]), proj_camera_world, normal_matrix, draw.shading == "lit")
+    if batch is not None:
+        _render_batch(scene, batch, n_batches, view, fb, scratch, n_groups, timer)
+    _report(progress, reported, n_draws, n_draws)
+    with timer("output"):
+        return fb.to_frame(scene, offsets)
+
+
+def _report(progress, reported: int, done: int, total: int) -> int:
+    if progress is not None:
+        for k in range(reported + 1, done + 1):
+            progress(k, total)
+    return done
+
+
+def _batch_limit(mesh) -> int:
+    """Draws per batch: scratch of about :data:`BATCH_VERTICES` vertices, at most 32 draws."""
+    return int(max(1, min(32, BATCH_VERTICES // max(mesh.vertex_count, mesh.triangle_count, 1))))
+
+
+def _render_batch(scene, batch, batch_id, view, fb, scratch, n_groups, timer):
+    width, height = scene.width, scene.height
+    mesh = batch.mesh
+    px, py, pz = batch.columns
+    n_vert, n_tri, n_draws = mesh.vertex_count, mesh.triangle_count, len(batch)
+    indices = batch.indices
+    mats = np.ascontiguousarray(np.array(batch.mats, F32))
+    first_seq = np.array(batch.first_seq, np.int64)
+    scratch.reserve(n_draws * n_vert, n_draws * n_tri)
+
+    # 1. vertex shader (positions), outcodes, divide, viewport, snap
+    with timer("vertex"):
+        per_draw = max(1, -(-4 * n_groups // n_draws))  # work items: about 4 per thread in all
+        K.vertex_stage(px, py, pz, mats, view.view, width, height, _n_chunks(n_vert, per_draw), scratch.xy,
+                       scratch.bb)
+
+    # 2.-3. pixel-centre boxes, classification, facing, culling; clip the few crossing triangles
+    with timer("clip and setup"):
+        n_chunks = _n_chunks(n_tri, per_draw)
+        rec_count = np.zeros((n_draws, n_chunks), np.int64)
+        cross_count = np.zeros((n_draws, n_chunks), np.int64)
+        K.setup_triangles(indices, n_tri, scratch.xy, scratch.bb, px, py, pz, mats, view.view,
+                          scene.cull_back_faces, n_chunks, scratch.rec, rec_count, scratch.crossing, cross_count)
+        normal_mats = np.ascontiguousarray(np.array(batch.normal_mats, F32))
+        pieces, piece_start = _EMPTY_PIECES, np.zeros(n_draws + 1, np.int64)
+        extra_var, extra_depth = _EMPTY_VAR, _EMPTY_DEPTH
+        if cross_count.any():
+            pieces, piece_start, extra_var, extra_depth = _clip_crossing(scene, batch, mats, normal_mats, view,
+                                                                         cross_count, scratch)
+
+    # 4.-5. coverage, depth, depth test
+    with timer("raster"):
+        K.rasterize(indices, n_tri, scratch.xy, scratch.bb, scratch.rec, rec_count, pieces, piece_start, px,
+                    py, pz, mats, extra_depth, first_seq, scene.depth_test, width, BAND_SHIFT, batch_id, fb.key,
+                    fb.winner, fb.stamp, fb.won, fb.won_start, fb.won_count)
+
+    # 6. fragment shader on the pixels this batch won
+    with timer("shade"):
+        light = scene.light
+        K.shade_pixels(indices, n_tri, scratch.xy, scratch.rec, pieces, fb.winner, fb.won, fb.won_start,
+                       fb.won_count, px, py, pz, mats, extra_depth, first_seq, width, mesh.colors, mesh.normals,
+                       normal_mats, extra_var, np.array(batch.lit), light.direction, light.diffuse, light.ambient,
+                       fb.linear, fb.primitive)
+
+
+def _clip_crossing(scene, batch, mats, normal_mats, view, cross_count, scratch):
+    """Clip the batch's crossing triangles with the reference's NumPy code and set their pieces
+    up (after each draw's other triangles, as in the reference). The new vertices go after the
+    batch's in the vertex scratch. Returns ``pieces``, ``piece_start`` and the new vertices'
+    varyings ``(N, 6)`` and ``(z_win, inv_w)`` ``(N, 2)``, float32."""
+    mesh = batch.mesh
+    n_vert, n_tri, n_draws = mesh.vertex_count, mesh.triangle_count, len(batch)
+    n_chunks = cross_count.shape[1]
+    all_tri = vertex.assemble_triangles(mesh)
+    corners_of, tri_of, new_pos, new_var, piece_start = [], [], [], [], [0]
+    n_new = 0
+    for b in range(n_draws):
+        runs = [scratch.crossing[b * n_tri + (c * n_tri) // n_chunks:][:cross_count[b, c]] for c in range(n_chunks)]
+        cross = np.concatenate(runs).astype(np.int64)
+        if cross.size:
+            cross_tri = all_tri[cross]
+            # the reference's vertex stage on the corners involved (a pure function of each vertex)
+            corners, inverse = np.unique(cross_tri, return_inverse=True)
+            corner_pos = vertex.transform_positions(mesh.positions[corners], mats[b])
+            corner_var = np.concatenate(
+                [mesh.colors[corners], vertex.transform_normals(mesh.normals[corners], normal_mats[b])], axis=1)
+            pos, var, tri, source = clip.clip_triangles(corner_pos[inverse].reshape(-1, 3, 4),
+                                                        corner_var[inverse].reshape(-1, 3, 6), view.planes)
+            corners_of.append(tri + n_new)
+            tri_of.append(cross[source])
+            new_pos.append(pos)
+            new_var.append(var)
+            n_new += pos.shape[0]
+        piece_start.append(piece_start[-1] + (corners_of[-1].shape[0] if cross.size else 0))
+    base = n_draws * n_vert  # the new vertices' place in the scratch
+    new_pos = np.concatenate(new_pos) if new_pos else np.zeros((0, 4), F32)
+    win = setup.to_window(new_pos, scene.width, scene.height, clip.GUARD_BAND_PX)
+    scratch.grow_vertices(base + n_new, base)
+    x_fix, y_fix = win.x_fix, win.y_fix
+    first_x, last_x = setup.centre_range(x_fix, x_fix, scene.width)
+    first_y, last_y = setup.centre_range(y_fix, y_fix, scene.height)
+    first_x, first_y = np.minimum(first_x, scene.width), np.minimum(first_y, scene.height)
+    last_x, last_y = np.maximum(last_x, -1), np.maximum(last_y, -1)
+    new = slice(base, base + n_new)
+    scratch.xy[new] = np.where(win.valid, (y_fix << 32) | (x_fix & 0xFFFFFFFF), K.NOT_OK)
+    scratch.bb[new] = np.where(win.valid, first_x | ((last_x & 0xFFFF) << 16) | (first_y << 32) | (last_y << 48),
+                               K.BB_ALWAYS)
+    # set the pieces up, draw by draw (setup_pieces keeps the kept ones in order, at the front)
+    all_corners = np.concatenate(corners_of) + base if corners_of else np.zeros((0, 3), np.int64)
+    all_tri_of = np.concatenate(tri_of) if tri_of else np.zeros(0, np.int64)
+    kept, kept_start = [], [0]
+    for b in range(n_draws):
+        lo, hi = piece_start[b], piece_start[b + 1]
+        part = np.zeros((hi - lo, K.REC_COLUMNS), np.int32)
+        part[:, K.REC_TRI], part[:, K.REC_DRAW] = all_tri_of[lo:hi], b
+        n_kept = K.setup_pieces(np.ascontiguousarray(all_corners[lo:hi]), scratch.xy, scratch.bb,
+                                scene.cull_back_faces, part) if hi > lo else 0
+        kept.append(part[:n_kept])
+        kept_start.append(kept_start[-1] + n_kept)
+    pieces = np.ascontiguousarray(np.concatenate(kept))
+    extra_var = np.ascontiguousarray(np.concatenate(new_var) if new_var else _EMPTY_VAR, dtype=F32)
+    extra_depth = np.ascontiguousarray(np.stack([win.z_win, win.inv_w], axis=1), dtype=F32)
+    return pieces, np.array(kept_start, np.int64), extra_var, extra_depth

@@ -1,0 +1,666 @@
+"""All of softraster's Numba code: compiled twins of the reference pipeline's inner loops.
+
+Every kernel here is the twin of one or more NumPy functions in :mod:`softraster.pipeline`
+(named in its docstring) and computes the same bits:
+
+* float32 wherever the reference computes float32, with explicit ``np.float32`` constants
+  (a bare Python float literal is float64 in Numba and would promote the arithmetic);
+* the reference's operation order, e.g. ``((m0 x + m1 y) + m2 z) + m3``; no ``fastmath``
+  (so no reassociation and no fused multiply-add);
+* ``error_model="numpy"``: a float division by zero gives inf/NaN as in NumPy, never an
+  exception;
+* NumPy's ``np.maximum`` / ``np.clip`` semantics for NaN and signed zeros (:func:`np_maximum`,
+  :func:`np_clip`), ``np.rint`` (round half to even), and arithmetic shifts for the
+  reference's floor divisions by ``ONE`` (floor also for negative integers);
+* integer arithmetic in int64 (edge functions, areas) and uint64 (depth keys).
+
+Data layout. The vertex stage writes two ``int64`` words per vertex, both in structure-of-
+arrays form so that its loop vectorises:
+
+* ``xy``: the snapped window position ``x_fix | y_fix << 32`` (image orientation), or
+  :data:`NOT_OK` when the vertex is outside a clip plane, not finite or not valid in window
+  space (such triangles take the slow path, which recomputes the vertex's exact flags);
+* ``bb``: four int16 fields, the first and last pixel-centre index at or beyond / at or
+  before the vertex in x and in y, clamped to the viewport. The pixel-centre box of a
+  triangle (``setup.pixel_bbox``) is then a min and a max of three fields, so most triangles
+  are rejected after three 8-byte loads. A not-ok vertex gets :data:`BB_ALWAYS` (a box that
+  never rejects), so its triangle reaches the exact classification.
+
+Window depth and ``1/w`` are needed only at the corners of triangles that reach the
+rasterizer, so they are computed there (:func:`window_depth`, the same bits as
+``setup.to_window``), and so are the normals (:func:`_varyings`), for the corners of
+fragments that win a pixel.
+
+The kernels are parallel over the cores and deterministic: vertices and triangles are split
+into fixed ranges that write disjoint outputs, and pixels into interleaved horizontal bands,
+each band visiting the draw's triangles in submission order. The depth resolve is the
+reference's per-pixel lexicographic minimum of ``(depth24, seq)``
+(:mod:`softraster.pipeline.depth`), so the partition cannot change a result.
+
+This module is imported only by :mod:`softraster.backends.numba_backend`, which is imported
+only on first use: ``import softraster`` never loads Numba. Kernels compile on first call and
+are cached on disk (``cache=True``); every array argument has one dtype and layout, so each
+kernel has one signature.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit, prange
+
+from ..pipeline.depth import SEQ_BITS, SEQ_LIMIT
+from ..pipeline.raster import DEPTH_MAX
+from ..pipeline.setup import HALF, ONE, SUBPIXEL_BITS
+
+#: Flags of one vertex (:func:`vertex_flags`): bits 0-5 outside clip plane ``p``
+#: (``clip.clip_planes`` order: near, far, left, right, bottom, top), as ``clip.outcodes``.
+OUTSIDE_MASK = 0x3F
+NONFINITE = 0x40  # a clip coordinate is NaN or infinite: ``clip.classify`` drops the triangle
+WINDOW_INVALID = 0x80  # ``setup.to_window``'s ``valid`` is false: ``setup_triangles`` drops it
+
+#: ``xy`` of a vertex that is not ok (see the module docstring): x = 0, y = -2**31.
+NOT_OK = np.int64(-(1 << 63))
+#: ``bb`` of a vertex that is not ok: first centres -32768, last 32767, in x and y.
+BB_ALWAYS = np.int64((0x8000) | (0x7FFF << 16) | (0x8000 << 32) | (0x7FFF << 48))
+
+#: Columns of a set-up piece of a clipped triangle (``int32``): corners (swapped so that the
+#: doubled area is positive), triangle index within its draw (submission index minus the
+#: draw's first), the draw's place in its batch, pixel-centre bounding box (inclusive).
+REC_V0, REC_V1, REC_V2, REC_TRI, REC_DRAW, REC_X0, REC_X1, REC_Y0, REC_Y1 = range(9)
+REC_COLUMNS = 9
+
+#: Indices into the ``view`` argument, ``(6,) float32``: the guard band's ``w`` factors
+#: (``clip.clip_planes(...)[2, 3]`` and ``[4, 3]``), ``F32(width / 2)``, ``F32(height / 2)``,
+#: and ``to_window``'s validity limits ``width / 2 + guard_px + 1`` (exact in float32).
+VIEW_GX, VIEW_GY, VIEW_HALF_W, VIEW_HALF_H, VIEW_LIM_X, VIEW_LIM_Y = range(6)
+
+_SEQ_SHIFT = np.uint64(SEQ_BITS)
+_SEQ_TOP = np.uint64(SEQ_LIMIT - 1)
+_DEPTH_MAX_F = float(DEPTH_MAX)
+
+
+# ---- scalar helpers with NumPy's exact semantics ------------------------------------------
+
+
+@njit(cache=True, inline="always")
+def np_maximum(a, b):
+    """``np.maximum(a, b)`` for scalars: NaN propagates, ``maximum(0, -0.0)`` is ``-0.0``."""
+    if a > b or a != a:
+        return a
+    return b
+
+
+@njit(cache=True, inline="always")
+def np_clip(x, lo, hi):
+    """``np.clip(x, lo, hi)`` for scalars: NaN passes through, ``clip(-0.0, 0, 1)`` is ``-0.0``."""
+    if x < lo:
+        return lo
+    if x > hi:
+        return hi
+    return x
+
+
+@njit(cache=True, inline="always")
+def clamp01(c):
+    """Twin of ``output.clamp01`` for one float32: NaN becomes +0, then clip to [0, 1]."""
+    if c != c:
+        return np.float32(0.0)
+    return np_clip(c, np.float32(0.0), np.float32(1.0))
+
+
+@njit(cache=True, inline="always")
+def _chunk(i, n_items, n_chunks):
+    """``[lo, hi)`` of chunk ``i`` when ``n_items`` are cut into ``n_chunks`` even ranges."""
+    return (i * n_items) // n_chunks, ((i + 1) * n_items) // n_chunks
+
+
+@njit(cache=True, inline="always")
+def _lo16(b, shift):
+    """The signed 16-bit field of ``b`` (int64) starting at bit ``shift``."""
+    return (b << (48 - shift)) >> 48
+
+
+# ---- stage 1-3, per vertex -----------------------------------------------------------------
+
+
+@njit(cache=True, inline="always")
+def _clip_position(x, y, z, m, r):
+    """Row ``r`` of ``vertex.transform_positions``: ``((m0 x + m1 y) + m2 z) + m3``, float32."""
+    return ((m[r, 0] * x + m[r, 1] * y) + m[r, 2] * z) + m[r, 3]
+
+
+@njit(cache=True, error_model="numpy")
+def _vertex_range(px, py, pz, m, view, width, height, xy, bb):
+    """:func:`vertex_stage` on one range (views starting at 0, so that the loop vectorises)."""
+    m00, m01, m02, m03 = m[0, 0], m[0, 1], m[0, 2], m[0, 3]
+    m10, m11, m12, m13 = m[1, 0], m[1, 1], m[1, 2], m[1, 3]
+    m20, m21, m22, m23 = m[2, 0], m[2, 1], m[2, 2], m[2, 3]
+    m30, m31, m32, m33 = m[3, 0], m[3, 1], m[3, 2], m[3, 3]
+    gx, gy = view[VIEW_GX], view[VIEW_GY]
+    half_w, half_h = view[VIEW_HALF_W], view[VIEW_HALF_H]
+    lim_x, lim_y = view[VIEW_LIM_X], view[VIEW_LIM_Y]
+    one = np.float32(ONE)
+    y_flip = height * ONE
+    zero = np.float32(0.0)
+    for v in range(px.shape[0]):
+        x, y, z = px[v], py[v], pz[v]
+        # vertex.transform_positions (w = 1: the last column is added as is)
+        cx = ((m00 * x + m01 * y) + m02 * z) + m03
+        cy = ((m10 * x + m11 * y) + m12 * z) + m13
+        cz = ((m20 * x + m21 * y) + m22 * z) + m23
+        cw = ((m30 * x + m31 * y) + m32 * z) + m33
+        # clip.outcodes: inside every plane, and finite (x - x == 0 is false for NaN and inf)
+        gx_w, gy_w = gx * cw, gy * cw
+        inside = (cz >= -cw) & (cz <= cw) & (cx >= -gx_w) & (cx <= gx_w) & (cy >= -gy_w) & (cy <= gy_w)
+        finite = (cx - cx == zero) & (cy - cy == zero) & (cz - cz == zero) & (cw - cw == zero)
+        # setup.to_window (its isfinite(z_win) holds here: |z| <= w and w > 0)
+        x_win = (cx / cw + np.float32(1.0)) * half_w
+        y_win = (cy / cw + np.float32(1.0)) * half_h
+        dx, dy = x_win - half_w, y_win - half_h
+        valid = (cw > zero) & (dx <= lim_x) & (dx >= -lim_x) & (dy <= lim_y) & (dy >= -lim_y)
+        ok = inside & finite & valid
+        x_fix = np.int64(np.rint(x_win * one)) if ok else 0
+        y_fix = y_flip - np.int64(np.rint(y_win * one)) if ok else 0
+        # setup.pixel_bbox per corner: first centre at or right of x, last at or left of it
+        first_x = min(max(-((HALF - x_fix) >> SUBPIXEL_BITS), 0), width)
+        last_x = min(max((x_fix - HALF) >> SUBPIXEL_BITS, -1), width - 1)
+        first_y = min(max(-((HALF - y_fix) >> SUBPIXEL_BITS), 0), height)
+        last_y = min(max((y_fix - HALF) >> SUBPIXEL_BITS, -1), height - 1)
+        xy[v] = ((y_fix << 32) | (x_fix & 0xFFFFFFFF)) if ok else NOT_OK
+        bb[v] = (first_x | ((last_x & 0xFFFF) << 16) | (first_y << 32) | (last_y << 48)) if ok else BB_ALWAYS
+
+
+@njit(cache=True, parallel=True, error_model="numpy")
+def vertex_stage(px, py, pz, mats, view, width, height, n_chunks, xy, bb):
+    """Per-vertex work of a batch of draws of one mesh, once per stored vertex and draw (a
+    soup: once per corner).
+
+    Twin of ``vertex.transform_positions`` (gl_Position), ``clip.outcodes`` and
+    ``setup.to_window`` (divide, viewport, snap, ``valid``), followed by the per-corner part
+    of ``setup.pixel_bbox``. Output layout: see the module docstring; draw ``b``'s vertex
+    ``v`` is entry ``b * V + v``.
+
+    Parameters
+    ----------
+    px, py, pz : (V,) float32 -- object positions, one array per coordinate
+    mats : (B, 4, 4) float32 -- uProjCameraWorld of each draw
+    view : (6,) float32 -- see ``VIEW_*``
+    width, height, n_chunks : int -- ``n_chunks`` vertex ranges per draw
+    xy, bb : (>= B V,) int64, out
+    """
+    n = px.shape[0]
+    for item in prange(mats.shape[0] * n_chunks):
+        b, c = item // n_chunks, item % n_chunks
+        lo, hi = _chunk(c, n, n_chunks)
+        base = b * n
+        _vertex_range(px[lo:hi], py[lo:hi], pz[lo:hi], mats[b], view, width, height, xy[base + lo:base + hi],
+                      bb[base + lo:base + hi])
+
+
+@njit(cache=True, error_model="numpy")
+def vertex_flags(v, px, py, pz, m, view):
+    """Exact flags of mesh vertex ``v`` under ``m`` (bits ``OUTSIDE_MASK``, ``NONFINITE``,
+    ``WINDOW_INVALID``): twin of ``clip.outcodes`` and of ``setup.to_window``'s ``valid``."""
+    x, y, z = px[v], py[v], pz[v]
+    cx, cy = _clip_position(x, y, z, m, 0), _clip_position(x, y, z, m, 1)
+    cz, cw = _clip_position(x, y, z, m, 2), _clip_position(x, y, z, m, 3)
+    gx_w, gy_w = view[VIEW_GX] * cw, view[VIEW_GY] * cw
+    flags = 0
+    if cz < -cw:
+        flags |= 1
+    if cz > cw:
+        flags |= 2
+    if cx < -gx_w:
+        flags |= 4
+    if cx > gx_w:
+        flags |= 8
+    if cy < -gy_w:
+        flags |= 16
+    if cy > gy_w:
+        flags |= 32
+    if not (np.isfinite(cx) and np.isfinite(cy) and np.isfinite(cz) and np.isfinite(cw)):
+        flags |= NONFINITE
+    half_w, half_h = view[VIEW_HALF_W], view[VIEW_HALF_H]
+    x_win = (cx / cw + np.float32(1.0)) * half_w
+    y_win = (cy / cw + np.float32(1.0)) * half_h
+    z_win = np.float32(0.5) * (cz / cw) + np.float32(0.5)
+    valid = (cw > np.float32(0.0)) and abs(x_win - half_w) <= view[VIEW_LIM_X] \
+        and abs(y_win - half_h) <= view[VIEW_LIM_Y] and np.isfinite(z_win)
+    if not valid:
+        flags |= WINDOW_INVALID
+    return flags
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def window_depth(v, n_vert, px, py, pz, mats, extra_depth):
+    """``(z_win, inv_w)`` float32 of batch vertex ``v`` (draw ``v // V``'s vertex ``v % V``):
+    twin of ``setup.to_window``'s ``np.clip(z_win, 0, 1)`` and ``1 / w``. Vertices that
+    clipping made (``v >= B V``) have theirs in ``extra_depth``."""
+    n_batch = mats.shape[0] * n_vert
+    if v >= n_batch:
+        return extra_depth[v - n_batch, 0], extra_depth[v - n_batch, 1]
+    b, u = v // n_vert, v % n_vert
+    x, y, z = px[u], py[u], pz[u]
+    cz, cw = _clip_position(x, y, z, mats[b], 2), _clip_position(x, y, z, mats[b], 3)
+    z_win = np.float32(0.5) * (cz / cw) + np.float32(0.5)
+    return np_clip(z_win, np.float32(0.0), np.float32(1.0)), np.float32(1.0) / cw
+
+
+# ---- stage 2-3, per triangle ---------------------------------------------------------------
+
+
+@njit(cache=True, inline="always")
+def _corners(indices, t, base):
+    """Primitive assembly (``vertex.assemble_triangles``): batch vertices of triangle ``t``."""
+    return base + np.int64(indices[3 * t]), base + np.int64(indices[3 * t + 1]), base + np.int64(indices[3 * t + 2])
+
+
+@njit(cache=True, inline="always")
+def _box(b0, b1, b2):
+    """``setup.pixel_bbox`` ``(x0, x1, y0, y1)`` from the corners' ``bb`` words."""
+    x0 = min(min(_lo16(b0, 0), _lo16(b1, 0)), _lo16(b2, 0))
+    x1 = max(max(_lo16(b0, 16), _lo16(b1, 16)), _lo16(b2, 16))
+    y0 = min(min(_lo16(b0, 32), _lo16(b1, 32)), _lo16(b2, 32))
+    y1 = max(max(b0 >> 48, b1 >> 48), b2 >> 48)
+    return x0, x1, y0, y1
+
+
+_REJECT, _KEEP, _KEEP_SWAPPED, _CROSSING = 0, 1, 2, 3
+
+
+@njit(cache=True, error_model="numpy")
+def _classify_slow(i0, i1, i2, v_first, px, py, pz, m, view):
+    """The exact classification of a triangle with a corner that is not ok (``clip.classify``,
+    then ``setup.setup_triangles``'s validity test): crossing, or dropped."""
+    f0 = vertex_flags(v_first + np.int64(i0), px, py, pz, m, view)
+    f1 = vertex_flags(v_first + np.int64(i1), px, py, pz, m, view)
+    f2 = vertex_flags(v_first + np.int64(i2), px, py, pz, m, view)
+    f_any = f0 | f1 | f2
+    if f_any & NONFINITE:  # a non-finite corner drops the triangle
+        return _REJECT
+    if f0 & f1 & f2 & OUTSIDE_MASK:  # all corners outside one plane: dropped
+        return _REJECT
+    if f_any & OUTSIDE_MASK:  # crossing: to be clipped
+        return _CROSSING
+    return _REJECT  # inside, but a corner is invalid in window space: setup drops it
+
+
+@njit(cache=True, error_model="numpy")
+def _setup_range(idx, n, t_first, v_first, xy, bb, px, py, pz, m, view, cull_back_faces, out, crossing):
+    """:func:`setup_triangles` on ``n`` triangles of one draw, ``t_first ..``.
+
+    ``idx`` is the index buffer from triangle ``t_first`` on; ``xy`` and ``bb`` start at the
+    draw's first vertex, mesh vertex ``v_first``; so every index is non-negative from 0 (no
+    wrap-around tests in the loop). Triangle ``t`` is kept as ``t``, or ``~t`` when it is a
+    front face. Returns the numbers of kept and crossing triangles. (The body is written out
+    in the loop: a call per triangle with array arguments costs more than the triangle.)
+    """
+    n_out = 0
+    n_cross = 0
+    for k in range(n):
+        i0, i1, i2 = idx[3 * k], idx[3 * k + 1], idx[3 * k + 2]  # primitive assembly
+        # setup.pixel_bbox from the corners' first / last centres, x first (most rejections)
+        b0, b1, b2 = bb[i0], bb[i1], bb[i2]
+        if min(min(np.int16(b0), np.int16(b1)), np.int16(b2)) > \
+                max(max(np.int16(b0 >> 16), np.int16(b1 >> 16)), np.int16(b2 >> 16)):
+            continue
+        if min(min(np.int16(b0 >> 32), np.int16(b1 >> 32)), np.int16(b2 >> 32)) > max(max(b0 >> 48, b1 >> 48), b2 >> 48):
+            continue
+        p0, p1, p2 = xy[i0], xy[i1], xy[i2]
+        if p0 == NOT_OK or p1 == NOT_OK or p2 == NOT_OK:
+            if _classify_slow(i0, i1, i2, v_first, px, py, pz, m, view) == _CROSSING:
+                crossing[n_cross] = t_first + k
+                n_cross += 1
+            continue
+        area2 = _doubled_area((p0 << 32) >> 32, p0 >> 32, (p1 << 32) >> 32, p1 >> 32, (p2 << 32) >> 32, p2 >> 32)
+        # facing and culling (y points down: front faces have negative area)
+        if area2 < 0:
+            out[n_out] = ~(t_first + k)  # a front face: corners 1 and 2 to be swapped
+            n_out += 1
+        elif not cull_back_faces and area2 != 0:
+            out[n_out] = t_first + k
+            n_out += 1
+    return n_out, n_cross
+
+
+@njit(cache=True, parallel=True, error_model="numpy")
+def setup_triangles(indices, n_tri, xy, bb, px, py, pz, mats, view, cull_back_faces, n_chunks, rec, rec_count,
+                    crossing, crossing_count):
+    """Classify and set up the triangles of a batch of draws; keep those that can cover a
+    pixel centre.
+
+    Twin of ``vertex.assemble_triangles``, the per-triangle part of ``clip.classify`` and
+    ``setup.setup_triangles`` (with ``setup.doubled_area`` and ``setup.pixel_bbox``). The
+    tests are the reference's, in a cheaper order (the kept set is their intersection, so
+    the order cannot matter): the pixel-centre box first, because most triangles of a dense
+    mesh far away (the roll: about 0.02 px each) hold no pixel centre.
+
+    Parameters
+    ----------
+    indices : (3 T,) uint32 -- index buffer (a soup's is ``0, 1, 2, ..., 3 T - 1``)
+    n_tri : int, T
+    xy, bb : (>= B V,) int64 -- :func:`vertex_stage` output
+    px, py, pz, mats, view -- as for :func:`vertex_stage`
+    n_chunks : int -- triangle ranges per draw, processed in parallel
+    rec : (>= B T,) int32, out -- kept triangle ``t`` of draw ``b``, chunk ``c``: from entry
+        ``b T + lo_c`` (``lo_c`` the chunk's first triangle), ``rec_count[b, c]`` of them;
+        ``~t`` when it is a front face (``setup_triangles`` swaps two corners)
+    crossing : (>= B T,) int32, out -- triangles that cross a clip plane and must be
+        clipped, laid out as ``rec``, ``crossing_count[b, c]`` of them
+    """
+    n_vert = px.shape[0]
+    for item in prange(mats.shape[0] * n_chunks):
+        b, c = item // n_chunks, item % n_chunks
+        lo, hi = _chunk(c, n_tri, n_chunks)
+        r = b * n_tri
+        base = b * n_vert
+        n_out, n_cross = _setup_range(indices[3 * lo:3 * hi], hi - lo, lo, 0, xy[base:], bb[base:], px, py, pz,
+                                      mats[b], view, cull_back_faces, rec[r + lo:r + hi], crossing[r + lo:r + hi])
+        rec_count[b, c] = n_out
+        crossing_count[b, c] = n_cross
+
+
+@njit(cache=True)
+def setup_pieces(corners, xy, bb, cull_back_faces, pieces):
+    """Twin of ``setup.setup_triangles`` for the pieces that clipping made (explicit corners,
+    the new vertices valid or not in window space: ``xy`` is :data:`NOT_OK` where not).
+
+    ``corners`` (P, 3) int64 batch vertices; ``pieces`` (P, 8) int32 in/out: columns
+    ``REC_TRI`` (submission index minus the draw's first) and ``REC_DRAW`` (draw in the batch)
+    are given; the corners (swapped for front faces) and the box are written. Returns how many
+    pieces are kept; they are moved to the front, in order.
+    """
+    n = 0
+    for j in range(corners.shape[0]):
+        i0, i1, i2 = corners[j, 0], corners[j, 1], corners[j, 2]
+        p0, p1, p2 = xy[i0], xy[i1], xy[i2]
+        if p0 == NOT_OK or p1 == NOT_OK or p2 == NOT_OK:
+            continue
+        x0, x1, y0, y1 = _box(bb[i0], bb[i1], bb[i2])
+        if x0 > x1 or y0 > y1:
+            continue
+        area2 = _doubled_area((p0 << 32) >> 32, p0 >> 32, (p1 << 32) >> 32, p1 >> 32, (p2 << 32) >> 32, p2 >> 32)
+        if cull_back_faces:
+            if area2 >= 0:
+                continue
+        elif area2 == 0:
+            continue
+        if area2 < 0:
+            i1, i2 = i2, i1
+        tri, draw = pieces[j, REC_TRI], pieces[j, REC_DRAW]
+        pieces[n, REC_V0], pieces[n, REC_V1], pieces[n, REC_V2] = i0, i1, i2
+        pieces[n, REC_TRI], pieces[n, REC_DRAW] = tri, draw
+        pieces[n, REC_X0], pieces[n, REC_X1], pieces[n, REC_Y0], pieces[n, REC_Y1] = x0, x1, y0, y1
+        n += 1
+    return n
+
+
+# ---- stage 4-5: coverage, depth, depth test ------------------------------------------------
+
+
+@njit(cache=True, inline="always")
+def _edge(xs, ys, xe, ye):
+    """The edge from corner ``(xs, ys)`` to ``(xe, ye)`` as ``(a, b, c, bias)``, int64: twin of
+    ``setup.edge_coefficients`` (``E = a Px + b Py + c``; llvmpipe's tie rule: an edge that runs
+    up, or runs left horizontally, owns the centres on it) and ``raster.rasterize``'s ``bias``
+    (0 on an edge that owns its centres, else -1: covered iff ``E + bias >= 0``)."""
+    dx, dy = xe - xs, ye - ys
+    bias = 0 if (dy < 0 or (dy == 0 and dx < 0)) else -1
+    return -dy, dx, dy * xs - dx * ys, bias
+
+
+@njit(cache=True, inline="always")
+def _doubled_area(xa, ya, xb, yb, xc, yc):
+    """Twin of ``setup.doubled_area`` for one triangle (int64)."""
+    return (xb - xa) * (yc - ya) - (yb - ya) * (xc - xa)
+
+
+@njit(cache=True, inline="always")
+def _record(s, n_mesh_rec, n_tri, rec, indices, n_vert, pieces):
+    """Corners (swapped as set up), draw in the batch and triangle index of record ``s``: a
+    mesh triangle (``s < B T``, entry ``s`` of ``rec``) or a piece (``pieces[s - B T]``)."""
+    if s < n_mesh_rec:
+        b = s // n_tri
+        r = np.int64(rec[s])
+        t = r if r >= 0 else ~r
+        i0, i1, i2 = _corners(indices, t, b * n_vert)
+        if r < 0:
+            i1, i2 = i2, i1
+        return i0, i1, i2, b, t
+    j = s - n_mesh_rec
+    return (np.int64(pieces[j, REC_V0]), np.int64(pieces[j, REC_V1]), np.int64(pieces[j, REC_V2]),
+            np.int64(pieces[j, REC_DRAW]), np.int64(pieces[j, REC_TRI]))
+
+
+@njit(cache=True, parallel=True, error_model="numpy")
+def rasterize(indices, n_tri, xy, bb, rec, rec_count, pieces, piece_start, px, py, pz, mats, extra_depth,
+              first_seq, depth_test, width, band_shift, batch_id, key, winner, stamp, won, won_start, won_count):
+    """Coverage, depth and the depth test of a batch's set-up triangles, draw by draw.
+
+    Twin of ``raster.rasterize`` (pixel centres, exact int64 edge functions, the tie rule of
+    :func:`_edge`), ``raster.barycentrics`` and ``raster.depth24`` (float64), ``depth.fragment_keys``
+    and ``depth.depth_test``. Parallel over ``len(won_start)`` groups of interleaved bands of
+    ``2**band_shift`` rows; each group visits the draws in order, and each draw's triangles in
+    order (its pieces of clipped triangles last, as in the reference).
+
+    ``rec``, ``rec_count`` (B, C): :func:`setup_triangles` output; ``pieces`` (P, 8) int32 and
+    ``piece_start`` (B + 1,): draw ``b``'s pieces are rows ``piece_start[b] ..
+    piece_start[b+1]``; ``first_seq`` (B,) int64. ``key`` (H*W,) uint64 is the frame's key
+    buffer; ``winner`` (H*W,) int32 the record that holds each pixel (see :func:`_record`);
+    ``stamp`` (H*W,) int32 the last batch that won the pixel. Pixels this batch wins are listed
+    once each: group ``g``'s from ``won[won_start[g]]``, ``won_count[g]`` of them.
+
+    Two fragments with equal keys are pieces of one clipped triangle; the later piece wins, as
+    it does in the reference when both arrive in one chunk (``fb.linear[pix] = ...`` keeps the
+    last of repeated pixels).
+    """
+    n_groups = won_start.shape[0]
+    n_batch, n_chunks = rec_count.shape
+    n_vert = px.shape[0]
+    n_mesh_rec = n_batch * n_tri
+    for g in prange(n_groups):
+        n_won = 0
+        for b in range(n_batch):
+            n_items = n_chunks + 1
+            for item in range(n_items):
+                if item < n_chunks:  # the draw's mesh triangles, chunk by chunk
+                    s_lo = b * n_tri + (item * n_tri) // n_chunks
+                    s_hi = s_lo + rec_count[b, item]
+                else:  # then its pieces
+                    s_lo, s_hi = n_mesh_rec + piece_start[b], n_mesh_rec + piece_start[b + 1]
+                for s in range(s_lo, s_hi):
+                    i0, i1, i2, _, t = _record(s, n_mesh_rec, n_tri, rec, indices, n_vert, pieces)
+                    x0, x1, y0, y1 = _box(bb[i0], bb[i1], bb[i2])
+                    row0 = y0  # the first row of this group's bands at or below y0
+                    band = row0 >> band_shift
+                    if band % n_groups != g:
+                        row0 = (band + (g - band) % n_groups) << band_shift
+                    if row0 > y1:
+                        continue
+                    p0, p1, p2 = xy[i0], xy[i1], xy[i2]
+                    xa, ya = (p0 << 32) >> 32, p0 >> 32
+                    xb, yb = (p1 << 32) >> 32, p1 >> 32
+                    xc, yc = (p2 << 32) >> 32, p2 >> 32
+                    a0, b0, c0, t0 = _edge(xb, yb, xc, yc)  # edge i runs from corner i+1 to i+2
+                    a1, b1, c1, t1 = _edge(xc, yc, xa, ya)
+                    a2, b2, c2, t2 = _edge(xa, ya, xb, yb)
+                    area2 = np.float64(_doubled_area(xa, ya, xb, yb, xc, yc))
+                    za = np.float64(window_depth(i0, n_vert, px, py, pz, mats, extra_depth)[0])
+                    zb = np.float64(window_depth(i1, n_vert, px, py, pz, mats, extra_depth)[0])
+                    zc = np.float64(window_depth(i2, n_vert, px, py, pz, mats, extra_depth)[0])
+                    seq = np.uint64(first_seq[b] + t)
+                    cx0 = x0 * ONE + HALF
+                    while row0 <= y1:
+                        band_end = min(((row0 >> band_shift) + 1) << band_shift, y1 + 1)
+                        for row in range(row0, band_end):
+                            cy = row * ONE + HALF
+                            e0 = a0 * cx0 + b0 * cy + c0
+                            e1 = a1 * cx0 + b1 * cy + c1
+                            e2 = a2 * cx0 + b2 * cy + c2
+                            pix0 = row * width
+                            for col in range(x0, x1 + 1):
+                                if e0 + t0 >= 0 and e1 + t1 >= 0 and e2 + t2 >= 0:
+                                    # raster.barycentrics, raster.depth24: ((b0 z0 + b1 z1) + b2 z2)
+                                    z = (np.float64(e0) / area2 * za + np.float64(e1) / area2 * zb) \
+                                        + np.float64(e2) / area2 * zc
+                                    d24 = np.int64(np.rint(np_clip(z, 0.0, 1.0) * _DEPTH_MAX_F))
+                                    if depth_test:  # depth.fragment_keys
+                                        k = (np.uint64(d24) << _SEQ_SHIFT) | seq
+                                    else:
+                                        k = _SEQ_TOP - seq
+                                    pix = pix0 + col
+                                    held = key[pix]
+                                    mine = stamp[pix] == batch_id
+                                    if k < held or (k == held and mine):  # depth.depth_test
+                                        key[pix] = k
+                                        winner[pix] = s
+                                        if not mine:
+                                            stamp[pix] = batch_id
+                                            won[won_start[g] + n_won] = pix
+                                            n_won += 1
+                                e0 += a0 * ONE
+                                e1 += a1 * ONE
+                                e2 += a2 * ONE
+                        row0 = band_end + ((n_groups - 1) << band_shift)  # this group's next band
+        won_count[g] = n_won
+
+
+# ---- stage 6: fragment shading of the pixels a batch won -----------------------------------
+
+
+@njit(cache=True, inline="always")
+def _normalize3(x, y, z):
+    """Twin of ``vertex.normalize_rows`` for one float32 row."""
+    length = np.sqrt((x * x + y * y) + z * z)
+    return x / length, y / length, z / length
+
+
+@njit(cache=True, inline="always")
+def _varyings(v, n_vert, n_batch_vert, b, colors, normals, nms, extra_var):
+    """v2fColor and v2fNormal of batch vertex ``v`` (of draw ``b``): a mesh vertex (``colors``
+    as is, and the twin of ``vertex.transform_normals``) or one that clipping made."""
+    if v < n_batch_vert:
+        u = v % n_vert
+        nm = nms[b]
+        x, y, z = normals[u, 0], normals[u, 1], normals[u, 2]
+        nx = (nm[0, 0] * x + nm[0, 1] * y) + nm[0, 2] * z
+        ny = (nm[1, 0] * x + nm[1, 1] * y) + nm[1, 2] * z
+        nz = (nm[2, 0] * x + nm[2, 1] * y) + nm[2, 2] * z
+        nx, ny, nz = _normalize3(nx, ny, nz)
+        return colors[u, 0], colors[u, 1], colors[u, 2], nx, ny, nz
+    e = v - n_batch_vert
+    return extra_var[e, 0], extra_var[e, 1], extra_var[e, 2], extra_var[e, 3], extra_var[e, 4], extra_var[e, 5]
+
+
+@njit(cache=True, parallel=True, error_model="numpy")
+def shade_pixels(indices, n_tri, xy, rec, pieces, winner, won, won_start, won_count, px, py, pz, mats,
+                 extra_depth, first_seq, width, colors, normals, nms, extra_var, lit, light_dir, diffuse, ambient,
+                 linear, primitive):
+    """Shade the pixels a batch won, each with the triangle that holds it.
+
+    Twin of ``raster.barycentrics``, ``shade.perspective_weights``, ``shade.interpolate``,
+    ``shade.shade_lit`` / ``shade.shade_normals`` and ``output.clamp01``, followed by the
+    reference's writes ``fb.linear[pix] = ...`` and ``fb.primitive[pix] = seq``. The fragment
+    shader is a pure function of the winning fragment, so shading the final winners once
+    gives what the reference's per-chunk shading leaves behind.
+
+    ``colors``, ``normals`` (V, 3) float32 are the mesh's; ``nms`` (B, 3, 3) float32 the
+    normal matrices; ``extra_var`` (E, 6) float32 the varyings of the vertices clipping made;
+    ``lit`` (B,) bool: ``default.frag``, else the normals shader.
+    """
+    n_vert = px.shape[0]
+    n_batch = mats.shape[0]
+    n_batch_vert = n_batch * n_vert
+    n_mesh_rec = n_batch * n_tri
+    for g in prange(won_start.shape[0]):
+        for j in range(won_start[g], won_start[g] + won_count[g]):
+            pix = won[j]
+            i0, i1, i2, b, t = _record(np.int64(winner[pix]), n_mesh_rec, n_tri, rec, indices, n_vert, pieces)
+            p0, p1, p2 = xy[i0], xy[i1], xy[i2]
+            xa, ya = (p0 << 32) >> 32, p0 >> 32
+            xb, yb = (p1 << 32) >> 32, p1 >> 32
+            xc, yc = (p2 << 32) >> 32, p2 >> 32
+            cx, cy = (pix % width) * ONE + HALF, (pix // width) * ONE + HALF
+            area2 = np.float64(_doubled_area(xa, ya, xb, yb, xc, yc))
+            # raster.barycentrics, then shade.perspective_weights: q = f32(b) * (1/w)
+            a, bb_, c, _ = _edge(xb, yb, xc, yc)
+            q0 = np.float32(np.float64(a * cx + bb_ * cy + c) / area2) * \
+                window_depth(i0, n_vert, px, py, pz, mats, extra_depth)[1]
+            a, bb_, c, _ = _edge(xc, yc, xa, ya)
+            q1 = np.float32(np.float64(a * cx + bb_ * cy + c) / area2) * \
+                window_depth(i1, n_vert, px, py, pz, mats, extra_depth)[1]
+            a, bb_, c, _ = _edge(xa, ya, xb, yb)
+            q2 = np.float32(np.float64(a * cx + bb_ * cy + c) / area2) * \
+                window_depth(i2, n_vert, px, py, pz, mats, extra_depth)[1]
+            total = (q0 + q1) + q2
+            w0, w1, w2 = q0 / total, q1 / total, q2 / total
+            # shade.interpolate: ((p0 f0 + p1 f1) + p2 f2), float32
+            r0, g0, bl0, nx0, ny0, nz0 = _varyings(i0, n_vert, n_batch_vert, b, colors, normals, nms, extra_var)
+            r1, g1, bl1, nx1, ny1, nz1 = _varyings(i1, n_vert, n_batch_vert, b, colors, normals, nms, extra_var)
+            r2, g2, bl2, nx2, ny2, nz2 = _varyings(i2, n_vert, n_batch_vert, b, colors, normals, nms, extra_var)
+            cr = (w0 * r0 + w1 * r1) + w2 * r2
+            cg = (w0 * g0 + w1 * g1) + w2 * g2
+            cb = (w0 * bl0 + w1 * bl1) + w2 * bl2
+            nx = (w0 * nx0 + w1 * nx1) + w2 * nx2
+            ny = (w0 * ny0 + w1 * ny1) + w2 * ny2
+            nz = (w0 * nz0 + w1 * nz1) + w2 * nz2
+            nx, ny, nz = _normalize3(nx, ny, nz)
+            if lit[b]:  # shade.shade_lit
+                n_dot_l = np_maximum(np.float32(0.0), (nx * light_dir[0] + ny * light_dir[1]) + nz * light_dir[2])
+                out_r = (ambient[0] + n_dot_l * diffuse[0]) * cr
+                out_g = (ambient[1] + n_dot_l * diffuse[1]) * cg
+                out_b = (ambient[2] + n_dot_l * diffuse[2]) * cb
+            else:  # shade.shade_normals
+                out_r, out_g, out_b = nx, ny, nz
+            linear[pix, 0] = clamp01(out_r)
+            linear[pix, 1] = clamp01(out_g)
+            linear[pix, 2] = clamp01(out_b)
+            primitive[pix] = first_seq[b] + t
+
+
+# ---- frame buffers: clear and output -------------------------------------------------------
+
+
+@njit(cache=True, parallel=True)
+def clear_frame(key, linear, primitive, stamp, clear_key, clear_linear):
+    """Twin of ``render.FrameBuffers.__init__`` (``depth.clear_keys``, the clamped clear
+    colour, primitive -1), plus the Numba backend's per-pixel draw stamps (-1)."""
+    for p in prange(key.shape[0]):
+        key[p] = clear_key
+        linear[p, 0] = clear_linear[0]
+        linear[p, 1] = clear_linear[1]
+        linear[p, 2] = clear_linear[2]
+        primitive[p] = -1
+        stamp[p] = -1
+
+
+@njit(cache=True, parallel=True)
+def encode(linear, srgb, thresholds, color):
+    """Twin of ``output.encode`` on ``(N, 3) float32`` clamped colour -> ``(N, 3) uint8``.
+
+    sRGB: ``np.searchsorted(thresholds, c, side="right")``, the number of ``float64``
+    thresholds ``<= c``, found by bisection with the same comparisons. Linear:
+    ``floor(c * 255 + 0.5)`` in float64.
+    """
+    n_thr = thresholds.shape[0]
+    for p in prange(linear.shape[0]):
+        for k in range(3):
+            c = np.float64(linear[p, k])
+            if srgb:
+                lo, hi = 0, n_thr  # first index whose threshold is > c
+                while lo < hi:
+                    mid = (lo + hi) >> 1
+                    if thresholds[mid] <= c:
+                        lo = mid + 1
+                    else:
+                        hi = mid
+                color[p, k] = np.uint8(lo)
+            else:
+                color[p, k] = np.uint8(np.floor(c * 255.0 + 0.5))
+
+
+@njit(cache=True, parallel=True)
+def depth_from_keys(key, depth):
+    """Twin of ``depth.depth_from_keys``: ``(N,) uint64`` keys -> ``(N,) float32`` depth."""
+    for p in prange(key.shape[0]):
+        depth[p] = np.float32(np.float64(key[p] >> _SEQ_SHIFT) / _DEPTH_MAX_F)

@@ -1,0 +1,161 @@
+"""``softraster bench [SCENE...]``: time the backends on figure scenes, print a Markdown table."""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+from pathlib import Path
+
+HELP = "time the numpy, numba and gl backends on figure scenes (soup and indexed); Markdown table"
+
+DESCRIPTION = """\
+Render each SCENE (default: fig4-roll, the exercise's performance scene) with each backend
+and each mode in one run, and print a Markdown table: the median frame time of --repeat
+warm frames (after one warm-up frame), triangles per second, and for numpy and numba the
+time per pipeline stage (vertex, clip and setup, raster, shade, output). Then the speed
+ratios of this run (each backend against gl, indexed against soup), how long the Numba
+backend's first call took (kernel compilation, or loading them from Numba's disk cache),
+and the machine: CPUs, Python / NumPy / Numba versions, the OpenGL renderer.
+
+SCENE is a figure view (fig2-top, fig4-roll, ...; 'softraster scenes' lists them) or a
+.toml scene file. --modes soup,indexed draws every mesh as the course loader's triangle
+soup (glDrawArrays) and as an indexed mesh (glDrawElements).
+
+The gl backend runs the seed's program on a real OpenGL context. On Mesa's llvmpipe or
+softpipe its frame time is wall time from the clear through glFinish (their timer
+queries follow the CPU clock); on a GPU driver, GL_TIMESTAMP queries around the clear and
+the draws (--gl-timing chooses). Where no context can be had the table says
+'gl: unavailable (reason)' and the run goes on.
+
+Progress goes to stderr, the table to stdout (or --output). Times are wall-clock: other
+processes on the machine change them; the load average is reported.
+
+examples:
+  softraster bench
+  softraster bench fig4-roll --backends numba,gl --modes soup,indexed --repeat 5
+  softraster bench fig2-default fig3-lit-front --backends numpy,numba --width 640 --height 360
+"""
+
+
+def _csv(choices):
+    def parse(text: str) -> list[str]:
+        items = [t.strip() for t in text.split(",") if t.strip()]
+        bad = [t for t in items if t not in choices]
+        if bad or not items:
+            raise argparse.ArgumentTypeError(f"expected a comma-separated list of {', '.join(choices)}; got {text!r}")
+        return list(dict.fromkeys(items))
+
+    return parse
+
+
+def _positive(text: str) -> int:
+    try:
+        n = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+    if n < 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1, got {n}")
+    return n
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    from ..bench import BACKEND_NAMES
+    from ..figures import MODES
+
+    parser.add_argument("scenes", metavar="SCENE", nargs="*", default=["fig4-roll"],
+                        help="figure views or .toml scene files (default: fig4-roll)")
+    parser.add_argument("--backends", type=_csv(BACKEND_NAMES), default=list(BACKEND_NAMES),
+                        help="comma-separated (default: numpy,numba,gl)")
+    parser.add_argument("--modes", type=_csv(MODES), default=["soup", "indexed"],
+                        help="comma-separated (default: soup,indexed)")
+    parser.add_argument("--repeat", type=_positive, default=3, metavar="N",
+                        help="warm frames per combination, after one warm-up frame (default: 3)")
+    parser.add_argument("--width", type=_positive, metavar="W", help="image width (default: the scene's, 1280)")
+    parser.add_argument("--height", type=_positive, metavar="H", help="image height (default: the scene's, 720)")
+    parser.add_argument("--gl-timing", choices=["auto", "wall", "timestamp"], default="auto",
+                        help="auto: wall time on llvmpipe/softpipe, GL_TIMESTAMP queries on other drivers")
+    parser.add_argument("--output", "-o", type=Path, metavar="FILE.md", help="write the report here instead of stdout")
+
+
+def _scene(name: str, mode: str, args):
+    from ..figures import FIGURES, figure_scene
+
+    size = {k: v for k, v in (("width", args.width), ("height", args.height)) if v is not None}
+    if name in FIGURES:
+        return figure_scene(name, mode=mode, **size)
+    if name.lower().endswith(".toml") or Path(name).is_file():
+        from ..scenefile import load_scene_file
+
+        return load_scene_file(name, width=args.width, height=args.height, mode=mode)
+    raise ValueError(f"unknown scene {name!r}: not a figure view or a .toml file ('softraster scenes' lists them)")
+
+
+def run(args) -> int:
+    from .. import bench as B
+
+    load_before = os.getloadavg()[0] if hasattr(os, "getloadavg") else None
+    scenes = {(name, mode): _scene(name, mode, args) for name in args.scenes for mode in args.modes}  # bad names fail early
+
+    gl, gl_error = None, None
+    if "gl" in args.backends:
+        try:
+            import moderngl  # noqa: F401
+
+            gl = B.GLBench(args.gl_timing)
+        except Exception as exc:  # no moderngl, no libEGL, no 4.3 context: say so and go on
+            gl_error = f"{type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''}".rstrip(": ")
+            print(f"gl: unavailable ({gl_error})", file=sys.stderr)
+
+    results = []
+    try:
+        for (name, mode), scene in scenes.items():
+            n_tri = B.scene_triangles(scene)
+            for backend in args.backends:
+                m = B.Measurement(name, mode, backend, n_tri)
+                if backend == "gl" and gl is None:
+                    m.error = gl_error or "not available"
+                    results.append(m)
+                    continue
+                B._log(f"bench: {name} {mode} {backend}: {len(scene.draws)} draws, {n_tri:,} triangles, "
+                       f"{args.repeat} frames after a warm-up ...")
+                t0 = time.perf_counter()
+                try:
+                    if backend == "gl":
+                        gl.measure(scene, args.repeat, m)
+                    else:
+                        B.measure_software(backend, scene, args.repeat, m)
+                except Exception as exc:
+                    if backend != "gl":
+                        raise
+                    m.error = f"{type(exc).__name__}: {exc}".splitlines()[0]
+                    print(f"gl: unavailable ({m.error})", file=sys.stderr)
+                else:
+                    B._log(f"bench: {name} {mode} {backend}: median {m.median * 1e3:,.1f} ms "
+                           f"({time.perf_counter() - t0:.1f} s in all)")
+                results.append(m)
+    finally:
+        if gl is not None:
+            gl.release()
+
+    load_after = os.getloadavg()[0] if hasattr(os, "getloadavg") else None
+    lines = ["## softraster bench", ""]
+    lines += [f"{args.repeat} warm frames per row after one warm-up, median; "
+              f"{', '.join(args.scenes)} at {_size(scenes)}.", ""]
+    lines += B.markdown_table(results) + [""] + B.ratio_lines(results) + [""]
+    lines += B.machine_lines(gl, gl_error)
+    if load_before is not None:
+        lines.append(f"- 1-minute load average: {load_before:.2f} before, {load_after:.2f} after")
+    text = "\n".join(lines) + "\n"
+    if args.output:
+        args.output.write_text(text)
+        print(f"bench: wrote {args.output}", file=sys.stderr)
+    else:
+        sys.stdout.write(text)
+    return 0
+
+
+def _size(scenes) -> str:
+    sizes = sorted({(s.width, s.height) for s in scenes.values()})
+    return ", ".join(f"{w} x {h}" for w, h in sizes)

@@ -1,0 +1,375 @@
+"""The Numba backend gives frames bit-identical to the NumPy reference's.
+
+Every test renders the same scene with both backends and compares colour, linear colour (bit
+patterns, so -0.0 and +0.0 differ), depth (bit patterns) and the winning primitive of every
+pixel: figures 1-4 (figure 4 on a subset of its draws: the reference takes seconds per frame
+of 400 Armadillos), and Hypothesis-made scenes that cross the viewport, the guard band and
+the near plane, with every GL state, soup and indexed meshes, both shaders and draws that tie
+in depth.
+"""
+
+from __future__ import annotations
+
+import math
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+import softraster as sr
+from softraster import vmlib
+from softraster.assets import assets_dir
+from softraster.figures import FIGURES, figure_scene
+from softraster.mesh import SimpleMeshData, to_indexed
+from softraster.pipeline import clip
+from softraster.pipeline.render import STAGES, StageTimer, render_numpy
+from softraster.scene import Draw, DirectionalLight, OrbitCamera, Scene
+
+F32 = np.float32
+HAVE_ARMADILLO = (assets_dir() / "Armadillo.comp3811bin").exists()
+
+
+def numba_render(scene, **kw):
+    from softraster.backends import numba_backend
+
+    return numba_backend.render(scene, **kw)
+
+
+def assert_same_frame(expected: sr.Frame, actual: sr.Frame):
+    """Bit-identical frames: colour, linear colour and depth as bit patterns, primitives."""
+    assert actual.color.dtype == expected.color.dtype and actual.color.shape == expected.color.shape
+    np.testing.assert_array_equal(actual.color, expected.color, err_msg="color")
+    assert actual.linear.dtype == expected.linear.dtype == F32
+    np.testing.assert_array_equal(actual.linear.view(np.uint32), expected.linear.view(np.uint32), err_msg="linear")
+    assert actual.depth.dtype == expected.depth.dtype == F32
+    np.testing.assert_array_equal(actual.depth.view(np.uint32), expected.depth.view(np.uint32), err_msg="depth")
+    assert actual.primitive.dtype == expected.primitive.dtype
+    np.testing.assert_array_equal(actual.primitive, expected.primitive, err_msg="primitive")
+    np.testing.assert_array_equal(actual.draw_offsets, expected.draw_offsets)
+
+
+def check(scene: Scene):
+    expected = render_numpy(scene)
+    actual = numba_render(scene)
+    assert_same_frame(expected, actual)
+    return expected
+
+
+# ---- the figures ---------------------------------------------------------------------------
+
+CYLINDER_VIEWS = [name for name in FIGURES if name.startswith(("fig1", "fig2"))]
+ARMADILLO_VIEWS = [name for name in FIGURES if name.startswith("fig3")]
+needs_armadillo = pytest.mark.skipif(not HAVE_ARMADILLO, reason="assets/Armadillo.comp3811bin is missing")
+
+
+@pytest.mark.parametrize("mode", ["indexed", "soup"])
+@pytest.mark.parametrize("name", CYLINDER_VIEWS)
+def test_cylinder_figures(name, mode):
+    frame = check(figure_scene(name, mode))
+    assert frame.covered.sum() > 10_000
+
+
+@needs_armadillo
+@pytest.mark.parametrize("name", ARMADILLO_VIEWS)
+def test_armadillo_figures(name):
+    frame = check(figure_scene(name))
+    assert frame.covered.sum() > 10_000
+
+
+@needs_armadillo
+def test_armadillo_soup():
+    check(figure_scene("fig3-lit-three-quarter", "soup", width=320, height=180))
+
+
+@needs_armadillo
+@pytest.mark.parametrize("mode", ["indexed", "soup"])
+def test_roll_subset(mode):
+    """Figure 4 at full size, 8 of its 400 draws (front row, back row, the middle, a corner)."""
+    scene = figure_scene("fig4-roll", mode)
+    scene = scene.replace(draws=[scene.draws[i] for i in (0, 9, 19, 190, 210, 380, 390, 399)])
+    frame = check(scene)
+    assert len(np.unique(frame.draw_index())) == 9  # every draw wins pixels (and the clear colour)
+
+
+@needs_armadillo
+def test_roll_small_frame():
+    """40 of the Armadillos into 96 x 54 pixels: every triangle is tiny, most hold no centre."""
+    scene = figure_scene("fig4-roll", width=96, height=54)
+    check(scene.replace(draws=scene.draws[3::10]))
+
+
+# ---- scenes made to exercise every path ---------------------------------------------------
+
+coord = st.floats(-3.0, 3.0, allow_nan=False, width=32)
+
+
+@st.composite
+def meshes(draw, max_triangles=6):
+    """Soup or indexed, with (rarely) huge or non-finite coordinates, a shared pool of vertices."""
+    n_tri = draw(st.integers(1, max_triangles))
+    n_vert = 3 * n_tri
+    pos = np.array([[draw(coord) for _ in range(3)] for _ in range(n_vert)], F32)
+    if draw(st.integers(0, 7)) == 0:  # far beyond the guard band, or not finite
+        i = draw(st.integers(0, n_vert - 1))
+        pos[i, draw(st.integers(0, 2))] = draw(st.sampled_from([3e4, -3e4, 1e30, np.inf, np.nan]))
+    col = np.array([[draw(st.floats(0.0, 1.5, width=32)) for _ in range(3)] for _ in range(n_vert)], F32)
+    nrm = np.array([[draw(st.floats(-1.0, 1.0, width=32)) for _ in range(3)] for _ in range(n_vert)], F32)
+    if draw(st.integers(0, 5)) == 0:
+        nrm[0] = (0.0, -0.0, 0.0)  # normalize(0) is NaN: the output stage clamps it to 0
+    mesh = SimpleMeshData(pos, col, nrm)
+    if draw(st.booleans()):
+        mesh = to_indexed(mesh)
+        if draw(st.booleans()):  # reuse vertices across triangles, in any order
+            idx = np.array([draw(st.integers(0, mesh.vertex_count - 1)) for _ in range(3 * n_tri)], np.uint32)
+            mesh = SimpleMeshData(mesh.positions, mesh.colors, mesh.normals, idx)
+    return mesh
+
+
+@st.composite
+def scenes(draw):
+    width, height = draw(st.sampled_from([(16, 16), (23, 17), (40, 24), (7, 31)]))
+    n = draw(st.integers(1, 4))
+    draws = []
+    for _ in range(n):
+        if draws and draw(st.integers(0, 3)) == 0:  # the same draw again: equal depths everywhere
+            draws.append(draws[-1] if draw(st.booleans()) else Draw(draws[-1].mesh, draws[-1].model2world,
+                                                                        draw(st.sampled_from(["lit", "normals"]))))
+            continue
+        m = vmlib.make_translation([draw(st.floats(-1.0, 1.0)) for _ in range(3)]) @ vmlib.make_rotation_y(
+            draw(st.floats(-math.pi, math.pi))) @ vmlib.make_scaling(*(draw(st.sampled_from([1.0, -1.0, 0.5, 2.0]))
+                                                                       for _ in range(3)))
+        draws.append(Draw(draw(meshes()), m, draw(st.sampled_from(["lit", "normals"]))))
+    # radius below the meshes' extent puts the camera among them: triangles cross the near plane
+    camera = OrbitCamera(draw(st.floats(-math.pi, math.pi)), draw(st.floats(-1.5, 1.5)),
+                         draw(st.sampled_from([0.05, 0.5, 1.5, 4.0, 10.0, 60.0])))
+    projection = None
+    if draw(st.integers(0, 3)) == 0:  # a wide or narrow field of view, near and far planes close
+        projection = vmlib.make_perspective_projection(draw(st.floats(0.2, 2.8)), width / height,
+                                                       draw(st.sampled_from([0.01, 0.1, 1.0])),
+                                                       draw(st.sampled_from([2.0, 5.0, 100.0])))
+    light = DirectionalLight(direction=[draw(st.floats(-1.0, 1.0)) for _ in range(2)] + [0.5],
+                             diffuse=[draw(st.floats(0.0, 1.0)) for _ in range(3)],
+                             ambient=[draw(st.sampled_from([0.0, -0.0, 0.05, 0.3])) for _ in range(3)])
+    return Scene(draws, width=width, height=height, camera=camera, projection=projection, light=light,
+                 clear_color=[draw(st.floats(-0.5, 1.5)) for _ in range(3)], depth_test=draw(st.booleans()),
+                 cull_back_faces=draw(st.booleans()), srgb=draw(st.booleans()))
+
+
+@settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(scenes())
+def test_random_scenes(scene):
+    check(scene)
+
+
+@settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.integers(0, 2**32 - 1), st.booleans(), st.booleans())
+def test_many_triangles_through_the_near_plane(seed, cull, depth_test):
+    """Hundreds of overlapping triangles around a camera inside them: many are clipped."""
+    rng = np.random.default_rng(seed)
+    n = 300
+    pos = rng.uniform(-2.0, 2.0, (3 * n, 3)).astype(F32)
+    mesh = SimpleMeshData(pos, rng.uniform(0, 1, (3 * n, 3)).astype(F32), rng.normal(size=(3 * n, 3)).astype(F32))
+    scene = Scene([Draw(mesh), Draw(to_indexed(mesh), vmlib.make_rotation_y(0.3), "normals")], width=48, height=32,
+                  camera=OrbitCamera(0.3, 0.2, 0.05), cull_back_faces=cull, depth_test=depth_test)
+    check(scene)
+
+
+def _counting_clip(monkeypatch):
+    from softraster.backends import numba_backend
+
+    calls = []
+    real = numba_backend._clip_crossing
+
+    def counting(*args):
+        out = real(*args)
+        calls.append(out[0].shape[0])  # pieces kept
+        return out
+
+    monkeypatch.setattr(numba_backend, "_clip_crossing", counting)
+    return calls
+
+
+@pytest.mark.parametrize("cull", [True, False])
+def test_clipped_triangles_win_pixels(monkeypatch, cull):
+    """Triangles through the near plane and beyond the guard band: their pieces cover pixels."""
+    calls = _counting_clip(monkeypatch)
+    pos = np.array([[-2, -2, -0.05], [2, -2, -0.05], [0, 2, -3.0],  # through the near plane (n = 0.1)
+                    [-1, -1, -2.0], [1e5, -0.5, -2.0], [-1, 1, -2.0],  # far beyond the guard band in x
+                    [0.5, -0.2, 0.5], [0.6, 0.2, -1.5], [-0.4, 0.3, -0.8]], F32)  # behind the camera and in front
+    pos = np.concatenate([pos, pos[:, [0, 2, 1]] * F32([1, 1, 1])])
+    n = pos.shape[0]
+    mesh = SimpleMeshData(pos, np.full((n, 3), 0.7, F32), np.tile(F32([0, 0, 1]), (n, 1)))
+    scene = Scene([Draw(mesh), Draw(to_indexed(mesh), shading="normals")], width=40, height=30,
+                  camera=np.eye(4, dtype=F32), cull_back_faces=cull)
+    frame = check(scene)
+    assert calls and sum(calls) > 0
+    assert frame.covered.sum() > 100
+
+
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.data())
+def test_exact_ties_on_shared_edges(data):
+    """Edge pairs and fans with corners on pixel centres or half pixels, placed exactly in window
+    space: centres lie on shared edges (horizontal ones too) and the tie rule decides them."""
+    from softraster.testing import flat_scene, fixed_to_ndc
+    from softraster.testing import strategies as sst
+
+    width, height = data.draw(st.sampled_from([(16, 16), (17, 11), (24, 13)]))
+    if data.draw(st.booleans()):
+        tris = data.draw(sst.edge_pairs(width, height)).reshape(-1, 2)
+    else:
+        centre, ring = data.draw(sst.fans(width, height))
+        n = ring.shape[0]
+        tris = np.concatenate([[centre, ring[i], ring[(i + 1) % n]] for i in range(n)])
+    ndc = fixed_to_ndc(tris[:, 0], tris[:, 1], width, height)
+    z = np.full((ndc.shape[0], 1), data.draw(st.sampled_from([0.0, 0.3])), F32)
+    pos = np.concatenate([ndc, z], axis=1)
+    if data.draw(st.booleans()):
+        pos = pos.reshape(-1, 3, 3)[:, [0, 2, 1]].reshape(-1, 3)  # the other winding
+    rng = np.random.default_rng(data.draw(st.integers(0, 2**32 - 1)))
+    mesh = SimpleMeshData(pos, rng.uniform(0, 1, (pos.shape[0], 3)).astype(F32), np.tile(F32([0, 0, 1]), (pos.shape[0], 1)))
+    check(flat_scene([mesh], width, height, cull_back_faces=False, depth_test=data.draw(st.booleans())))
+
+
+def test_edge_rule_is_the_references():
+    """The kernels' edge function and tie rule against ``setup.edge_coefficients``."""
+    from softraster.backends import numba_kernels as K
+    from softraster.pipeline import setup
+
+    rng = np.random.default_rng(7)
+    x = rng.integers(-3, 4, (500, 3)) * 128
+    y = rng.integers(-3, 4, (500, 3)) * 128
+    t = setup.Triangles(np.zeros((500, 3), np.int64), np.zeros(500, np.int64), x, y, np.ones(500, np.int64),
+                        np.zeros((500, 4), np.int64))
+    a, b, c, owns = setup.edge_coefficients(t)
+    for k in range(500):
+        for i in range(3):
+            j, m = (i + 1) % 3, (i + 2) % 3
+            assert K._edge(x[k, j], y[k, j], x[k, m], y[k, m]) == (a[k, i], b[k, i], c[k, i], int(owns[k, i]) - 1)
+
+
+def test_hypothesis_strategies_scenes():
+    """The project's own scene strategy (softraster.testing.strategies.scenes)."""
+    from softraster.testing import strategies as sst
+
+    @settings(max_examples=50, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+    @given(sst.scenes())
+    def inner(scene):
+        check(scene)
+
+    inner()
+
+
+def test_edge_cases_of_the_frame():
+    mesh = figure_scene("fig2-default").draws[0].mesh
+    check(Scene([], width=5, height=3))  # nothing drawn
+    check(Scene([Draw(mesh)], width=1, height=1))
+    check(Scene([Draw(mesh)], width=300, height=1, camera=OrbitCamera(0.2, 0.1, 3.0)))
+    empty = SimpleMeshData(np.zeros((0, 3), F32), np.zeros((0, 3), F32), np.zeros((0, 3), F32))
+    check(Scene([Draw(empty), Draw(mesh)], width=32, height=32))
+
+
+# ---- pieces of the design -------------------------------------------------------------------
+
+
+def test_draws_outside_the_frustum_are_skipped_without_changing_pixels():
+    """A mesh behind the camera or beyond the far plane is skipped; a mesh that merely touches
+    a plane is not."""
+    mesh = figure_scene("fig2-default").draws[0].mesh
+    planes = clip.clip_planes(64, 48)
+    scene = Scene([Draw(mesh)], width=64, height=48)
+    lo, hi = mesh.positions.min(axis=0), mesh.positions.max(axis=0)
+    behind = scene.uniforms(Draw(mesh, vmlib.make_translation((0.0, 0.0, 20.0))))[0]
+    beyond = scene.uniforms(Draw(mesh, vmlib.make_translation((0.0, 0.0, -200.0))))[0]
+    visible = scene.uniforms(Draw(mesh))[0]
+    assert clip.bounds_outside_frustum(lo, hi, behind, planes)
+    assert clip.bounds_outside_frustum(lo, hi, beyond, planes)
+    assert not clip.bounds_outside_frustum(lo, hi, visible, planes)
+    assert not clip.bounds_outside_frustum(lo * np.inf, hi, visible, planes)
+    scene = Scene([Draw(mesh, vmlib.make_translation((0.0, 0.0, 20.0))), Draw(mesh)], width=64, height=48)
+    check(scene)
+
+
+def test_a_skipped_draw_would_have_drawn_nothing():
+    """Sweep a mesh across the near, far and side planes: whenever the bounds test skips the
+    draw, the reference pipeline run without the skip keeps no triangle at all (not even a
+    clipped piece), and close to each plane the skip stops before the mesh enters."""
+    from softraster.pipeline import render as R
+
+    mesh = figure_scene("fig2-default").draws[0].mesh
+    lo, hi = mesh.positions.min(axis=0), mesh.positions.max(axis=0)
+    planes = clip.clip_planes(32, 24)
+    skipped = drawn = 0
+    for axis, values in ((2, np.linspace(-106.0, -85.0, 120)), (2, np.linspace(5.0, 15.0, 120)),
+                         (0, np.linspace(-2000.0, -400.0, 60)), (1, np.linspace(400.0, 3000.0, 60))):
+        for v in values:
+            t = [0.0, 0.0, -10.0]
+            t[axis] = float(v)
+            scene = Scene([Draw(mesh, vmlib.make_translation(t))], width=32, height=24)
+            pcw = scene.uniforms(scene.draws[0])[0]
+            if clip.bounds_outside_frustum(lo, hi, pcw, planes):
+                skipped += 1
+                assert R.draw_geometry(scene, scene.draws[0], 0).tri.shape[0] == 0, t
+            else:
+                drawn += 1
+    assert skipped > 100 and drawn > 100
+
+
+def test_stage_timer_reports_every_stage():
+    scene = figure_scene("fig2-top", width=64, height=48)
+    for render in (render_numpy, numba_render):
+        timer = StageTimer()
+        render(scene, timer=timer)
+        assert set(timer.seconds) == set(STAGES)
+        assert all(t >= 0 for t in timer.seconds.values()) and sum(timer.seconds.values()) > 0
+
+
+def test_progress_is_called_per_draw():
+    mesh = figure_scene("fig2-default").draws[0].mesh
+    calls = []
+    numba_render(Scene([Draw(mesh), Draw(mesh)], width=8, height=8), progress=lambda i, n: calls.append((i, n)))
+    assert calls == [(1, 2), (2, 2)]
+
+
+def test_scalar_helpers_follow_numpy_on_special_values():
+    from softraster.backends import numba_kernels as K
+    from softraster.pipeline import output
+
+    special = np.array([-0.0, 0.0, np.nan, -np.nan, np.inf, -np.inf, 1e-45, -1e-45, 0.5, 1.0, 2.0, -1.0,
+                        np.nextafter(F32(1), F32(2))], F32)
+    clamped = output.clamp01(special)
+    assert np.array_equal(np.array([K.clamp01(v) for v in special], F32).view(np.uint32), clamped.view(np.uint32))
+    maxed = np.maximum(F32(0.0), special)
+    ours = np.array([K.np_maximum(F32(0.0), v) for v in special], F32)
+    assert np.array_equal(np.isnan(ours), np.isnan(maxed))
+    ok = ~np.isnan(maxed)
+    assert np.array_equal(ours[ok].view(np.uint32), maxed[ok].view(np.uint32))
+
+
+def test_encode_matches_the_reference_around_every_threshold():
+    """The output stage's twin on every float32 within 3 ulps of each sRGB threshold."""
+    from softraster.backends import numba_kernels as K
+    from softraster.pipeline import output
+
+    t32 = output.SRGB_THRESHOLDS.astype(F32)
+    near = [t32]
+    for _ in range(3):
+        near.append(np.nextafter(near[-1], F32(2)))
+    lower = [t32]
+    for _ in range(3):
+        lower.append(np.nextafter(lower[-1], F32(-1)))
+    values = np.clip(np.concatenate(near + lower + [np.linspace(0, 1, 4001, dtype=F32), np.array([0.0, -0.0, 1.0], F32)]),
+                     0, 1).astype(F32)
+    linear = np.repeat(values[:, None], 3, axis=1)
+    for srgb in (True, False):
+        color = np.empty(linear.shape, np.uint8)
+        K.encode(linear, srgb, output.SRGB_THRESHOLDS, color)
+        np.testing.assert_array_equal(color, output.encode(linear, srgb))
+
+
+def test_importing_softraster_does_not_import_numba():
+    code = "import sys, softraster; softraster.render; assert 'numba' not in sys.modules, 'numba imported'"
+    subprocess.run([sys.executable, "-c", code], check=True)
