@@ -40,7 +40,8 @@ from .scene import Scene
 
 #: reason flags of :attr:`Tolerance.reason`
 EDGE, DEPTH, INTERP = 1, 2, 4
-#: window-depth difference under which two surfaces may swap (4 steps of 24 bits)
+#: window-depth rounding another implementation may differ by (4 steps of 24 bits); the
+#: depth plane's move with the snapped corners comes on top, per triangle
 DEPTH_SLACK = 4.0 / (1 << 24)
 #: how far (in 8-bit codes) an encoder may land from the exact, unrounded code
 ROUNDING_CODES = 1.0
@@ -161,6 +162,7 @@ class _Batch:
     blocks : (F,) bool -- ... with this triangle or its neighbour across a shared edge
     bary : (F, 3) float64 -- screen-space weights (slightly outside [0, 1] beyond an edge)
     z : (F,) float64 -- window depth, unquantised
+    z_slack : (F,) float64 -- how far another implementation's depth may lie from ``z``
     jitter : (a, b, reach) -- the fragments' edge coefficients ((F, 3) int64) and how far
         (fixed point, (F,) float64) the sample may effectively sit from the centre when
         another implementation sets up its attribute planes
@@ -174,6 +176,7 @@ class _Batch:
     blocks: np.ndarray
     bary: np.ndarray
     z: np.ndarray
+    z_slack: np.ndarray
     jitter: np.ndarray
 
 
@@ -193,6 +196,10 @@ def _fragments(scene: Scene, subpixel_bits: int):
         # attribute planes: corners off by the interpolation reach (plus, where a GPU may
         # clip differently, the clipping margin)
         reach = INTERP_REACH_STEPS + (delta - margin_px * setup.ONE)
+        # depth planes move with the corners too: by the depth gradient times the margin
+        z_corner = geom.win.z_win[tris.tri].astype(np.float64)
+        grad = (np.abs((a * z_corner).sum(axis=1)) + np.abs((b * z_corner).sum(axis=1))) / tris.area2
+        z_slack = DEPTH_SLACK + 2 * delta * grad
         for frags in raster.rasterize(tris, scene.width, slack=slack):
             t = frags.tri
             clear_of_edges = frags.edge - slack[t] > 0
@@ -206,7 +213,7 @@ def _fragments(scene: Scene, subpixel_bits: int):
             bary = raster.barycentrics(frags, tris)
             zc = geom.win.z_win[tris.tri[t]]
             z = bary[:, 0] * zc[:, 0] + bary[:, 1] * zc[:, 1] + bary[:, 2] * zc[:, 2]
-            yield _Batch(draw, geom, tris, frags, sure, blocks, bary, z, (a[t], b[t], reach[t]))
+            yield _Batch(draw, geom, tris, frags, sure, blocks, bary, z, z_slack[t], (a[t], b[t], reach[t]))
 
 
 def _code_units(colour: np.ndarray, srgb: bool) -> np.ndarray:
@@ -282,7 +289,7 @@ def compute_tolerance(scene: Scene, subpixel_bits: int = 8) -> Tolerance:
     for bt in _fragments(scene, subpixel_bits):
         pix, unsure = bt.frags.pix, ~bt.sure
         paired[pix[bt.blocks & unsure]] = True
-        key = bt.z if depth_test else bt.tris.seq[bt.frags.tri]
+        key = bt.z + bt.z_slack if depth_test else bt.tris.seq[bt.frags.tri]  # as deep as it may be
         if depth_test:
             np.minimum.at(blocker, pix[bt.sure], key[bt.sure])
             np.maximum.at(farthest, pix[unsure], key[unsure])
@@ -303,7 +310,7 @@ def compute_tolerance(scene: Scene, subpixel_bits: int = 8) -> Tolerance:
     for bt in _fragments(scene, subpixel_bits):
         pix = bt.frags.pix
         if scene.depth_test:
-            cand = bt.z <= blocker[pix] + 2 * DEPTH_SLACK
+            cand = bt.z - bt.z_slack <= blocker[pix]  # may be nearer than what surely blocks
         else:
             cand = bt.tris.seq[bt.frags.tri] >= blocker[pix]
         if not np.any(cand):
