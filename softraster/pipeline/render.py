@@ -189,21 +189,31 @@ def fragment_shader(scene: Scene, draw: Draw) -> Callable[[np.ndarray], np.ndarr
     return lambda v: shade.shade_normals(v[:, 3:])
 
 
-def draw_outside_frustum(scene: Scene, draw: Draw) -> bool:
-    """Whether the whole draw lies outside one frustum plane, so that skipping it changes
-    no pixel (:func:`clip.bounds_outside_frustum` on the mesh's bounding box)."""
-    positions = draw.mesh.positions
+def mesh_bounds(mesh) -> tuple[np.ndarray, np.ndarray] | None:
+    """The object-space bounding box ``(lo, hi)`` of a mesh's positions, ``None`` if it has none."""
+    positions = mesh.positions
     if positions.shape[0] == 0:
+        return None
+    return positions.min(axis=0), positions.max(axis=0)
+
+
+def draw_outside_frustum(scene: Scene, draw: Draw, bounds=False) -> bool:
+    """Whether the whole draw lies outside one frustum plane, so that skipping it changes
+    no pixel (:func:`clip.bounds_outside_frustum` on the mesh's bounding box; ``bounds`` is
+    :func:`mesh_bounds` of the draw's mesh, computed here if not given)."""
+    if bounds is False:
+        bounds = mesh_bounds(draw.mesh)
+    if bounds is None:
         return True
     proj_camera_world, _ = scene.uniforms(draw)
-    return clip.bounds_outside_frustum(positions.min(axis=0), positions.max(axis=0), proj_camera_world,
-                                       clip.clip_planes(scene.width, scene.height))
+    return clip.bounds_outside_frustum(*bounds, proj_camera_world, clip.clip_planes(scene.width, scene.height))
 
 
-def render_draw(scene: Scene, draw: Draw, first_seq: int, fb: FrameBuffers, timer=NO_TIMER) -> None:
-    """Run one draw call through every stage into ``fb`` (``timer``: a :class:`StageTimer`)."""
+def render_draw(scene: Scene, draw: Draw, first_seq: int, fb: FrameBuffers, timer=NO_TIMER, bounds=False) -> None:
+    """Run one draw call through every stage into ``fb`` (``timer``: a :class:`StageTimer`;
+    ``bounds``: :func:`mesh_bounds` of the draw's mesh, if known)."""
     with timer("clip and setup"):
-        if draw_outside_frustum(scene, draw):
+        if draw_outside_frustum(scene, draw, bounds):
             return
     geom = draw_geometry(scene, draw, first_seq, timer)
     win = geom.win
@@ -242,8 +252,12 @@ def render_numpy(scene: Scene, progress=None, timer=None, **_options) -> Frame:
     timer = NO_TIMER if timer is None else timer
     offsets = draw_offsets(scene)
     fb = FrameBuffers(scene)
+    bounds = {}  # id(mesh) -> mesh_bounds(mesh): the roll draws one mesh 400 times
     for i, draw in enumerate(scene.draws):
-        render_draw(scene, draw, int(offsets[i]), fb, timer)
+        key = id(draw.mesh)
+        if key not in bounds:
+            bounds[key] = mesh_bounds(draw.mesh)
+        render_draw(scene, draw, int(offsets[i]), fb, timer, bounds[key])
         if progress is not None:
             progress(i + 1, len(scene.draws))
     with timer("output"):
