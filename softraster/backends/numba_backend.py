@@ -1,25 +1,31 @@
 """The Numba backend: the reference pipeline compiled, with bit-identical frames.
 
-``render(scene)`` runs the stages of :func:`softraster.pipeline.render.render_numpy`, draw by
-draw, with the kernels of :mod:`softraster.backends.numba_kernels` (each the twin of NumPy
-stage functions, named in its docstring). Per draw:
+``render(scene)`` runs the stages of :func:`softraster.pipeline.render.render_numpy` with the
+kernels of :mod:`softraster.backends.numba_kernels` (each the twin of NumPy stage functions,
+named in its docstring). Consecutive draws of one mesh (the roll: 400 draws of one
+Armadillo) go through the stages together, as a *batch*, so that each stage is one parallel
+region for many draws:
 
-1. skip the draw if its mesh's bounding box lies outside one frustum plane
+1. draws whose mesh's bounding box lies outside one frustum plane are skipped
    (:func:`softraster.pipeline.clip.bounds_outside_frustum`, as the reference does);
-2. ``vertex_stage``: once per stored vertex (indexed drawing reuses every transformed
-   vertex; a soup transforms every corner): clip position, outcodes, window position, snap;
+2. ``vertex_stage``: once per stored vertex and draw (indexed drawing reuses every
+   transformed vertex; a soup transforms every corner): clip position, outcodes, window
+   position, snap, and each vertex's first / last pixel centre;
 3. ``setup_triangles``: the pixel-centre box first (most triangles of the roll hold no pixel
    centre and cost three 8-byte loads), then classification, facing and culling. The rare
    triangles that cross the near/far plane (or the guard band) are clipped by the
    reference's own code (:func:`clip.clip_triangles`, :func:`setup.to_window`) and set up
-   after the others, as in the reference;
-4. ``rasterize``: coverage, depth and the depth test, parallel over interleaved bands;
-5. ``shade_pixels``: the fragment shader, once per pixel the draw won (the shader is pure,
-   so shading a draw's final winners equals the reference's shading of every winner).
+   after their draw's other triangles, as in the reference;
+4. ``rasterize``: coverage, depth and the depth test, draw after draw, parallel over
+   interleaved bands of pixel rows;
+5. ``shade_pixels``: the fragment shader, once per pixel the batch won (the shader is pure,
+   so shading the final winners equals the reference's shading of every winner).
 
 Then the output stage (``encode``, ``depth_from_keys``), twins of the reference's. Scratch
-buffers are made once per ``render`` call, grown to the largest mesh drawn and reused by
-every draw; memory is a few bytes per pixel and per vertex of the largest mesh.
+buffers are made once per ``render`` call and reused by every batch: a few bytes per pixel,
+and at most about 64 MiB per batch (:data:`BATCH_VERTICES`). Small frames run on one thread,
+and so do the raster and shade stages of batches that keep few triangles: a parallel region
+costs more than it saves there, and far more when other processes hold the cores.
 """
 
 from __future__ import annotations
@@ -43,6 +49,8 @@ BATCH_VERTICES = 1 << 22
 #: Frames with less work than this (vertices + triangles + pixels / 4) run on one thread:
 #: a parallel region costs more than it saves there (and much more when the cores are busy).
 SMALL_WORK = 1 << 18
+#: Batches that keep fewer triangles than this are rasterized and shaded on one thread.
+SMALL_RASTER = 1 << 15
 RENDERER = "softraster numba"
 
 _EMPTY_VAR = np.zeros((0, 6), F32)
@@ -70,6 +78,7 @@ class _Frame:
         rows_per_group = np.bincount((rows >> BAND_SHIFT) % n_groups, minlength=n_groups)
         self.won_start = np.concatenate([[0], np.cumsum(rows_per_group * w)[:-1]]).astype(np.int64)
         self.won_count = np.zeros(n_groups, np.int64)
+        self.won_start_1, self.won_count_1 = np.zeros(1, np.int64), np.zeros(1, np.int64)  # one group: all rows
 
     def to_frame(self, scene: Scene, offsets: np.ndarray) -> Frame:
         """Twin of ``FrameBuffers.to_frame``."""
@@ -258,19 +267,29 @@ def _render_batch(scene, batch, batch_id, view, fb, scratch, n_groups, timer):
             pieces, piece_start, extra_var, extra_depth = _clip_crossing(scene, batch, mats, normal_mats, view,
                                                                          cross_count, scratch)
 
-    # 4.-5. coverage, depth, depth test
-    with timer("raster"):
-        K.rasterize(indices, n_tri, scratch.xy, scratch.bb, scratch.rec, rec_count, pieces, piece_start, px,
-                    py, pz, mats, extra_depth, first_seq, scene.depth_test, width, BAND_SHIFT, batch_id, fb.key,
-                    fb.winner, fb.stamp, fb.won, fb.won_start, fb.won_count)
+    # a few small triangles (the roll: some thousands a batch) are rasterized on one thread
+    n_records = int(rec_count.sum()) + pieces.shape[0]
+    serial = n_groups > 1 and n_records < SMALL_RASTER
+    won_start, won_count = (fb.won_start_1, fb.won_count_1) if serial else (fb.won_start, fb.won_count)
+    if serial:
+        numba.set_num_threads(1)
+    try:
+        # 4.-5. coverage, depth, depth test
+        with timer("raster"):
+            K.rasterize(indices, n_tri, scratch.xy, scratch.bb, scratch.rec, rec_count, pieces, piece_start, px,
+                        py, pz, mats, extra_depth, first_seq, scene.depth_test, width, BAND_SHIFT, batch_id, fb.key,
+                        fb.winner, fb.stamp, fb.won, won_start, won_count)
 
-    # 6. fragment shader on the pixels this batch won
-    with timer("shade"):
-        light = scene.light
-        K.shade_pixels(indices, n_tri, scratch.xy, scratch.rec, pieces, fb.winner, fb.won, fb.won_start,
-                       fb.won_count, px, py, pz, mats, extra_depth, first_seq, width, mesh.colors, mesh.normals,
-                       normal_mats, extra_var, np.array(batch.lit), light.direction, light.diffuse, light.ambient,
-                       fb.linear, fb.primitive)
+        # 6. fragment shader on the pixels this batch won
+        with timer("shade"):
+            light = scene.light
+            K.shade_pixels(indices, n_tri, scratch.xy, scratch.rec, pieces, fb.winner, fb.won, won_start, won_count,
+                           px, py, pz, mats, extra_depth, first_seq, width, mesh.colors, mesh.normals, normal_mats,
+                           extra_var, np.array(batch.lit), light.direction, light.diffuse, light.ambient, fb.linear,
+                           fb.primitive)
+    finally:
+        if serial:
+            numba.set_num_threads(n_groups)
 
 
 def _clip_crossing(scene, batch, mats, normal_mats, view, cross_count, scratch):

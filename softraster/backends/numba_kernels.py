@@ -31,9 +31,11 @@ rasterizer, so they are computed there (:func:`window_depth`, the same bits as
 ``setup.to_window``), and so are the normals (:func:`_varyings`), for the corners of
 fragments that win a pixel.
 
-The kernels are parallel over the cores and deterministic: vertices and triangles are split
-into fixed ranges that write disjoint outputs, and pixels into interleaved horizontal bands,
-each band visiting the draw's triangles in submission order. The depth resolve is the
+Kernels work on a *batch*: ``B`` consecutive draws of one mesh (``mats`` holds their
+matrices; draw ``b``'s vertex ``v`` is entry ``b V + v`` of ``xy`` and ``bb``). They are
+parallel over the cores and deterministic: vertices and triangles are split into fixed
+ranges that write disjoint outputs, and pixels into interleaved horizontal bands, each band
+visiting the draws in order and each draw's triangles in submission order. The depth resolve is the
 reference's per-pixel lexicographic minimum of ``(depth24, seq)``
 (:mod:`softraster.pipeline.depth`), so the partition cannot change a result.
 
