@@ -318,6 +318,18 @@ def test_a_skipped_draw_would_have_drawn_nothing():
     assert skipped > 100 and drawn > 100
 
 
+def test_bounds_test_on_a_stack_of_matrices_is_the_per_draw_test():
+    mesh = figure_scene("fig2-default").draws[0].mesh
+    lo, hi = mesh.positions.min(axis=0), mesh.positions.max(axis=0)
+    scene = Scene([Draw(mesh)], width=64, height=48)
+    mats = np.array([scene.uniforms(Draw(mesh, vmlib.make_translation((x, 0.0, z))))[0]
+                     for z in np.linspace(-200.0, 30.0, 60) for x in (0.0, 9000.0)])
+    planes = clip.clip_planes(64, 48)
+    stacked = clip.bounds_outside_frustum(lo, hi, mats, planes)
+    assert stacked.dtype == bool and stacked.shape == (120,) and 0 < stacked.sum() < 120
+    assert stacked.tolist() == [clip.bounds_outside_frustum(lo, hi, m, planes) for m in mats]
+
+
 def test_stage_timer_reports_every_stage():
     scene = figure_scene("fig2-top", width=64, height=48)
     for render in (render_numpy, numba_render):

@@ -23,7 +23,7 @@ region for many draws:
 
 Then the output stage (``encode``, ``depth_from_keys``), twins of the reference's. Scratch
 buffers are made once per ``render`` call and reused by every batch: a few bytes per pixel,
-and at most about 64 MiB per batch (:data:`BATCH_VERTICES`). Small frames run on one thread,
+and at most about 80 MiB per batch (:data:`BATCH_VERTICES`). Small frames run on one thread,
 and so do the raster and shade stages of batches that keep few triangles: a parallel region
 costs more than it saves there, and far more when other processes hold the cores.
 """
@@ -44,7 +44,8 @@ F32 = np.float32
 BAND_SHIFT = 3
 #: Vertices / triangles per parallel work item, at least.
 MIN_CHUNK = 4096
-#: Vertex (or triangle) scratch entries a batch of draws may use: 16 bytes each (64 MiB).
+#: Vertex (and triangle) scratch entries a batch of draws may use: 12 bytes per vertex and
+#: 8 per triangle, at most 80 MiB in all.
 BATCH_VERTICES = 1 << 22
 #: Frames with less work than this (vertices + triangles + pixels / 4) run on one thread:
 #: a parallel region costs more than it saves there (and much more when the cores are busy).
@@ -101,7 +102,7 @@ class _Scratch:
 
     def __init__(self):
         self.xy = np.zeros(0, np.int64)
-        self.bb = np.zeros(0, np.int64)
+        self.key = np.zeros(0, np.uint32)
         self.rec = np.zeros(0, np.int32)
         self.crossing = np.zeros(0, np.int32)
         self._meshes = {}  # id(mesh) -> (mesh, (px, py, pz), indices, bounds)
@@ -109,17 +110,17 @@ class _Scratch:
     def reserve(self, n_vertices: int, n_triangles: int):
         if self.xy.shape[0] < n_vertices:
             self.xy = np.zeros(n_vertices, np.int64)
-            self.bb = np.zeros(n_vertices, np.int64)
+            self.key = np.zeros(n_vertices, np.uint32)
         if self.rec.shape[0] < n_triangles:
             self.rec = np.zeros(n_triangles, np.int32)
             self.crossing = np.zeros(n_triangles, np.int32)
 
     def grow_vertices(self, n_vertices: int, keep: int):
-        """At least ``n_vertices`` entries in ``xy`` / ``bb``, the first ``keep`` kept."""
+        """At least ``n_vertices`` entries in ``xy`` / ``key``, the first ``keep`` kept."""
         if self.xy.shape[0] < n_vertices:
-            xy, bb = self.xy, self.bb
-            self.xy, self.bb = np.zeros(n_vertices, np.int64), np.zeros(n_vertices, np.int64)
-            self.xy[:keep], self.bb[:keep] = xy[:keep], bb[:keep]
+            xy, key = self.xy, self.key
+            self.xy, self.key = np.zeros(n_vertices, np.int64), np.zeros(n_vertices, np.uint32)
+            self.xy[:keep], self.key[:keep] = xy[:keep], key[:keep]
 
     def mesh_data(self, mesh):
         """``((px, py, pz), indices, bounds)``: coordinate arrays, the index buffer (a soup's:
@@ -200,29 +201,46 @@ def _render(scene, progress, timer, offsets, n_groups):
     scratch = _Scratch()
     view = _View(scene.width, scene.height)
     n_draws = len(scene.draws)
+    with timer("clip and setup"):
+        uniforms = [scene.uniforms(draw) for draw in scene.draws]
+        skip = _outside_frustum(scene, uniforms, scratch, view)
     batch, n_batches, reported = None, 0, 0
     for i, draw in enumerate(scene.draws):
-        mesh = draw.mesh
-        with timer("clip and setup"):
-            columns, indices, bounds = scratch.mesh_data(mesh)
-            proj_camera_world, normal_matrix = scene.uniforms(draw)
-            skip = mesh.triangle_count == 0 or bounds is None or \
-                clip.bounds_outside_frustum(*bounds, proj_camera_world, view.planes)
-        if skip:
+        if skip[i]:
             continue
+        mesh = draw.mesh
         if batch is not None and (batch.mesh is not mesh or len(batch) >= _batch_limit(mesh)):
             _render_batch(scene, batch, n_batches, view, fb, scratch, n_groups, timer)
             n_batches += 1
             reported = _report(progress, reported, batch.draw_ids[-1] + 1, n_draws)
             batch = None
         if batch is None:
+            columns, indices, _ = scratch.mesh_data(mesh)
             batch = _Batch(mesh, columns, indices)
+        proj_camera_world, normal_matrix = uniforms[i]
         batch.add(i, int(offsets[i]), proj_camera_world, normal_matrix, draw.shading == "lit")
     if batch is not None:
         _render_batch(scene, batch, n_batches, view, fb, scratch, n_groups, timer)
     _report(progress, reported, n_draws, n_draws)
     with timer("output"):
         return fb.to_frame(scene, offsets)
+
+
+def _outside_frustum(scene, uniforms, scratch, view) -> np.ndarray:
+    """``(D,) bool``: the draws to skip (empty meshes, and those whose mesh's box lies outside
+    one frustum plane: one vectorised test per distinct mesh)."""
+    skip = np.zeros(len(scene.draws), bool)
+    by_mesh = {}
+    for i, draw in enumerate(scene.draws):
+        by_mesh.setdefault(id(draw.mesh), (draw.mesh, []))[1].append(i)
+    for mesh, ids in by_mesh.values():
+        _, _, bounds = scratch.mesh_data(mesh)
+        if mesh.triangle_count == 0 or bounds is None:
+            skip[ids] = True
+        else:
+            mats = np.array([uniforms[i][0] for i in ids])
+            skip[ids] = clip.bounds_outside_frustum(*bounds, mats, view.planes)
+    return skip
 
 
 def _report(progress, reported: int, done: int, total: int) -> int:
@@ -251,14 +269,14 @@ def _render_batch(scene, batch, batch_id, view, fb, scratch, n_groups, timer):
     with timer("vertex"):
         per_draw = max(1, -(-4 * n_groups // n_draws))  # work items: about 4 per thread in all
         K.vertex_stage(px, py, pz, mats, view.view, width, height, _n_chunks(n_vert, per_draw), scratch.xy,
-                       scratch.bb)
+                       scratch.key)
 
     # 2.-3. pixel-centre boxes, classification, facing, culling; clip the few crossing triangles
     with timer("clip and setup"):
         n_chunks = _n_chunks(n_tri, per_draw)
         rec_count = np.zeros((n_draws, n_chunks), np.int64)
         cross_count = np.zeros((n_draws, n_chunks), np.int64)
-        K.setup_triangles(indices, n_tri, scratch.xy, scratch.bb, px, py, pz, mats, view.view,
+        K.setup_triangles(indices, n_tri, scratch.xy, scratch.key, px, py, pz, mats, view.view,
                           scene.cull_back_faces, n_chunks, scratch.rec, rec_count, scratch.crossing, cross_count)
         normal_mats = np.ascontiguousarray(np.array(batch.normal_mats, F32))
         pieces, piece_start = _EMPTY_PIECES, np.zeros(n_draws + 1, np.int64)
@@ -276,8 +294,8 @@ def _render_batch(scene, batch, batch_id, view, fb, scratch, n_groups, timer):
     try:
         # 4.-5. coverage, depth, depth test
         with timer("raster"):
-            K.rasterize(indices, n_tri, scratch.xy, scratch.bb, scratch.rec, rec_count, pieces, piece_start, px,
-                        py, pz, mats, extra_depth, first_seq, scene.depth_test, width, BAND_SHIFT, batch_id, fb.key,
+            K.rasterize(indices, n_tri, scratch.xy, scratch.rec, rec_count, pieces, piece_start, px, py, pz, mats,
+                        extra_depth, first_seq, scene.depth_test, width, height, BAND_SHIFT, batch_id, fb.key,
                         fb.winner, fb.stamp, fb.won, won_start, won_count)
 
         # 6. fragment shader on the pixels this batch won
@@ -328,12 +346,11 @@ def _clip_crossing(scene, batch, mats, normal_mats, view, cross_count, scratch):
     x_fix, y_fix = win.x_fix, win.y_fix
     first_x, last_x = setup.centre_range(x_fix, x_fix, scene.width)
     first_y, last_y = setup.centre_range(y_fix, y_fix, scene.height)
-    first_x, first_y = np.minimum(first_x, scene.width), np.minimum(first_y, scene.height)
-    last_x, last_y = np.maximum(last_x, -1), np.maximum(last_y, -1)
+    kx = np.minimum(first_x, scene.width) + np.maximum(last_x, -1) + 1
+    ky = np.minimum(first_y, scene.height) + np.maximum(last_y, -1) + 1
     new = slice(base, base + n_new)
     scratch.xy[new] = np.where(win.valid, (y_fix << 32) | (x_fix & 0xFFFFFFFF), K.NOT_OK)
-    scratch.bb[new] = np.where(win.valid, first_x | ((last_x & 0xFFFF) << 16) | (first_y << 32) | (last_y << 48),
-                               K.BB_ALWAYS)
+    scratch.key[new] = np.where(win.valid, kx | (ky << 16), K.KEY_ALWAYS).astype(np.uint32)
     # set the pieces up, draw by draw (setup_pieces keeps the kept ones in order, at the front)
     all_corners = np.concatenate(corners_of) + base if corners_of else np.zeros((0, 3), np.int64)
     all_tri_of = np.concatenate(tri_of) if tri_of else np.zeros(0, np.int64)
@@ -342,7 +359,7 @@ def _clip_crossing(scene, batch, mats, normal_mats, view, cross_count, scratch):
         lo, hi = piece_start[b], piece_start[b + 1]
         part = np.zeros((hi - lo, K.REC_COLUMNS), np.int32)
         part[:, K.REC_TRI], part[:, K.REC_DRAW] = all_tri_of[lo:hi], b
-        n_kept = K.setup_pieces(np.ascontiguousarray(all_corners[lo:hi]), scratch.xy, scratch.bb,
+        n_kept = K.setup_pieces(np.ascontiguousarray(all_corners[lo:hi]), scratch.xy, scene.width, scene.height,
                                 scene.cull_back_faces, part) if hi > lo else 0
         kept.append(part[:n_kept])
         kept_start.append(kept_start[-1] + n_kept)

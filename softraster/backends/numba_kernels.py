@@ -20,11 +20,16 @@ arrays form so that its loop vectorises:
 * ``xy``: the snapped window position ``x_fix | y_fix << 32`` (image orientation), or
   :data:`NOT_OK` when the vertex is outside a clip plane, not finite or not valid in window
   space (such triangles take the slow path, which recomputes the vertex's exact flags);
-* ``bb``: four int16 fields, the first and last pixel-centre index at or beyond / at or
-  before the vertex in x and in y, clamped to the viewport. The pixel-centre box of a
-  triangle (``setup.pixel_bbox``) is then a min and a max of three fields, so most triangles
-  are rejected after three 8-byte loads. A not-ok vertex gets :data:`BB_ALWAYS` (a box that
-  never rejects), so its triangle reaches the exact classification.
+* ``key``: a ``uint32`` of two 16-bit fields, ``kx | ky << 16``, that say where the vertex
+  lies among the pixel-centre lines: ``kx = first + last + 1`` where ``first`` / ``last`` are
+  the first and last pixel-centre column at or right / at or left of the vertex, clamped to
+  the viewport (``setup.centre_range`` of the vertex alone): ``kx`` is even, ``2 first``,
+  between two centre lines and odd on one. A triangle's pixel-centre box
+  (``setup.pixel_bbox``) is empty in x exactly when its three ``kx`` are equal and even (all
+  three corners between the same two centre lines, or beyond the same viewport edge): two
+  XORs and an AND reject most triangles of the roll after three 4-byte loads. A vertex that
+  is not ok gets :data:`KEY_ALWAYS` (odd in both fields: its triangles are never rejected
+  here, and reach the exact classification).
 
 Window depth and ``1/w`` are needed only at the corners of triangles that reach the
 rasterizer, so they are computed there (:func:`window_depth`, the same bits as
@@ -32,7 +37,7 @@ rasterizer, so they are computed there (:func:`window_depth`, the same bits as
 fragments that win a pixel.
 
 Kernels work on a *batch*: ``B`` consecutive draws of one mesh (``mats`` holds their
-matrices; draw ``b``'s vertex ``v`` is entry ``b V + v`` of ``xy`` and ``bb``). They are
+matrices; draw ``b``'s vertex ``v`` is entry ``b V + v`` of ``xy`` and ``key``). They are
 parallel over the cores and deterministic: vertices and triangles are split into fixed
 ranges that write disjoint outputs, and pixels into interleaved horizontal bands, each band
 visiting the draws in order and each draw's triangles in submission order. The depth resolve is the
@@ -62,14 +67,17 @@ WINDOW_INVALID = 0x80  # ``setup.to_window``'s ``valid`` is false: ``setup_trian
 
 #: ``xy`` of a vertex that is not ok (see the module docstring): x = 0, y = -2**31.
 NOT_OK = np.int64(-(1 << 63))
-#: ``bb`` of a vertex that is not ok: first centres -32768, last 32767, in x and y.
-BB_ALWAYS = np.int64((0x8000) | (0x7FFF << 16) | (0x8000 << 32) | (0x7FFF << 48))
+#: ``key`` of a vertex that is not ok: odd in x and in y (see the module docstring).
+KEY_ALWAYS = np.uint32(0x00010001)
+_KEY_ODD = np.uint32(0x00010001)
+_KEY_LOW = np.uint32(0xFFFF)
+_KEY_SHIFT = np.uint32(16)
 
 #: Columns of a set-up piece of a clipped triangle (``int32``): corners (swapped so that the
 #: doubled area is positive), triangle index within its draw (submission index minus the
-#: draw's first), the draw's place in its batch, pixel-centre bounding box (inclusive).
-REC_V0, REC_V1, REC_V2, REC_TRI, REC_DRAW, REC_X0, REC_X1, REC_Y0, REC_Y1 = range(9)
-REC_COLUMNS = 9
+#: draw's first), the draw's place in its batch.
+REC_V0, REC_V1, REC_V2, REC_TRI, REC_DRAW = range(5)
+REC_COLUMNS = 5
 
 #: Indices into the ``view`` argument, ``(6,) float32``: the guard band's ``w`` factors
 #: (``clip.clip_planes(...)[2, 3]`` and ``[4, 3]``), ``F32(width / 2)``, ``F32(height / 2)``,
@@ -116,12 +124,6 @@ def _chunk(i, n_items, n_chunks):
     return (i * n_items) // n_chunks, ((i + 1) * n_items) // n_chunks
 
 
-@njit(cache=True, inline="always")
-def _lo16(b, shift):
-    """The signed 16-bit field of ``b`` (int64) starting at bit ``shift``."""
-    return (b << (48 - shift)) >> 48
-
-
 # ---- stage 1-3, per vertex -----------------------------------------------------------------
 
 
@@ -132,7 +134,7 @@ def _clip_position(x, y, z, m, r):
 
 
 @njit(cache=True, error_model="numpy")
-def _vertex_range(px, py, pz, m, view, width, height, xy, bb):
+def _vertex_range(px, py, pz, m, view, width, height, xy, key):
     """:func:`vertex_stage` on one range (views starting at 0, so that the loop vectorises)."""
     m00, m01, m02, m03 = m[0, 0], m[0, 1], m[0, 2], m[0, 3]
     m10, m11, m12, m13 = m[1, 0], m[1, 1], m[1, 2], m[1, 3]
@@ -163,17 +165,17 @@ def _vertex_range(px, py, pz, m, view, width, height, xy, bb):
         ok = inside & finite & valid
         x_fix = np.int64(np.rint(x_win * one)) if ok else 0
         y_fix = y_flip - np.int64(np.rint(y_win * one)) if ok else 0
-        # setup.pixel_bbox per corner: first centre at or right of x, last at or left of it
+        # setup.centre_range of the vertex alone: first centre at or right of it, last at or left
         first_x = min(max(-((HALF - x_fix) >> SUBPIXEL_BITS), 0), width)
         last_x = min(max((x_fix - HALF) >> SUBPIXEL_BITS, -1), width - 1)
         first_y = min(max(-((HALF - y_fix) >> SUBPIXEL_BITS), 0), height)
         last_y = min(max((y_fix - HALF) >> SUBPIXEL_BITS, -1), height - 1)
         xy[v] = ((y_fix << 32) | (x_fix & 0xFFFFFFFF)) if ok else NOT_OK
-        bb[v] = (first_x | ((last_x & 0xFFFF) << 16) | (first_y << 32) | (last_y << 48)) if ok else BB_ALWAYS
+        key[v] = np.uint32((first_x + last_x + 1) | ((first_y + last_y + 1) << 16)) if ok else KEY_ALWAYS
 
 
 @njit(cache=True, parallel=True, error_model="numpy")
-def vertex_stage(px, py, pz, mats, view, width, height, n_chunks, xy, bb):
+def vertex_stage(px, py, pz, mats, view, width, height, n_chunks, xy, key):
     """Per-vertex work of a batch of draws of one mesh, once per stored vertex and draw (a
     soup: once per corner).
 
@@ -188,7 +190,7 @@ def vertex_stage(px, py, pz, mats, view, width, height, n_chunks, xy, bb):
     mats : (B, 4, 4) float32 -- uProjCameraWorld of each draw
     view : (6,) float32 -- see ``VIEW_*``
     width, height, n_chunks : int -- ``n_chunks`` vertex ranges per draw
-    xy, bb : (>= B V,) int64, out
+    xy : (>= B V,) int64, out; key : (>= B V,) uint32, out
     """
     n = px.shape[0]
     for item in prange(mats.shape[0] * n_chunks):
@@ -196,7 +198,7 @@ def vertex_stage(px, py, pz, mats, view, width, height, n_chunks, xy, bb):
         lo, hi = _chunk(c, n, n_chunks)
         base = b * n
         _vertex_range(px[lo:hi], py[lo:hi], pz[lo:hi], mats[b], view, width, height, xy[base + lo:base + hi],
-                      bb[base + lo:base + hi])
+                      key[base + lo:base + hi])
 
 
 @njit(cache=True, error_model="numpy")
@@ -258,12 +260,15 @@ def _corners(indices, t, base):
 
 
 @njit(cache=True, inline="always")
-def _box(b0, b1, b2):
-    """``setup.pixel_bbox`` ``(x0, x1, y0, y1)`` from the corners' ``bb`` words."""
-    x0 = min(min(_lo16(b0, 0), _lo16(b1, 0)), _lo16(b2, 0))
-    x1 = max(max(_lo16(b0, 16), _lo16(b1, 16)), _lo16(b2, 16))
-    y0 = min(min(_lo16(b0, 32), _lo16(b1, 32)), _lo16(b2, 32))
-    y1 = max(max(b0 >> 48, b1 >> 48), b2 >> 48)
+def _box(p0, p1, p2, width, height):
+    """Twin of ``setup.pixel_bbox`` (``centre_range`` of the corners' min and max) from the
+    corners' ``xy`` words: ``(x0, x1, y0, y1)``, inclusive, empty where ``x0 > x1``."""
+    xa, xb, xc = (p0 << 32) >> 32, (p1 << 32) >> 32, (p2 << 32) >> 32
+    ya, yb, yc = p0 >> 32, p1 >> 32, p2 >> 32
+    x0 = max(-((HALF - min(min(xa, xb), xc)) >> SUBPIXEL_BITS), 0)
+    x1 = min((max(max(xa, xb), xc) - HALF) >> SUBPIXEL_BITS, width - 1)
+    y0 = max(-((HALF - min(min(ya, yb), yc)) >> SUBPIXEL_BITS), 0)
+    y1 = min((max(max(ya, yb), yc) - HALF) >> SUBPIXEL_BITS, height - 1)
     return x0, x1, y0, y1
 
 
@@ -288,10 +293,10 @@ def _classify_slow(i0, i1, i2, v_first, px, py, pz, m, view):
 
 
 @njit(cache=True, error_model="numpy")
-def _setup_range(idx, n, t_first, v_first, xy, bb, px, py, pz, m, view, cull_back_faces, out, crossing):
+def _setup_range(idx, n, t_first, v_first, xy, key, px, py, pz, m, view, cull_back_faces, out, crossing):
     """:func:`setup_triangles` on ``n`` triangles of one draw, ``t_first ..``.
 
-    ``idx`` is the index buffer from triangle ``t_first`` on; ``xy`` and ``bb`` start at the
+    ``idx`` is the index buffer from triangle ``t_first`` on; ``xy`` and ``key`` start at the
     draw's first vertex, mesh vertex ``v_first``; so every index is non-negative from 0 (no
     wrap-around tests in the loop). Triangle ``t`` is kept as ``t``, or ``~t`` when it is a
     front face. Returns the numbers of kept and crossing triangles. (The body is written out
@@ -301,12 +306,10 @@ def _setup_range(idx, n, t_first, v_first, xy, bb, px, py, pz, m, view, cull_bac
     n_cross = 0
     for k in range(n):
         i0, i1, i2 = idx[3 * k], idx[3 * k + 1], idx[3 * k + 2]  # primitive assembly
-        # setup.pixel_bbox from the corners' first / last centres, x first (most rejections)
-        b0, b1, b2 = bb[i0], bb[i1], bb[i2]
-        if min(min(np.int16(b0), np.int16(b1)), np.int16(b2)) > \
-                max(max(np.int16(b0 >> 16), np.int16(b1 >> 16)), np.int16(b2 >> 16)):
-            continue
-        if min(min(np.int16(b0 >> 32), np.int16(b1 >> 32)), np.int16(b2 >> 32)) > max(max(b0 >> 48, b1 >> 48), b2 >> 48):
+        # setup.pixel_bbox is empty in x (or y) iff the corners' kx (ky) are equal and even
+        k0, k1, k2 = key[i0], key[i1], key[i2]
+        d = (k0 ^ k1) | (k0 ^ k2) | (k0 & _KEY_ODD)
+        if (d & _KEY_LOW) == 0 or (d >> _KEY_SHIFT) == 0:
             continue
         p0, p1, p2 = xy[i0], xy[i1], xy[i2]
         if p0 == NOT_OK or p1 == NOT_OK or p2 == NOT_OK:
@@ -326,7 +329,7 @@ def _setup_range(idx, n, t_first, v_first, xy, bb, px, py, pz, m, view, cull_bac
 
 
 @njit(cache=True, parallel=True, error_model="numpy")
-def setup_triangles(indices, n_tri, xy, bb, px, py, pz, mats, view, cull_back_faces, n_chunks, rec, rec_count,
+def setup_triangles(indices, n_tri, xy, key, px, py, pz, mats, view, cull_back_faces, n_chunks, rec, rec_count,
                     crossing, crossing_count):
     """Classify and set up the triangles of a batch of draws; keep those that can cover a
     pixel centre.
@@ -341,7 +344,7 @@ def setup_triangles(indices, n_tri, xy, bb, px, py, pz, mats, view, cull_back_fa
     ----------
     indices : (3 T,) uint32 -- index buffer (a soup's is ``0, 1, 2, ..., 3 T - 1``)
     n_tri : int, T
-    xy, bb : (>= B V,) int64 -- :func:`vertex_stage` output
+    xy, key : (>= B V,) -- :func:`vertex_stage` output
     px, py, pz, mats, view -- as for :func:`vertex_stage`
     n_chunks : int -- triangle ranges per draw, processed in parallel
     rec : (>= B T,) int32, out -- kept triangle ``t`` of draw ``b``, chunk ``c``: from entry
@@ -356,21 +359,21 @@ def setup_triangles(indices, n_tri, xy, bb, px, py, pz, mats, view, cull_back_fa
         lo, hi = _chunk(c, n_tri, n_chunks)
         r = b * n_tri
         base = b * n_vert
-        n_out, n_cross = _setup_range(indices[3 * lo:3 * hi], hi - lo, lo, 0, xy[base:], bb[base:], px, py, pz,
+        n_out, n_cross = _setup_range(indices[3 * lo:3 * hi], hi - lo, lo, 0, xy[base:], key[base:], px, py, pz,
                                       mats[b], view, cull_back_faces, rec[r + lo:r + hi], crossing[r + lo:r + hi])
         rec_count[b, c] = n_out
         crossing_count[b, c] = n_cross
 
 
 @njit(cache=True)
-def setup_pieces(corners, xy, bb, cull_back_faces, pieces):
+def setup_pieces(corners, xy, width, height, cull_back_faces, pieces):
     """Twin of ``setup.setup_triangles`` for the pieces that clipping made (explicit corners,
     the new vertices valid or not in window space: ``xy`` is :data:`NOT_OK` where not).
 
     ``corners`` (P, 3) int64 batch vertices; ``pieces`` (P, 8) int32 in/out: columns
     ``REC_TRI`` (submission index minus the draw's first) and ``REC_DRAW`` (draw in the batch)
-    are given; the corners (swapped for front faces) and the box are written. Returns how many
-    pieces are kept; they are moved to the front, in order.
+    are given; the corners (swapped for front faces) are written. Returns how many pieces are
+    kept; they are moved to the front, in order.
     """
     n = 0
     for j in range(corners.shape[0]):
@@ -378,7 +381,7 @@ def setup_pieces(corners, xy, bb, cull_back_faces, pieces):
         p0, p1, p2 = xy[i0], xy[i1], xy[i2]
         if p0 == NOT_OK or p1 == NOT_OK or p2 == NOT_OK:
             continue
-        x0, x1, y0, y1 = _box(bb[i0], bb[i1], bb[i2])
+        x0, x1, y0, y1 = _box(p0, p1, p2, width, height)
         if x0 > x1 or y0 > y1:
             continue
         area2 = _doubled_area((p0 << 32) >> 32, p0 >> 32, (p1 << 32) >> 32, p1 >> 32, (p2 << 32) >> 32, p2 >> 32)
@@ -392,7 +395,6 @@ def setup_pieces(corners, xy, bb, cull_back_faces, pieces):
         tri, draw = pieces[j, REC_TRI], pieces[j, REC_DRAW]
         pieces[n, REC_V0], pieces[n, REC_V1], pieces[n, REC_V2] = i0, i1, i2
         pieces[n, REC_TRI], pieces[n, REC_DRAW] = tri, draw
-        pieces[n, REC_X0], pieces[n, REC_X1], pieces[n, REC_Y0], pieces[n, REC_Y1] = x0, x1, y0, y1
         n += 1
     return n
 
@@ -435,8 +437,8 @@ def _record(s, n_mesh_rec, n_tri, rec, indices, n_vert, pieces):
 
 
 @njit(cache=True, parallel=True, error_model="numpy")
-def rasterize(indices, n_tri, xy, bb, rec, rec_count, pieces, piece_start, px, py, pz, mats, extra_depth,
-              first_seq, depth_test, width, band_shift, batch_id, key, winner, stamp, won, won_start, won_count):
+def rasterize(indices, n_tri, xy, rec, rec_count, pieces, piece_start, px, py, pz, mats, extra_depth,
+              first_seq, depth_test, width, height, band_shift, batch_id, key, winner, stamp, won, won_start, won_count):
     """Coverage, depth and the depth test of a batch's set-up triangles, draw by draw.
 
     Twin of ``raster.rasterize`` (pixel centres, exact int64 edge functions, the tie rule of
@@ -472,14 +474,14 @@ def rasterize(indices, n_tri, xy, bb, rec, rec_count, pieces, piece_start, px, p
                     s_lo, s_hi = n_mesh_rec + piece_start[b], n_mesh_rec + piece_start[b + 1]
                 for s in range(s_lo, s_hi):
                     i0, i1, i2, _, t = _record(s, n_mesh_rec, n_tri, rec, indices, n_vert, pieces)
-                    x0, x1, y0, y1 = _box(bb[i0], bb[i1], bb[i2])
+                    p0, p1, p2 = xy[i0], xy[i1], xy[i2]
+                    x0, x1, y0, y1 = _box(p0, p1, p2, width, height)
                     row0 = y0  # the first row of this group's bands at or below y0
                     band = row0 >> band_shift
                     if band % n_groups != g:
                         row0 = (band + (g - band) % n_groups) << band_shift
                     if row0 > y1:
                         continue
-                    p0, p1, p2 = xy[i0], xy[i1], xy[i2]
                     xa, ya = (p0 << 32) >> 32, p0 >> 32
                     xb, yb = (p1 << 32) >> 32, p1 >> 32
                     xc, yc = (p2 << 32) >> 32, p2 >> 32

@@ -173,28 +173,34 @@ BOUNDS_MARGIN = 1e-5
 
 
 def bounds_outside_frustum(lo: np.ndarray, hi: np.ndarray, proj_camera_world: np.ndarray,
-                           planes: np.ndarray) -> bool:
+                           planes: np.ndarray):
     """Whether every point of the object-space box ``lo .. hi`` lies outside one plane.
 
     Parameters
     ----------
     lo, hi : (3,) float -- a mesh's bounding box (``positions.min(axis=0)``, ``.max(axis=0)``)
-    proj_camera_world : (4, 4) float32 -- uProjCameraWorld
+    proj_camera_world : (4, 4) float32 -- uProjCameraWorld, or (D, 4, 4) for D draws of the mesh
     planes : (P, 4) float32 -- :func:`clip_planes`
 
-    Returns ``True`` only when :func:`classify` would drop every triangle of any mesh inside
-    the box: then the draw can be skipped without changing a pixel. A plane's signed
-    distance is linear in the position, so its largest value over the box is at one of the
-    8 corners; they are tested in float64 with a margin (:data:`BOUNDS_MARGIN`) far above
-    the float32 rounding of the clip positions the pipeline computes. A non-finite box is
-    never outside.
+    Returns ``True`` (a ``(D,) bool`` array for a stack of matrices) only when
+    :func:`classify` would drop every triangle of any mesh inside the box: then the draw can
+    be skipped without changing a pixel. A plane's signed distance is linear in the position,
+    so its largest value over the box is at one of the 8 corners; they are tested in float64
+    with a margin (:data:`BOUNDS_MARGIN`) far above the float32 rounding of the clip
+    positions the pipeline computes (so a draw this keeps is always safe to draw, and one
+    near the margin draws nothing either way). A non-finite box is never outside.
     """
+    m = np.asarray(proj_camera_world, np.float64)
+    single = m.ndim == 2
+    m = m.reshape(-1, 4, 4)
     lo, hi = np.asarray(lo, np.float64), np.asarray(hi, np.float64)
     if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi))):
-        return False
-    corners = np.array([[x, y, z, 1.0] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
-    m, p = proj_camera_world.astype(np.float64), planes.astype(np.float64)
-    distance = (corners @ m.T) @ p.T  # (8, P)
-    magnitude = (np.abs(corners) @ np.abs(m).T) @ np.abs(p).T  # bound of the summed terms' sizes
-    margin = BOUNDS_MARGIN * magnitude.max(axis=0) + 1e-30
-    return bool(np.any(np.all(distance < -margin, axis=0)))
+        out = np.zeros(m.shape[0], bool)
+    else:
+        corners = np.array([[x, y, z, 1.0] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
+        p = planes.astype(np.float64)
+        distance = (corners @ m.transpose(0, 2, 1)) @ p.T  # (D, 8, P)
+        magnitude = (np.abs(corners) @ np.abs(m).transpose(0, 2, 1)) @ np.abs(p).T  # bound of the terms' sizes
+        margin = BOUNDS_MARGIN * magnitude.max(axis=1, keepdims=True) + 1e-30
+        out = np.any(np.all(distance < -margin, axis=1), axis=1)
+    return bool(out[0]) if single else out
