@@ -109,8 +109,41 @@ def measure_software(backend: str, scene: Scene, repeat: int, m: Measurement) ->
         m.frames.append(time.perf_counter() - t0)
         m.stages.append(dict(timer.seconds))
     if backend == "numba":
-        m.note = f"first call {m.first_call:.2f} s ({numba_cache_state()})"
+        m.note = (f"first call {m.first_call:.2f} s, {m.first_call - m.median:.2f} s more than a warm frame "
+                  f"({numba_cache_state()})")
     return m
+
+
+_COMPILE_CHILD = """
+import sys, time
+t0 = time.perf_counter()
+from softraster.backends import numba_backend
+from softraster.figures import figure_scene
+t1 = time.perf_counter()
+scene = figure_scene("fig2-default", width=64, height=48)
+numba_backend.render(scene)
+t2 = time.perf_counter()
+numba_backend.render(scene)
+t3 = time.perf_counter()
+print(t1 - t0, (t2 - t1) - (t3 - t2))
+"""
+
+
+def numba_compile_seconds() -> tuple[float, float]:
+    """``(compile, load)``: seconds the Numba backend's first render (a tiny scene) spends
+    beyond a warm one in a fresh process with an empty kernel cache (everything compiled),
+    and in another fresh process using that cache (kernels loaded)."""
+    import subprocess
+    import tempfile
+
+    out = []
+    with tempfile.TemporaryDirectory() as cache:
+        env = dict(os.environ, NUMBA_CACHE_DIR=cache)
+        for _ in range(2):
+            run = subprocess.run([sys.executable, "-c", _COMPILE_CHILD], env=env, check=True, capture_output=True,
+                                 text=True)
+            out.append(float(run.stdout.split()[-1]))
+    return out[0], out[1]
 
 
 # ---- gl -----------------------------------------------------------------------------------

@@ -17,7 +17,9 @@ warm frames (after one warm-up frame), triangles per second, and for numpy and n
 time per pipeline stage (vertex, clip and setup, raster, shade, output). Then the speed
 ratios of this run (each backend against gl, indexed against soup), how long the Numba
 backend's first call took (kernel compilation, or loading them from Numba's disk cache),
-and the machine: CPUs, Python / NumPy / Numba versions, the OpenGL renderer.
+and the machine: CPUs, Python / NumPy / Numba versions, the OpenGL renderer. --compile also
+measures how long compiling the Numba kernels takes (two fresh processes, the first with
+an empty kernel cache).
 
 SCENE is a figure view (fig2-top, fig4-roll, ...; 'softraster scenes' lists them) or a
 .toml scene file. --modes soup,indexed draws every mesh as the course loader's triangle
@@ -76,6 +78,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--height", type=_positive, metavar="H", help="image height (default: the scene's, 720)")
     parser.add_argument("--gl-timing", choices=["auto", "wall", "timestamp"], default="auto",
                         help="auto: wall time on llvmpipe/softpipe, GL_TIMESTAMP queries on other drivers")
+    parser.add_argument("--compile", action="store_true",
+                        help="also measure the Numba kernels' compile time: a small render in a fresh process with "
+                        "an empty kernel cache, then in one using that cache")  # fmt: skip
     parser.add_argument("--output", "-o", type=Path, metavar="FILE.md", help="write the report here instead of stdout")
 
 
@@ -139,11 +144,17 @@ def run(args) -> int:
         if gl is not None:
             gl.release()
 
+    compile_line = None
+    if args.compile and "numba" in args.backends:
+        B._log("bench: numba compile time (two fresh processes) ...")
+        compiled, loaded = B.numba_compile_seconds()
+        compile_line = (f"- Numba kernels, first render in a fresh process beyond a warm one: {compiled:.1f} s "
+                        f"with an empty cache (compiling), {loaded:.2f} s from the cache")
     load_after = os.getloadavg()[0] if hasattr(os, "getloadavg") else None
     lines = ["## softraster bench", ""]
     lines += [f"{args.repeat} warm frames per row after one warm-up, median; "
               f"{', '.join(args.scenes)} at {_size(scenes)}.", ""]
-    lines += B.markdown_table(results) + [""] + B.ratio_lines(results) + [""]
+    lines += B.markdown_table(results) + [""] + B.ratio_lines(results) + ([compile_line] if compile_line else []) + [""]
     lines += B.machine_lines(gl, gl_error)
     if load_before is not None:
         lines.append(f"- 1-minute load average: {load_before:.2f} before, {load_after:.2f} after")
