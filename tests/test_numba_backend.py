@@ -385,3 +385,14 @@ def test_encode_matches_the_reference_around_every_threshold():
 def test_importing_softraster_does_not_import_numba():
     code = "import sys, softraster; softraster.render; assert 'numba' not in sys.modules, 'numba imported'"
     subprocess.run([sys.executable, "-c", code], check=True)
+
+
+def test_bench_command_prints_a_table(capsys):
+    from softraster.cli import main
+
+    assert main(["bench", "fig2-default", "--width", "32", "--height", "24", "--backends", "numpy,numba",
+                 "--modes", "soup,indexed", "--repeat", "1"]) == 0
+    out = capsys.readouterr().out
+    rows = [line for line in out.splitlines() if line.startswith("| fig2-default")]
+    assert len(rows) == 4 and all(len(r.split("|")) == 13 for r in rows)
+    assert "indexed is" in out and "CPU:" in out
