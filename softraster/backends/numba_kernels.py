@@ -489,9 +489,7 @@ def rasterize(indices, n_tri, xy, rec, rec_count, pieces, piece_start, px, py, p
                     a1, b1, c1, t1 = _edge(xc, yc, xa, ya)
                     a2, b2, c2, t2 = _edge(xa, ya, xb, yb)
                     area2 = np.float64(_doubled_area(xa, ya, xb, yb, xc, yc))
-                    za = np.float64(window_depth(i0, n_vert, px, py, pz, mats, extra_depth)[0])
-                    zb = np.float64(window_depth(i1, n_vert, px, py, pz, mats, extra_depth)[0])
-                    zc = np.float64(window_depth(i2, n_vert, px, py, pz, mats, extra_depth)[0])
+                    za = zb = zc = -1.0  # the corners' depths, computed at the first covered centre
                     seq = np.uint64(first_seq[b] + t)
                     cx0 = x0 * ONE + HALF
                     while row0 <= y1:
@@ -504,6 +502,10 @@ def rasterize(indices, n_tri, xy, rec, rec_count, pieces, piece_start, px, py, p
                             pix0 = row * width
                             for col in range(x0, x1 + 1):
                                 if e0 + t0 >= 0 and e1 + t1 >= 0 and e2 + t2 >= 0:
+                                    if za < 0.0:  # (a tiny triangle's box may hold a centre it misses)
+                                        za = np.float64(window_depth(i0, n_vert, px, py, pz, mats, extra_depth)[0])
+                                        zb = np.float64(window_depth(i1, n_vert, px, py, pz, mats, extra_depth)[0])
+                                        zc = np.float64(window_depth(i2, n_vert, px, py, pz, mats, extra_depth)[0])
                                     # raster.barycentrics, raster.depth24: ((b0 z0 + b1 z1) + b2 z2)
                                     z = (np.float64(e0) / area2 * za + np.float64(e1) / area2 * zb) \
                                         + np.float64(e2) / area2 * zc
