@@ -28,6 +28,7 @@ import numpy as np
 
 from ..mesh import SimpleMeshData
 from ..scene import Draw, DirectionalLight, Scene
+from .reference import assert_matches_reference
 
 F32 = np.float32
 
@@ -39,7 +40,7 @@ PASS_THROUGH_LIGHT = DirectionalLight(direction=(0.0, 0.0, 1.0), diffuse=(1.0, 1
 
 __all__ = [
     "ONE", "PASS_THROUGH_LIGHT", "fixed_to_ndc", "pixels_to_ndc", "triangle_soup", "flat_scene",
-    "pixel_centres_fixed",
+    "pixel_centres_fixed", "assert_matches_reference",
 ]
 
 
