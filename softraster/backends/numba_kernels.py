@@ -14,17 +14,18 @@ Every kernel here is the twin of one or more NumPy functions in :mod:`softraster
   reference's floor divisions by ``ONE`` (floor also for negative integers);
 * integer arithmetic in int64 (edge functions, areas) and uint64 (depth keys).
 
-Data layout. The vertex stage writes two ``int64`` words per vertex, both in structure-of-
-arrays form so that its loop vectorises:
+Data layout. The vertex stage writes two words per vertex, each array of one word (structure
+of arrays, so that its loop vectorises):
 
-* ``xy``: the snapped window position ``x_fix | y_fix << 32`` (image orientation), or
+* ``xy``, ``int64``: the snapped window position ``x_fix | y_fix << 32`` (image orientation), or
   :data:`NOT_OK` when the vertex is outside a clip plane, not finite or not valid in window
   space (such triangles take the slow path, which recomputes the vertex's exact flags);
 * ``key``: a ``uint32`` of two 16-bit fields, ``kx | ky << 16``, that say where the vertex
   lies among the pixel-centre lines: ``kx = first + last + 1`` where ``first`` / ``last`` are
   the first and last pixel-centre column at or right / at or left of the vertex, clamped to
-  the viewport (``setup.centre_range`` of the vertex alone): ``kx`` is even, ``2 first``,
-  between two centre lines and odd on one. A triangle's pixel-centre box
+  the viewport (``setup.centre_range`` of the vertex alone, ``first <= width``,
+  ``last >= -1``): ``kx = 2 first`` between two centre lines (``last = first - 1``),
+  ``2 first + 1`` on one (``last = first``). A triangle's pixel-centre box
   (``setup.pixel_bbox``) is empty in x exactly when its three ``kx`` are equal and even (all
   three corners between the same two centre lines, or beyond the same viewport edge): two
   XORs and an AND reject most triangles of the roll after three 4-byte loads. A vertex that
@@ -40,8 +41,8 @@ Kernels work on a *batch*: ``B`` consecutive draws of one mesh (``mats`` holds t
 matrices; draw ``b``'s vertex ``v`` is entry ``b V + v`` of ``xy`` and ``key``). They are
 parallel over the cores and deterministic: vertices and triangles are split into fixed
 ranges that write disjoint outputs, and pixels into interleaved horizontal bands, each band
-visiting the draws in order and each draw's triangles in submission order. The depth resolve is the
-reference's per-pixel lexicographic minimum of ``(depth24, seq)``
+visiting the draws in order and each draw's triangles in submission order. The depth
+resolve is the reference's per-pixel lexicographic minimum of ``(depth24, seq)``
 (:mod:`softraster.pipeline.depth`), so the partition cannot change a result.
 
 This module is imported only by :mod:`softraster.backends.numba_backend`, which is imported
