@@ -44,12 +44,17 @@ def outcodes(pos_clip: np.ndarray, planes: np.ndarray) -> np.ndarray:
     """
     x, y, z, w = (pos_clip[:, i] for i in range(4))
     gx_w, gy_w = planes[2, 3] * w, planes[4, 3] * w
-    with np.errstate(invalid="ignore"):
-        outside = (z < -w, z > w, x < -gx_w, x > gx_w, y < -gy_w, y > gy_w)
     code = np.zeros(pos_clip.shape[0], dtype=np.uint8)
+    with np.errstate(invalid="ignore"):
+        # the common case first: every vertex inside every plane (NaN fails the test; a
+        # finite w bounds x, y and z, so they are finite too)
+        if np.all((np.abs(z) <= w) & (np.abs(x) <= gx_w) & (np.abs(y) <= gy_w) & np.isfinite(w)):
+            return code
+        outside = (z < -w, z > w, x < -gx_w, x > gx_w, y < -gy_w, y > gy_w)
     for p, out in enumerate(outside):
         code |= out.view(np.uint8) << np.uint8(p)
-    code |= (~np.isfinite(pos_clip).all(axis=1)).view(np.uint8) << np.uint8(7)
+    finite = np.isfinite(x) & np.isfinite(y) & np.isfinite(z) & np.isfinite(w)
+    code |= (~finite).view(np.uint8) << np.uint8(7)
     return code
 
 
@@ -70,6 +75,9 @@ def classify(pos_clip: np.ndarray, tri: np.ndarray, planes: np.ndarray):
     coordinate (NaN or infinite positions drop their triangle, nothing else).
     """
     code = outcodes(pos_clip, planes)
+    if not code.any():  # all inside: nothing to gather
+        everything = np.ones(tri.shape[0], dtype=bool)
+        return everything, ~everything
     c0, c1, c2 = code[tri[:, 0]], code[tri[:, 1]], code[tri[:, 2]]
     any_out = c0 | c1 | c2
     all_out = c0 & c1 & c2

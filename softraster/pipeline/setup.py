@@ -50,9 +50,16 @@ def to_window(pos_clip: np.ndarray, width: int, height: int, guard_px: int) -> W
     x, y, z, w = (pos_clip[:, i] for i in range(4))
     with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
         inv_w = F32(1.0) / w
-        x_win = (x / w + F32(1.0)) * F32(width / 2)
-        y_win = (y / w + F32(1.0)) * F32(height / 2)
-        z_win = F32(0.5) * (z / w) + F32(0.5)
+        # (x / w + 1) * W/2, in place (the same float32 operations, fewer temporaries)
+        x_win = np.divide(x, w)
+        x_win += F32(1.0)
+        x_win *= F32(width / 2)
+        y_win = np.divide(y, w)
+        y_win += F32(1.0)
+        y_win *= F32(height / 2)
+        z_win = np.divide(z, w)
+        z_win *= F32(0.5)
+        z_win += F32(0.5)
         # a guard-band vertex is inside the band up to rounding; allow one extra pixel
         valid = (
             (w > 0)
@@ -60,9 +67,16 @@ def to_window(pos_clip: np.ndarray, width: int, height: int, guard_px: int) -> W
             & (np.abs(y_win - F32(height / 2)) <= height / 2 + guard_px + 1)
             & np.isfinite(z_win)
         )
-        x_fix = np.rint(np.where(valid, x_win, 0) * F32(ONE)).astype(np.int64)
-        y_fix = height * ONE - np.rint(np.where(valid, y_win, 0) * F32(ONE)).astype(np.int64)
+        everything = bool(valid.all())
+        x_fix = _snap(x_win if everything else np.where(valid, x_win, F32(0)))
+        y_fix = height * ONE - _snap(y_win if everything else np.where(valid, y_win, F32(0)))
     return WindowVertices(x_fix, y_fix, np.clip(z_win, 0, 1).astype(F32), inv_w.astype(F32), valid, x_win, y_win)
+
+
+def _snap(v_win: np.ndarray) -> np.ndarray:
+    """``(V,) float32`` window coordinate -> ``(V,) int64`` fixed point, round to nearest even."""
+    scaled = np.multiply(v_win, F32(ONE))
+    return np.rint(scaled, out=scaled).astype(np.int64)
 
 
 @dataclass

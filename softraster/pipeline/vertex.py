@@ -43,14 +43,23 @@ class VertexOut:
 
 
 def transform_positions(pos_obj: np.ndarray, proj_camera_world: np.ndarray) -> np.ndarray:
-    """``(V, 3) float32`` object positions -> ``(V, 4) float32`` clip positions."""
-    x, y, z = pos_obj[:, 0], pos_obj[:, 1], pos_obj[:, 2]
+    """``(V, 3) float32`` object positions -> ``(V, 4) float32`` clip positions.
+
+    The result is a transposed view of a ``(4, V)`` array: each clip coordinate is
+    contiguous, which is how the next stages read them.
+    """
+    x, y, z = np.ascontiguousarray(pos_obj.T)
     m = proj_camera_world
-    out = np.empty((pos_obj.shape[0], 4), dtype=F32)
+    rows = np.empty((4, pos_obj.shape[0]), dtype=F32)
+    tmp = np.empty_like(x)
     with np.errstate(invalid="ignore", over="ignore"):  # inf * 0: clipping drops such triangles
-        for r in range(4):  # w = 1: the last column is added as is
-            out[:, r] = ((m[r, 0] * x + m[r, 1] * y) + m[r, 2] * z) + m[r, 3]
-    return out
+        for r in range(4):  # ((m0 x + m1 y) + m2 z) + m3, in place; w = 1: m3 is added as is
+            out = rows[r]
+            np.multiply(x, m[r, 0], out=out)
+            out += np.multiply(y, m[r, 1], out=tmp)
+            out += np.multiply(z, m[r, 2], out=tmp)
+            out += m[r, 3]
+    return rows.T
 
 
 def normalize_rows(v: np.ndarray) -> np.ndarray:
