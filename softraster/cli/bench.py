@@ -8,6 +8,9 @@ import sys
 import time
 from pathlib import Path
 
+from ._args import positive
+
+
 HELP = "time the numpy, numba and gl backends on figure scenes (soup and indexed); Markdown table"
 
 DESCRIPTION = """\
@@ -52,16 +55,6 @@ def _csv(choices):
     return parse
 
 
-def _positive(text: str) -> int:
-    try:
-        n = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
-    if n < 1:
-        raise argparse.ArgumentTypeError(f"must be >= 1, got {n}")
-    return n
-
-
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     from ..bench import BACKEND_NAMES
     from ..figures import MODES
@@ -72,10 +65,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="comma-separated (default: numpy,numba,gl)")
     parser.add_argument("--modes", type=_csv(MODES), default=["soup", "indexed"],
                         help="comma-separated (default: soup,indexed)")
-    parser.add_argument("--repeat", type=_positive, default=3, metavar="N",
+    parser.add_argument("--repeat", type=positive, default=3, metavar="N",
                         help="warm frames per combination, after one warm-up frame (default: 3)")
-    parser.add_argument("--width", type=_positive, metavar="W", help="image width (default: the scene's, 1280)")
-    parser.add_argument("--height", type=_positive, metavar="H", help="image height (default: the scene's, 720)")
+    parser.add_argument("--width", type=positive, metavar="W", help="image width (default: the scene's, 1280)")
+    parser.add_argument("--height", type=positive, metavar="H", help="image height (default: the scene's, 720)")
     parser.add_argument("--gl-timing", choices=["auto", "wall", "timestamp"], default="auto",
                         help="auto: wall time on llvmpipe/softpipe, GL_TIMESTAMP queries on other drivers")
     parser.add_argument("--compile", action="store_true",

@@ -8,6 +8,8 @@ from pathlib import Path
 
 from ..compare import ComparisonReport, compare_images, diff_heatmap, load_image
 from ..fileio import atomic_output
+from ._args import whole_number
+
 
 HELP = "compare two images pixel by pixel (exact statistics and the CTS tolerance test)"
 
@@ -42,22 +44,12 @@ exit status:
 """
 
 
-def _non_negative_int(text: str) -> int:
-    try:
-        n = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
-    if n < 0:
-        raise argparse.ArgumentTypeError(f"must be >= 0, got {n}")
-    return n
-
-
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("a", metavar="A", type=Path, help="first image (e.g. the reference): .png or .npy")
     parser.add_argument("b", metavar="B", type=Path, help="second image (e.g. the GPU's frame): .png or .npy")
-    parser.add_argument("--threshold", "-t", metavar="T", type=_non_negative_int, default=0,
+    parser.add_argument("--threshold", "-t", metavar="T", type=whole_number(0), default=0,
                         help="largest accepted difference per channel, 0-255 (default 0: exact)")  # fmt: skip
-    parser.add_argument("--deviation", "-d", metavar="D", type=_non_negative_int, default=0,
+    parser.add_argument("--deviation", "-d", metavar="D", type=whole_number(0), default=0,
                         help="how many pixels away a matching pixel may be (default 0)")  # fmt: skip
     parser.add_argument("--heatmap", metavar="OUT.png", type=Path,
                         help="where to write the diff heat-map (default ./A_STEM-vs-B_STEM.diff.png)")  # fmt: skip

@@ -8,7 +8,8 @@ from pathlib import Path
 
 from ..figures import MODES
 from ..scene import SHADINGS
-from .render import _side, resolve_scene
+from ._args import positive
+from .render import resolve_scene
 
 HELP = "check a GPU's (or OpenGL's) image of a scene pixel by pixel against the reference"
 
@@ -52,8 +53,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="folder for the HTML report (default: ./crosscheck-SCENE); one subfolder per view of a sheet")
     parser.add_argument("--no-report", action="store_true", help="write no report, only print the verdict")
     parser.add_argument("--force", "-f", action="store_true", help="replace a report that exists")
-    parser.add_argument("--width", type=_side, metavar="W", help="image width (default: the scene's)")
-    parser.add_argument("--height", type=_side, metavar="H", help="image height (default: the scene's)")
+    parser.add_argument("--width", type=positive, metavar="W", help="image width (default: the scene's)")
+    parser.add_argument("--height", type=positive, metavar="H", help="image height (default: the scene's)")
     parser.add_argument("--mode", choices=MODES, help="draw meshes indexed or as a triangle soup (same image)")
     parser.add_argument("--shading", choices=SHADINGS, help="override every draw's shading")
 

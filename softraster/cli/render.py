@@ -15,6 +15,8 @@ import numpy as np
 from ..backends import BACKENDS
 from ..figures import FIGURES, MODES, SHEETS, figure_scene
 from ..scene import SHADINGS, Draw, Scene
+from ._args import positive
+
 
 HELP = "render a figure (fig2-top), a figure sheet (fig3) or a TOML scene file to PNG"
 
@@ -57,21 +59,11 @@ an output that exists without --force, a backend that is not available)
 """
 
 
-def _side(text: str) -> int:
-    try:
-        n = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a whole number of pixels, got {text!r}") from None
-    if n < 1:
-        raise argparse.ArgumentTypeError(f"must be >= 1, got {n}")
-    return n
-
-
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("scene", metavar="SCENE", help="figure view, figure sheet (fig1..fig4) or scene.toml")
     parser.add_argument("-o", "--output", metavar="OUT.png", type=Path, required=True, help="the PNG to write")
-    parser.add_argument("--width", type=_side, metavar="W", help="image width in pixels (default: the scene's, 1280 for figures)")
-    parser.add_argument("--height", type=_side, metavar="H", help="image height in pixels (default: the scene's, 720 for figures)")
+    parser.add_argument("--width", type=positive, metavar="W", help="image width in pixels (default: the scene's, 1280 for figures)")
+    parser.add_argument("--height", type=positive, metavar="H", help="image height in pixels (default: the scene's, 720 for figures)")
     parser.add_argument("--backend", choices=list(BACKENDS), default="numpy",
                         help="numpy: the reference (default); numba: the same pipeline compiled, bit-identical; "
                         "gl: a real OpenGL 4.3 context running the seed's shaders")  # fmt: skip
