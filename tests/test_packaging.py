@@ -1,0 +1,45 @@
+"""The project's two promises to a new user: the README's commands, and a wheel that carries its data."""
+
+import re
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+
+import softraster
+from softraster.assets import asset
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _readme_commands():
+    return re.findall(r"```sh\n(.*?)\n```", (ROOT / "README.md").read_text(), flags=re.S)
+
+
+def test_ci_runs_the_readmes_test_command():
+    commands = _readme_commands()
+    test_command = next(c for c in commands if "pytest" in c)
+    assert test_command in (ROOT / ".ci" / "run").read_text()
+
+
+def test_readme_render_command_installs_and_renders():
+    render_command = _readme_commands()[0]
+    assert "pip install ." in render_command and "softraster render" in render_command
+
+
+def test_the_wheel_carries_the_assets(tmp_path):
+    subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "-q", "-w", str(tmp_path), str(ROOT)],
+                   check=True, capture_output=True)
+    wheel = next(tmp_path.glob("softraster-*.whl"))
+    names = set(zipfile.ZipFile(wheel).namelist())
+    for name in ("softraster/assets/Armadillo.comp3811bin", "softraster/assets/shaders/default.vert",
+                 "softraster/assets/shaders/default.frag", "softraster/assets/shaders/normals.frag"):
+        assert name in names
+
+
+def test_import_compiles_nothing_and_finds_the_assets():
+    out = subprocess.run([sys.executable, "-c", "import sys, softraster; print('numba' in sys.modules, 'moderngl' in sys.modules)"],
+                         check=True, capture_output=True, text=True).stdout.split()
+    assert out == ["False", "False"]
+    assert asset("Armadillo.comp3811bin").stat().st_size > 0
+    assert softraster.__version__
