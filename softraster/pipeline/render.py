@@ -178,7 +178,9 @@ def _clip_and_window(vs: vertex.VertexOut, all_tri: np.ndarray, all_seq: np.ndar
         pos_clip = np.concatenate([pos_clip, new_pos])
 
     # 3. divide, viewport, snap
-    win = setup.to_window(pos_clip, width, height, clip.GUARD_BAND_PX)
+    # without clipping every vertex a triangle uses is inside the clip volume: then only
+    # w > 0 is left to check
+    win = setup.to_window(pos_clip, width, height, clip.GUARD_BAND_PX, used_inside=not np.any(crossing) and inside.all())
     return DrawGeometry(win, tri, seq, clipped, vs, clip_varyings)
 
 

@@ -45,8 +45,13 @@ class WindowVertices:
     y_win: np.ndarray
 
 
-def to_window(pos_clip: np.ndarray, width: int, height: int, guard_px: int) -> WindowVertices:
-    """Divide, viewport and snap ``(V, 4) float32`` clip positions."""
+def to_window(pos_clip: np.ndarray, width: int, height: int, guard_px: int, used_inside: bool = False) -> WindowVertices:
+    """Divide, viewport and snap ``(V, 4) float32`` clip positions.
+
+    ``used_inside``: the caller knows that every vertex a triangle uses lies inside every
+    clip plane (as :func:`~softraster.pipeline.clip.classify` found); then ``valid`` only
+    needs ``w > 0``, and the coordinates of unused vertices may be junk.
+    """
     x, y, z, w = (pos_clip[:, i] for i in range(4))
     with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
         inv_w = F32(1.0) / w
@@ -60,14 +65,18 @@ def to_window(pos_clip: np.ndarray, width: int, height: int, guard_px: int) -> W
         z_win = np.divide(z, w)
         z_win *= F32(0.5)
         z_win += F32(0.5)
-        # a guard-band vertex is inside the band up to rounding; allow one extra pixel
-        valid = (
-            (w > 0)
-            & (np.abs(x_win - F32(width / 2)) <= width / 2 + guard_px + 1)
-            & (np.abs(y_win - F32(height / 2)) <= height / 2 + guard_px + 1)
-            & np.isfinite(z_win)
-        )
-        everything = bool(valid.all())
+        if used_inside:
+            valid = w > 0
+            everything = True  # (unused vertices' junk coordinates are never read)
+        else:
+            # a guard-band vertex is inside the band up to rounding; allow one extra pixel
+            valid = (
+                (w > 0)
+                & (np.abs(x_win - F32(width / 2)) <= width / 2 + guard_px + 1)
+                & (np.abs(y_win - F32(height / 2)) <= height / 2 + guard_px + 1)
+                & np.isfinite(z_win)
+            )
+            everything = bool(valid.all())
         x_fix = _snap(x_win if everything else np.where(valid, x_win, F32(0)))
         y_fix = height * ONE - _snap(y_win if everything else np.where(valid, y_win, F32(0)))
     return WindowVertices(x_fix, y_fix, np.clip(z_win, 0, 1).astype(F32), inv_w.astype(F32), valid, x_win, y_win)
@@ -118,8 +127,8 @@ def _max3(a, b, c):
 def centre_range(lo: np.ndarray, hi: np.ndarray, size: int):
     """First and last pixel index whose centre ``i * ONE + HALF`` lies in ``[lo, hi]`` (fixed
     point, int64 arrays), clamped to ``0 .. size-1``; empty where first > last."""
-    first = np.maximum(-((HALF - lo) // ONE), 0)  # ceil((lo - HALF) / ONE)
-    last = np.minimum((hi - HALF) // ONE, size - 1)
+    first = np.maximum(-((HALF - lo) >> SUBPIXEL_BITS), 0)  # ceil((lo - HALF) / ONE); >> floors like //
+    last = np.minimum((hi - HALF) >> SUBPIXEL_BITS, size - 1)
     return first, last
 
 
@@ -143,7 +152,10 @@ def setup_triangles(win: WindowVertices, tri: np.ndarray, seq: np.ndarray, cull_
     valid, xv, yv = win.valid, win.x_fix, win.y_fix
     t0, t1, t2 = tri[:, 0], tri[:, 1], tri[:, 2]
     x0, x1 = centre_range(_min3(xv[t0], xv[t1], xv[t2]), _max3(xv[t0], xv[t1], xv[t2]), width)
-    idx = np.flatnonzero((x0 <= x1) & valid[t0] & valid[t1] & valid[t2])
+    keep = x0 <= x1
+    if not valid.all():
+        keep &= valid[t0] & valid[t1] & valid[t2]
+    idx = np.flatnonzero(keep)
     t0, t1, t2 = t0[idx], t1[idx], t2[idx]
     y0, y1 = centre_range(_min3(yv[t0], yv[t1], yv[t2]), _max3(yv[t0], yv[t1], yv[t2]), height)
     idx = idx[y0 <= y1]
