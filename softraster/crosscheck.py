@@ -144,6 +144,7 @@ def write_report(result: CrosscheckResult, folder, overwrite: bool = False) -> P
     """Write an HTML report (``index.html`` + PNGs + ``report.json``) into ``folder``; return its path."""
     from .compare import diff_heatmap
     from .fileio import write_bytes_atomic
+    from .images import save_png
 
     folder = Path(folder)
     index = folder / "index.html"
@@ -157,7 +158,7 @@ def write_report(result: CrosscheckResult, folder, overwrite: bool = False) -> P
         "classes.png": class_map(result),
     }
     for name, img in pictures.items():
-        write_bytes_atomic(folder / name, _png_bytes(img))
+        save_png(folder / name, img, overwrite=True)
     report = result.to_dict()
     write_bytes_atomic(folder / "report.json", json.dumps(report, indent=2).encode())
     rows = "".join(
@@ -190,12 +191,3 @@ margin-right:.4em;vertical-align:middle;border:1px solid #888}} td{{padding:.2em
     write_bytes_atomic(index, page.encode())
     return index
 
-
-def _png_bytes(img: np.ndarray) -> bytes:
-    import io
-
-    from PIL import Image
-
-    buf = io.BytesIO()
-    Image.fromarray(img).save(buf, format="PNG")
-    return buf.getvalue()

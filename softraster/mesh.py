@@ -153,7 +153,6 @@ def make_cylinder(capped: bool = True, subdivs: int = 16, color=(1.0, 1.0, 1.0),
     n = int(subdivs)
     # the course computes each angle in float: (i+1)/n * 2 pi
     ang = np.arange(n + 1, dtype=F32) / F32(n) * F32(2.0 * np.pi)
-    ang[0] = 0.0
     cy, sz = np.cos(ang), np.sin(ang)
     prev, cur = np.arange(n), np.arange(1, n + 1)
     zero, one = np.zeros(n, F32), np.ones(n, F32)
