@@ -43,3 +43,12 @@ def test_import_compiles_nothing_and_finds_the_assets():
     assert out == ["False", "False"]
     assert asset("Armadillo.comp3811bin").stat().st_size > 0
     assert softraster.__version__
+
+
+def test_readme_python_example_runs():
+    block = re.findall(r"```python\n(.*?)\n```", (ROOT / "README.md").read_text(), flags=re.S)[0]
+    names = {}
+    exec(block, names)
+    frame = names["frame"]
+    assert frame.color.shape == (720, 1280, 3) and frame.color.dtype.name == "uint8"
+    assert frame.covered.any() and frame.depth[~frame.covered].min() == 1.0
