@@ -22,7 +22,7 @@ import types
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, Phase, assume, given, settings
+from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import softraster as sr
@@ -32,7 +32,7 @@ from softraster.backends import gl_backend
 from softraster.errors import GLUnavailableError
 from softraster.figures import figure_scene
 from softraster.mesh import SimpleMeshData, make_cylinder, to_indexed
-from softraster.pipeline import clip, setup, vertex
+from softraster.pipeline import vertex
 from softraster.scene import Draw, OrbitCamera, Scene
 
 D24 = (1 << 24) - 1
@@ -131,11 +131,6 @@ def test_figures_1_2_match_reference(gl_ctx, reference, name, float_target):
 @pytest.mark.gl
 @pytest.mark.parametrize("name", FIG3)
 def test_figure_3_matches_reference(gl_ctx, reference, name):
-    try:  # a colleague's converter makes the asset; until it lands, skip (fails in CI: conftest)
-        import softraster.formats.comp3811bin  # noqa: F401
-        asset("Armadillo.comp3811bin")
-    except (FileNotFoundError, ImportError) as exc:
-        pytest.skip(f"Armadillo asset not available yet: {exc}")
     scene = figure_scene(name)
     ref = reference(name)
     t0 = time.perf_counter()
