@@ -351,3 +351,14 @@ def test_a_huge_triangle_covers_what_the_unclipped_triangle_covers(far_ndc):
     assert frame.covered[dist > MARGIN_PX].all()
     assert not frame.covered[dist < -MARGIN_PX].any()
     assert frame.covered.sum() > 100
+
+
+def test_equal_keys_of_clipped_pieces_resolve_to_the_first_piece():
+    """Two winners of one pixel with the same key (pieces of one clipped triangle): the
+    first stays, wherever the chunk boundary falls."""
+    from softraster.pipeline.depth import first_of_equals
+
+    pix = np.array([5, 7, 5, 9, 7])
+    won = np.array([True, True, True, False, True])
+    np.testing.assert_array_equal(first_of_equals(pix, won), [True, True, False, False, False])
+    np.testing.assert_array_equal(first_of_equals(pix[:2], won[:2]), [True, True])  # no duplicates: unchanged

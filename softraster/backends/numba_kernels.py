@@ -518,7 +518,7 @@ def rasterize(indices, n_tri, xy, rec, rec_count, pieces, piece_start, px, py, p
                                     pix = pix0 + col
                                     held = key[pix]
                                     mine = stamp[pix] == batch_id
-                                    if k < held or (k == held and mine):  # depth.depth_test
+                                    if k < held:  # depth.depth_test (equal keys: the first piece of a clipped triangle stays)
                                         key[pix] = k
                                         winner[pix] = s
                                         if not mine:

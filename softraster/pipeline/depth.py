@@ -47,3 +47,19 @@ def depth_from_keys(key_buffer: np.ndarray) -> np.ndarray:
     d24 = key_buffer >> np.uint64(SEQ_BITS)
     return (d24.astype(np.float64) / DEPTH_MAX).astype(np.float32)
 
+
+
+def first_of_equals(pix: np.ndarray, won: np.ndarray) -> np.ndarray:
+    """Keep only the first of several winners of one pixel (``(F,) bool`` in and out).
+
+    Keys are unique per triangle, but the pieces of one clipped triangle share theirs; if
+    snapping makes two pieces meet at a centre, the first piece stays, as ``GL_LESS`` keeps
+    the earlier of two equal fragments, whichever chunks they arrive in.
+    """
+    idx = np.flatnonzero(won)
+    _, first = np.unique(pix[idx], return_index=True)
+    if first.size == idx.size:
+        return won
+    out = np.zeros_like(won)
+    out[idx[first]] = True
+    return out

@@ -235,6 +235,8 @@ def render_draw(scene: Scene, draw: Draw, first_seq: int, fb: FrameBuffers, time
             d24 = raster.depth24(bary, win.z_win[corners])
             key = depth.fragment_keys(d24, tris.seq[frags.tri], scene.depth_test)
             won = depth.depth_test(fb.key, frags.pix, key)
+            if geom.clipped.any():  # pieces of a clipped triangle share a key
+                won = depth.first_of_equals(frags.pix, won)
         if not np.any(won):
             continue
         with timer("shade"):
