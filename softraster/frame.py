@@ -32,6 +32,9 @@ class Frame:
         ``draw_offsets[d]`` is the submission index of draw ``d``'s first triangle.
     renderer : str
         Who rendered it (``"softraster numpy"``, or the GL renderer string).
+    tolerance : softraster.tolerance.Tolerance or None
+        What a correct implementation could put in each pixel (``lower``/``upper`` (H, W, 3)
+        uint8 and a reason per pixel), when asked for with ``render(..., tolerance=True)``.
     """
 
     color: np.ndarray
@@ -41,6 +44,8 @@ class Frame:
     draw_offsets: np.ndarray
     renderer: str = "softraster"
     extras: dict = field(default_factory=dict)
+    #: per-pixel admissible colour bounds (``render(..., tolerance=True)``), else None
+    tolerance: object = None
 
     @property
     def height(self) -> int:

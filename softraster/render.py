@@ -7,12 +7,19 @@ from .frame import Frame
 from .scene import Scene
 
 
-def render(scene: Scene, backend: str = "numpy", progress=None, **options) -> Frame:
+def render(scene: Scene, backend: str = "numpy", progress=None, tolerance=False, **options) -> Frame:
     """Render ``scene`` with ``backend`` (``"numpy"``, ``"numba"`` or ``"gl"``).
 
-    ``progress(done, total)``, if given, is called after each draw. ``options`` go to the
+    ``progress(done, total)``, if given, is called after each draw. ``tolerance``: also
+    compute :attr:`Frame.tolerance`, the values a correct implementation with 8 sub-pixel
+    bits (or ``tolerance`` bits, if an int) could put in each pixel. ``options`` go to the
     backend (e.g. the GL backend's ``ctx``).
     """
     if not isinstance(scene, Scene):
         raise TypeError(f"render: expected a Scene, got {type(scene).__name__}")
-    return get_backend(backend).render(scene, progress=progress, **options)
+    frame = get_backend(backend).render(scene, progress=progress, **options)
+    if tolerance is not False:
+        from .tolerance import compute_tolerance
+
+        frame.tolerance = compute_tolerance(scene, 8 if tolerance is True else int(tolerance))
+    return frame

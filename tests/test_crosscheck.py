@@ -218,3 +218,12 @@ def test_report_is_written_atomically_and_refuses_to_overwrite(tmp_path):
         write_report(result, tmp_path / "r")
     assert sorted(p.name for p in (tmp_path / "r").iterdir()) == [
         "classes.png", "difference.png", "index.html", "other.png", "reference.png", "report.json"]
+
+
+def test_render_can_attach_the_tolerance_to_the_frame():
+    scene = _scene("fig2-bottom")
+    frame = sr.render(scene, tolerance=True)
+    assert frame.tolerance.subpixel_bits == 8 and frame.tolerance.lower.shape == frame.color.shape
+    assert frame.tolerance.admits(frame.color).all()
+    assert sr.render(scene, tolerance=4).tolerance.subpixel_bits == 4
+    assert sr.render(scene).tolerance is None
