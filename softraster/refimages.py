@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .compare import load_image
 from .figures import FIGURES, SHEETS, figure_scene
 from .render import render
 
@@ -29,13 +30,6 @@ def view_path(folder: Path, name: str) -> Path:
 def render_view(name: str, backend: str = "numpy") -> np.ndarray:
     """``(720, 1280, 3) uint8`` colour of one figure view."""
     return render(figure_scene(name), backend).color
-
-
-def read_png(path: Path) -> np.ndarray:
-    from PIL import Image
-
-    with Image.open(path) as im:
-        return np.asarray(im.convert("RGB"))
 
 
 def write_all(folder: Path, backend: str = "numpy", log=print) -> None:
@@ -64,7 +58,7 @@ def check_all(folder: Path, backend: str = "numpy", log=print) -> list[str]:
             log(f"{name}: missing {path}")
             bad.append(name)
             continue
-        fresh, stored = render_view(name, backend), read_png(path)
+        fresh, stored = render_view(name, backend), load_image(path)
         if fresh.shape != stored.shape or not np.array_equal(fresh, stored):
             n = int(np.any(fresh != stored, axis=2).sum()) if fresh.shape == stored.shape else -1
             log(f"{name}: DIFFERS ({n} pixels)")

@@ -368,13 +368,18 @@ def _scene_table(where, t: dict) -> dict:
     return out
 
 
+def _matrix_alone(where, t: dict, message: str) -> np.ndarray:
+    """A table given as ``matrix = [[...]]`` must hold nothing else; ``message`` says why."""
+    others = [k for k in t if k != "matrix"]
+    if others:
+        raise where.error((others[0],), message)
+    return _matrix(where, ("matrix",), t["matrix"])
+
+
 def _camera_table(where, t: dict):
     _check_keys(where, t, _CAMERA_KEYS)
     if "matrix" in t:
-        others = [k for k in t if k != "matrix"]
-        if others:
-            raise where.error((others[0],), "a camera given as 'matrix' (world2camera) takes no orbit keys")
-        return _matrix(where, ("matrix",), t["matrix"])
+        return _matrix_alone(where, t, "a camera given as 'matrix' (world2camera) takes no orbit keys")
     angles = {}
     for name in ("phi", "theta"):
         if name in t and f"{name}_degrees" in t:
@@ -390,10 +395,7 @@ def _camera_table(where, t: dict):
 def _projection_table(where, t: dict, width: int, height: int):
     _check_keys(where, t, _PROJECTION_KEYS)
     if "matrix" in t:
-        others = [k for k in t if k != "matrix"]
-        if others:
-            raise where.error((others[0],), "a projection given as 'matrix' takes no fov_y_degrees, near or far")
-        return _matrix(where, ("matrix",), t["matrix"])
+        return _matrix_alone(where, t, "a projection given as 'matrix' takes no fov_y_degrees, near or far")
     if not t:
         return None
     fov = _number(where, ("fov_y_degrees",), t.get("fov_y_degrees", 60.0))

@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 
 from softraster.figures import FIGURES
-from softraster.refimages import DEFAULT_DIR, read_png, render_view, view_path
+from softraster.compare import load_image as read_png
+from softraster.refimages import DEFAULT_DIR, render_view, view_path
 
 
 @pytest.mark.parametrize("name", list(FIGURES))
