@@ -102,8 +102,8 @@ def _uncertain_triangles(scene: Scene, geom, margin_px: float):
     outside = np.any((x < 0) | (x > width * setup.ONE) | (y < 0) | (y > height * setup.ONE), axis=1)
     delta = np.where(geom.clipped[keep] | outside, margin_px + CLIP_SLACK_PX, margin_px) * setup.ONE
     area2 = setup.doubled_area(x, y)
-    # Moving each corner by delta (either axis) moves an edge function by at most
-    # delta (|dx| + |dy|) for the line's shift plus as much again twice for its turn.
+    # Moving each corner by delta (either axis) changes the doubled area by at most
+    # 2 delta times the L1 perimeter: a sliver under that may flip facing.
     perimeter1 = np.abs(np.diff(np.concatenate([x, x[:, :1]], axis=1), axis=1)).sum(1) + np.abs(
         np.diff(np.concatenate([y, y[:, :1]], axis=1), axis=1)).sum(1)
     sure_facing = np.abs(area2) > 2 * delta * perimeter1
@@ -112,10 +112,7 @@ def _uncertain_triangles(scene: Scene, geom, margin_px: float):
     keep &= area2 != 0
     tri, seq, x, y, area2 = tri[keep], seq[keep], x[keep], y[keep], area2[keep]
     front, sure_facing, delta = front[keep], sure_facing[keep], delta[keep]
-    swap = area2 < 0
-    tri, x, y = tri.copy(), x.copy(), y.copy()
-    for a in (tri, x, y):
-        a[swap, 1], a[swap, 2] = a[swap, 2], a[swap, 1]
+    setup.swap_corners(front, tri, x, y)  # (fresh arrays: boolean indexing copied them)
     area2 = np.abs(area2)
     reach = np.ceil(3 * delta).astype(np.int64)[:, None]
     bbox = setup.pixel_bbox(np.concatenate([x - reach, x + reach], 1), np.concatenate([y - reach, y + reach], 1),

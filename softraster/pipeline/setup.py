@@ -139,6 +139,13 @@ def pixel_bbox(x: np.ndarray, y: np.ndarray, width: int, height: int) -> np.ndar
     return np.stack([x0, x1, y0, y1], axis=1)
 
 
+def swap_corners(mask: np.ndarray, *corners: np.ndarray) -> None:
+    """Swap corners 1 and 2 of the ``mask``-ed rows of each ``(T, 3)`` array, in place
+    (turns a triangle's winding around without moving it)."""
+    for a in corners:
+        a[mask, 1], a[mask, 2] = a[mask, 2], a[mask, 1]
+
+
 def setup_triangles(win: WindowVertices, tri: np.ndarray, seq: np.ndarray, cull_back_faces: bool,
                     width: int, height: int) -> Triangles:
     """Facing, culling and bounding boxes for ``(T, 3) int64`` triangles.
@@ -166,8 +173,7 @@ def setup_triangles(win: WindowVertices, tri: np.ndarray, seq: np.ndarray, cull_
     front = area2 < 0  # see the module docstring: y points down here
     keep = front if cull_back_faces else area2 != 0
     tri, seq, x, y, area2, front = (a[keep] for a in (tri, seq, x, y, area2, front))
-    for a in (tri, x, y):  # swap two corners: every edge function is then positive inside
-        a[front, 1], a[front, 2] = a[front, 2], a[front, 1]
+    swap_corners(front, tri, x, y)  # every edge function is then positive inside
     return Triangles(tri, seq, x, y, np.abs(area2), pixel_bbox(x, y, width, height))
 
 
