@@ -1,13 +1,47 @@
 """``Frame``: what a backend returns for one rendered ``Scene``.
 
 Every image here is ``arr[y, x]`` with row 0 at the **top** of the picture.
+
+A backend may hand ``linear``, ``depth`` and ``primitive`` over as :class:`Deferred`: the
+array is then made when it is first read (the Numba backend keeps only the pixels that
+triangles wrote, and most callers read only ``color``).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+from typing import Callable
+
 import numpy as np
+
+
+class Deferred:
+    """An array a :class:`Frame` makes when it is first read: ``make()`` returns it."""
+
+    __slots__ = ("make",)
+
+    def __init__(self, make: Callable[[], np.ndarray]):
+        self.make = make
+
+
+class _MadeWhenRead:
+    """A Frame attribute that may be given as a :class:`Deferred`; reading it makes the
+    array once and keeps it."""
+
+    def __set_name__(self, owner, name):
+        self.slot = "_" + name
+
+    def __get__(self, frame, owner=None):
+        if frame is None:
+            return self
+        value = frame.__dict__[self.slot]
+        if isinstance(value, Deferred):
+            value = frame.__dict__[self.slot] = value.make()
+        return value
+
+    def __set__(self, frame, value):
+        frame.__dict__[self.slot] = value
 
 
 @dataclass(eq=False)
@@ -69,3 +103,12 @@ class Frame:
         """``(H, W) int64``: the triangle's index within its draw, -1 for none."""
         d = self.draw_index()
         return np.where(self.covered, self.primitive - self.draw_offsets[np.maximum(d, 0)], -1)
+
+
+# (set after @dataclass, which keeps the fields, their order and the generated __init__, whose
+# assignments then go through the descriptors)
+for _name in ("linear", "depth", "primitive"):
+    _attribute = _MadeWhenRead()
+    _attribute.__set_name__(Frame, _name)
+    setattr(Frame, _name, _attribute)
+del _name, _attribute

@@ -275,6 +275,22 @@ def test_edge_cases_of_the_frame():
 # ---- pieces of the design -------------------------------------------------------------------
 
 
+def test_frames_of_one_size_share_no_pixels():
+    """The per-pixel buffers kept between renders of one size start each frame cleared:
+    a frame that covers less, or draws without the depth test, after one that covered more;
+    and a frame's arrays made when first read are its own, after later renders."""
+    mesh = figure_scene("fig2-default").draws[0].mesh
+    near, far = OrbitCamera(0.3, 0.2, 6.0), OrbitCamera(-0.4, 0.5, 40.0)
+    scenes = [Scene([Draw(mesh)], width=48, height=40, camera=near),
+              Scene([Draw(mesh, shading="normals")], width=48, height=40, camera=far),
+              Scene([Draw(mesh)], width=48, height=40, camera=near, depth_test=False, clear_color=(0.9, 0.1, 0.4)),
+              Scene([], width=48, height=40)]
+    frames = [numba_render(s) for s in scenes]  # nothing read before the last render
+    for scene, frame in zip(scenes, frames):
+        assert_same_frame(render_numpy(scene), frame)
+
+
+
 def test_draws_outside_the_frustum_are_skipped_without_changing_pixels():
     """A mesh behind the camera or beyond the far plane is skipped; a mesh that merely touches
     a plane is not."""
@@ -362,7 +378,8 @@ def test_scalar_helpers_follow_numpy_on_special_values():
 
 
 def test_encode_matches_the_reference_around_every_threshold():
-    """The output stage's twin on every float32 within 3 ulps of each sRGB threshold."""
+    """The output stage's twin on every float32 within 3 ulps of each sRGB threshold, and on
+    the first and last float32 of every bucket of its lookup."""
     from softraster.backends import numba_kernels as K
     from softraster.pipeline import output
 
@@ -373,13 +390,23 @@ def test_encode_matches_the_reference_around_every_threshold():
     lower = [t32]
     for _ in range(3):
         lower.append(np.nextafter(lower[-1], F32(-1)))
-    values = np.clip(np.concatenate(near + lower + [np.linspace(0, 1, 4001, dtype=F32), np.array([0.0, -0.0, 1.0], F32)]),
-                     0, 1).astype(F32)
+    bucket_ends = (np.arange(0x3F81, dtype=np.uint32)[:, None] << 16 | np.array([0, 0xFFFF], np.uint32)).view(F32)
+    values = np.clip(np.concatenate(near + lower + [np.linspace(0, 1, 4001, dtype=F32), np.array([0.0, -0.0, 1.0], F32),
+                                                    bucket_ends.ravel()]), 0, 1).astype(F32)
     linear = np.repeat(values[:, None], 3, axis=1)
+    linear[:, 1] = linear[::-1, 1]  # (each channel on its own)
+    n = linear.shape[0]
+    listed = np.arange(n - 1, dtype=np.int32)  # the last pixel is not listed
+    primitive, key = np.arange(n, dtype=np.int64), np.arange(n, dtype=np.uint64) << np.uint64(40)
     for srgb in (True, False):
-        color = np.empty(linear.shape, np.uint8)
-        K.encode(linear, srgb, output.SRGB_THRESHOLDS, color)
-        np.testing.assert_array_equal(color, output.encode(linear, srgb))
+        color, stamp = np.zeros((n, 3), np.uint8), np.full(n, 7, np.int32)
+        out = np.empty((n - 1, 3), F32), np.empty(n - 1, np.int64), np.empty(n - 1, np.uint64)
+        K.finish_pixels(listed, linear, linear.view(np.uint32), primitive, key, stamp, srgb,
+                        *K.srgb_buckets(output.SRGB_THRESHOLDS), color, *out)
+        np.testing.assert_array_equal(color[:-1], output.encode(linear[:-1], srgb))
+        assert not color[-1].any() and stamp[-1] == 7 and (stamp[:-1] == -1).all()
+        assert np.array_equal(out[0].view(np.uint32), linear[:-1].view(np.uint32))  # (-0.0 stays -0.0)
+        assert np.array_equal(out[1], primitive[:-1]) and np.array_equal(out[2], key[:-1])
 
 
 def test_importing_softraster_does_not_import_numba():

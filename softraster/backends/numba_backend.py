@@ -21,19 +21,27 @@ region for many draws:
 5. ``shade_pixels``: the fragment shader, once per pixel the batch won (the shader is pure,
    so shading the final winners equals the reference's shading of every winner).
 
-Then the output stage (``encode``, ``depth_from_keys``), twins of the reference's. Scratch
-buffers are made once per ``render`` call and reused by every batch: a few bytes per pixel,
-and at most about 80 MiB per batch (:data:`BATCH_VERTICES`). Small frames run on one thread,
+Then the output stage, on the pixels triangles wrote only (``finish_pixels``, the twin of
+``output.encode``): the colour image is the encoded clear colour, row by row, with those
+pixels encoded into it; ``Frame.linear``, ``depth`` and ``primitive`` are made when first read
+(:class:`~softraster.frame.Deferred`) from those pixels' values. The per-pixel buffers (key,
+linear colour, primitive, bookkeeping: 44 bytes a pixel) are kept between renders of one
+frame size (:class:`_Pixels`): a frame neither clears nor faults in a 1280 x 720 buffer, it
+sets back what it touched. Per-vertex scratch buffers are made once per ``render`` call and
+reused by every batch: a few bytes per vertex, at most about 80 MiB per batch
+(:data:`BATCH_VERTICES`). Small frames run on one thread,
 and so do the raster and shade stages of batches that keep few triangles: a parallel region
 costs more than it saves there, and far more when other processes hold the cores.
 """
 
 from __future__ import annotations
 
+import threading
+
 import numba
 import numpy as np
 
-from ..frame import Frame
+from ..frame import Deferred, Frame
 from ..pipeline import clip, depth, output, setup, vertex
 from ..pipeline.render import NO_TIMER, draw_offsets
 from ..scene import Scene
@@ -53,46 +61,110 @@ SMALL_WORK = 1 << 18
 #: Batches that keep fewer triangles than this are rasterized and shaded on one thread.
 SMALL_RASTER = 1 << 15
 RENDERER = "softraster numba"
+_SRGB_BUCKETS = K.srgb_buckets(output.SRGB_THRESHOLDS)
 
 _EMPTY_VAR = np.zeros((0, 6), F32)
 _EMPTY_DEPTH = np.zeros((0, 2), F32)
 _EMPTY_PIECES = np.zeros((0, K.REC_COLUMNS), np.int32)
 
 
+class _Pixels:
+    """Per-pixel buffers of one frame size, kept between renders (a pool of them: clearing
+    and faulting in some 40 MiB costs a 1280 x 720 frame more than its triangles do).
+
+    Between renders ``stamp`` is -1 everywhere and nothing else is read: a pixel holds the
+    cleared values until a batch wins it (``stamp`` is then that batch), and only the pixels a
+    render lists in ``touched`` are set back at its end.
+    """
+
+    def __init__(self, n_pixels: int):
+        self.n = n_pixels
+        self.key = np.empty(n_pixels, np.uint64)
+        self.linear = np.empty((n_pixels, 3), F32)
+        self.primitive = np.empty(n_pixels, np.int64)
+        self.stamp = np.full(n_pixels, -1, np.int32)  # last batch that won each pixel
+        self.winner = np.empty(n_pixels, np.int32)  # record holding each pixel (where stamp = batch)
+        self.won = np.empty(n_pixels, np.int32)  # pixels won by the current batch, per group
+        self.touched = np.empty(n_pixels, np.int32)  # pixels won in this frame, per group
+
+
+#: Free :class:`_Pixels`, at most :data:`POOL_SIZE` (each render takes one, or makes one).
+_POOL: list = []
+_POOL_LOCK = threading.Lock()
+POOL_SIZE = 2
+
+
+def _take_pixels(n_pixels: int) -> _Pixels:
+    with _POOL_LOCK:
+        for k, pixels in enumerate(_POOL):
+            if pixels.n == n_pixels:
+                return _POOL.pop(k)
+    return _Pixels(n_pixels)
+
+
+def _give_back(pixels: _Pixels) -> None:
+    with _POOL_LOCK:
+        _POOL.insert(0, pixels)
+        del _POOL[POOL_SIZE:]
+
+
+def _group_starts(width: int, height: int, n_groups: int) -> np.ndarray:
+    """``(n_groups,) int64``: where each group's pixels start in a per-group list (``won``,
+    ``touched``): group ``g`` holds the rows of bands ``g, g + n_groups, ...``."""
+    rows_per_group = np.bincount((np.arange(height) >> BAND_SHIFT) % n_groups, minlength=n_groups)
+    return np.concatenate([[0], np.cumsum(rows_per_group * width)[:-1]]).astype(np.int64)
+
+
+def _filled(shape: tuple, dtype, value) -> np.ndarray:
+    """``shape + value.shape`` array of ``value`` (a scalar or a pixel, e.g. a colour),
+    written a row at a time (a broadcast of 3 bytes per pixel costs 40 times more)."""
+    value = np.asarray(value, dtype)
+    row = np.empty((shape[-1],) + value.shape, dtype)
+    row[:] = value
+    out = np.empty(shape + value.shape, dtype)
+    out.reshape(-1, row.size)[:] = row.reshape(-1)
+    return out
+
+
 class _Frame:
-    """The frame's buffers (the reference's ``FrameBuffers``, flat ``(H*W, ...)``) and the
-    backend's per-pixel bookkeeping."""
+    """The frame's buffers (the reference's ``FrameBuffers``, flat ``(H*W, ...)``, from the
+    pool) and the backend's per-pixel bookkeeping."""
 
     def __init__(self, scene: Scene, n_groups: int):
         w, h = scene.width, scene.height
-        n = w * h
-        self.key = np.empty(n, np.uint64)
-        self.linear = np.empty((n, 3), F32)
-        self.primitive = np.empty(n, np.int64)
-        self.stamp = np.empty(n, np.int32)  # last draw that won each pixel
-        clear_key = depth.clear_keys(1, scene.depth_test)[0]
-        K.clear_frame(self.key, self.linear, self.primitive, self.stamp, clear_key,
-                      output.clamp01(scene.clear_color))
-        self.winner = np.zeros(n, np.int32)  # record holding each pixel (where stamp = draw)
-        self.won = np.zeros(n, np.int32)  # pixels won by the current draw, per group
-        rows = np.arange(h)
-        rows_per_group = np.bincount((rows >> BAND_SHIFT) % n_groups, minlength=n_groups)
-        self.won_start = np.concatenate([[0], np.cumsum(rows_per_group * w)[:-1]]).astype(np.int64)
+        self.pixels = _take_pixels(w * h)
+        self.clear_key = depth.clear_keys(1, scene.depth_test)[0]
+        self.won_start = _group_starts(w, h, n_groups)
         self.won_count = np.zeros(n_groups, np.int64)
+        self.touched_count = np.zeros(n_groups, np.int64)
         self.won_start_1, self.won_count_1 = np.zeros(1, np.int64), np.zeros(1, np.int64)  # one group: all rows
 
     def to_frame(self, scene: Scene, offsets: np.ndarray) -> Frame:
-        """Twin of ``FrameBuffers.to_frame``."""
+        """Twin of ``FrameBuffers.to_frame``: the colour image now, the other arrays when first
+        read (from the touched pixels' values). The buffers go back to the pool."""
         h, w = scene.height, scene.width
+        pb = self.pixels
+        touched = np.concatenate([pb.touched[s:s + c] for s, c in zip(self.won_start, self.touched_count)])
+        clear_linear = output.clamp01(scene.clear_color)
+        color = _filled((h, w), np.uint8, output.encode(clear_linear, scene.srgb)).reshape(h * w, 3)
+        n = touched.shape[0]
+        linear, primitive, key = np.empty((n, 3), F32), np.empty(n, np.int64), np.empty(n, np.uint64)
+        K.finish_pixels(touched, pb.linear, pb.linear.view(np.uint32), pb.primitive, pb.key, pb.stamp,
+                        bool(scene.srgb), *_SRGB_BUCKETS, color, linear, primitive, key)
+        _give_back(pb)
+        self.pixels = None
+
+        def full(dtype, clear, values):
+            out = _filled((h, w), dtype, clear)
+            out.reshape((h * w,) + out.shape[2:])[touched] = values
+            return out
+
         if scene.depth_test:
-            depth_win = np.empty(h * w, F32)
-            K.depth_from_keys(self.key, depth_win)
+            depth_win = Deferred(lambda: full(F32, 1.0, depth.depth_from_keys(key)))
         else:  # GL does not write depth while the test is off
-            depth_win = np.ones(h * w, F32)
-        color = np.empty((h * w, 3), np.uint8)
-        K.encode(self.linear, bool(scene.srgb), output.SRGB_THRESHOLDS, color)
-        return Frame(color=color.reshape(h, w, 3), linear=self.linear.reshape(h, w, 3),
-                     depth=depth_win.reshape(h, w), primitive=self.primitive.reshape(h, w),
+            depth_win = Deferred(lambda: np.ones((h, w), F32))
+        return Frame(color=color.reshape(h, w, 3), linear=Deferred(lambda: full(F32, clear_linear, linear)),
+                     depth=depth_win, primitive=Deferred(lambda: full(np.int64, -1, primitive)),
                      draw_offsets=offsets, renderer=RENDERER)
 
 
@@ -289,22 +361,24 @@ def _render_batch(scene, batch, batch_id, view, fb, scratch, n_groups, timer):
     n_records = int(rec_count.sum()) + pieces.shape[0]
     serial = n_groups > 1 and n_records < SMALL_RASTER
     won_start, won_count = (fb.won_start_1, fb.won_count_1) if serial else (fb.won_start, fb.won_count)
+    pb = fb.pixels
     if serial:
         numba.set_num_threads(1)
     try:
         # 4.-5. coverage, depth, depth test
         with timer("raster"):
             K.rasterize(indices, n_tri, scratch.xy, scratch.rec, rec_count, pieces, piece_start, px, py, pz, mats,
-                        extra_depth, first_seq, scene.depth_test, width, height, BAND_SHIFT, batch_id, fb.key,
-                        fb.winner, fb.stamp, fb.won, won_start, won_count)
+                        extra_depth, first_seq, scene.depth_test, width, height, BAND_SHIFT, batch_id, fb.clear_key,
+                        pb.key, pb.winner, pb.stamp, pb.won, won_start, won_count, pb.touched, fb.won_start,
+                        fb.touched_count)
 
         # 6. fragment shader on the pixels this batch won
         with timer("shade"):
             light = scene.light
-            K.shade_pixels(indices, n_tri, scratch.xy, scratch.rec, pieces, fb.winner, fb.won, won_start, won_count,
+            K.shade_pixels(indices, n_tri, scratch.xy, scratch.rec, pieces, pb.winner, pb.won, won_start, won_count,
                            px, py, pz, mats, extra_depth, first_seq, width, mesh.colors, mesh.normals, normal_mats,
-                           extra_var, np.array(batch.lit), light.direction, light.diffuse, light.ambient, fb.linear,
-                           fb.primitive)
+                           extra_var, np.array(batch.lit), light.direction, light.diffuse, light.ambient, pb.linear,
+                           pb.primitive)
     finally:
         if serial:
             numba.set_num_threads(n_groups)

@@ -439,7 +439,8 @@ def _record(s, n_mesh_rec, n_tri, rec, indices, n_vert, pieces):
 
 @njit(cache=True, parallel=True, error_model="numpy")
 def rasterize(indices, n_tri, xy, rec, rec_count, pieces, piece_start, px, py, pz, mats, extra_depth,
-              first_seq, depth_test, width, height, band_shift, batch_id, key, winner, stamp, won, won_start, won_count):
+              first_seq, depth_test, width, height, band_shift, batch_id, clear_key, key, winner, stamp, won, won_start,
+              won_count, touched, touched_start, touched_count):
     """Coverage, depth and the depth test of a batch's set-up triangles, draw by draw.
 
     Twin of ``raster.rasterize`` (pixel centres, exact int64 edge functions, the tie rule of
@@ -451,9 +452,14 @@ def rasterize(indices, n_tri, xy, rec, rec_count, pieces, piece_start, px, py, p
     ``rec``, ``rec_count`` (B, C): :func:`setup_triangles` output; ``pieces`` (P, 8) int32 and
     ``piece_start`` (B + 1,): draw ``b``'s pieces are rows ``piece_start[b] ..
     piece_start[b+1]``; ``first_seq`` (B,) int64. ``key`` (H*W,) uint64 is the frame's key
-    buffer; ``winner`` (H*W,) int32 the record that holds each pixel (see :func:`_record`);
-    ``stamp`` (H*W,) int32 the last batch that won the pixel. Pixels this batch wins are listed
-    once each: group ``g``'s from ``won[won_start[g]]``, ``won_count[g]`` of them.
+    buffer, read only where ``stamp >= 0`` (elsewhere the pixel holds ``clear_key``: the
+    buffers are not cleared, :func:`depth.clear_keys`); ``winner`` (H*W,) int32 the record
+    that holds each pixel (see :func:`_record`); ``stamp`` (H*W,) int32 the last batch that won
+    the pixel, -1 where none has yet. Pixels this batch wins are listed once each: group
+    ``g``'s from ``won[won_start[g]]``, ``won_count[g]`` of them. Pixels won for the first time
+    in the frame are listed in ``touched`` the same way, by the frame's groups
+    (``len(touched_start)`` of them, the group of a pixel given by its row whatever
+    ``len(won_start)`` is here).
 
     Two fragments with equal keys are pieces of one clipped triangle; the later piece wins, as
     it does in the reference when both arrive in one chunk (``fb.linear[pix] = ...`` keeps the
@@ -463,6 +469,7 @@ def rasterize(indices, n_tri, xy, rec, rec_count, pieces, piece_start, px, py, p
     n_batch, n_chunks = rec_count.shape
     n_vert = px.shape[0]
     n_mesh_rec = n_batch * n_tri
+    frame_groups = touched_start.shape[0]
     for g in prange(n_groups):
         n_won = 0
         for b in range(n_batch):
@@ -516,15 +523,19 @@ def rasterize(indices, n_tri, xy, rec, rec_count, pieces, piece_start, px, py, p
                                     else:
                                         k = _SEQ_TOP - seq
                                     pix = pix0 + col
-                                    held = key[pix]
-                                    mine = stamp[pix] == batch_id
+                                    last = stamp[pix]
+                                    held = key[pix] if last >= 0 else clear_key
                                     if k < held:  # depth.depth_test (equal keys: the first piece of a clipped triangle stays)
                                         key[pix] = k
                                         winner[pix] = s
-                                        if not mine:
+                                        if last != batch_id:
                                             stamp[pix] = batch_id
                                             won[won_start[g] + n_won] = pix
                                             n_won += 1
+                                            if last < 0:
+                                                gf = (row >> band_shift) % frame_groups
+                                                touched[touched_start[gf] + touched_count[gf]] = pix
+                                                touched_count[gf] += 1
                                 e0 += a0 * ONE
                                 e1 += a1 * ONE
                                 e2 += a2 * ONE
@@ -579,32 +590,42 @@ def shade_pixels(indices, n_tri, xy, rec, pieces, winner, won, won_start, won_co
     n_batch = mats.shape[0]
     n_batch_vert = n_batch * n_vert
     n_mesh_rec = n_batch * n_tri
+    zero = np.float32(0.0)
     for g in prange(won_start.shape[0]):
+        # the winning record's corners, as of the last pixel (neighbours mostly share one)
+        held = np.int64(-1)
+        b = t = xa = ya = xb = yb = xc = yc = np.int64(0)
+        area2 = 0.0
+        iw0 = iw1 = iw2 = r0 = g0 = bl0 = nx0 = ny0 = nz0 = r1 = g1 = bl1 = nx1 = ny1 = nz1 = zero
+        r2 = g2 = bl2 = nx2 = ny2 = nz2 = zero
         for j in range(won_start[g], won_start[g] + won_count[g]):
             pix = won[j]
-            i0, i1, i2, b, t = _record(np.int64(winner[pix]), n_mesh_rec, n_tri, rec, indices, n_vert, pieces)
-            p0, p1, p2 = xy[i0], xy[i1], xy[i2]
-            xa, ya = (p0 << 32) >> 32, p0 >> 32
-            xb, yb = (p1 << 32) >> 32, p1 >> 32
-            xc, yc = (p2 << 32) >> 32, p2 >> 32
+            s = np.int64(winner[pix])
+            if s != held:
+                held = s
+                i0, i1, i2, b, t = _record(s, n_mesh_rec, n_tri, rec, indices, n_vert, pieces)
+                p0, p1, p2 = xy[i0], xy[i1], xy[i2]
+                xa, ya = (p0 << 32) >> 32, p0 >> 32
+                xb, yb = (p1 << 32) >> 32, p1 >> 32
+                xc, yc = (p2 << 32) >> 32, p2 >> 32
+                area2 = np.float64(_doubled_area(xa, ya, xb, yb, xc, yc))
+                iw0 = window_depth(i0, n_vert, px, py, pz, mats, extra_depth)[1]
+                iw1 = window_depth(i1, n_vert, px, py, pz, mats, extra_depth)[1]
+                iw2 = window_depth(i2, n_vert, px, py, pz, mats, extra_depth)[1]
+                r0, g0, bl0, nx0, ny0, nz0 = _varyings(i0, n_vert, n_batch_vert, b, colors, normals, nms, extra_var)
+                r1, g1, bl1, nx1, ny1, nz1 = _varyings(i1, n_vert, n_batch_vert, b, colors, normals, nms, extra_var)
+                r2, g2, bl2, nx2, ny2, nz2 = _varyings(i2, n_vert, n_batch_vert, b, colors, normals, nms, extra_var)
             cx, cy = (pix % width) * ONE + HALF, (pix // width) * ONE + HALF
-            area2 = np.float64(_doubled_area(xa, ya, xb, yb, xc, yc))
             # raster.barycentrics, then shade.perspective_weights: q = f32(b) * (1/w)
             a, bb_, c, _ = _edge(xb, yb, xc, yc)
-            q0 = np.float32(np.float64(a * cx + bb_ * cy + c) / area2) * \
-                window_depth(i0, n_vert, px, py, pz, mats, extra_depth)[1]
+            q0 = np.float32(np.float64(a * cx + bb_ * cy + c) / area2) * iw0
             a, bb_, c, _ = _edge(xc, yc, xa, ya)
-            q1 = np.float32(np.float64(a * cx + bb_ * cy + c) / area2) * \
-                window_depth(i1, n_vert, px, py, pz, mats, extra_depth)[1]
+            q1 = np.float32(np.float64(a * cx + bb_ * cy + c) / area2) * iw1
             a, bb_, c, _ = _edge(xa, ya, xb, yb)
-            q2 = np.float32(np.float64(a * cx + bb_ * cy + c) / area2) * \
-                window_depth(i2, n_vert, px, py, pz, mats, extra_depth)[1]
+            q2 = np.float32(np.float64(a * cx + bb_ * cy + c) / area2) * iw2
             total = (q0 + q1) + q2
             w0, w1, w2 = q0 / total, q1 / total, q2 / total
             # shade.interpolate: ((p0 f0 + p1 f1) + p2 f2), float32
-            r0, g0, bl0, nx0, ny0, nz0 = _varyings(i0, n_vert, n_batch_vert, b, colors, normals, nms, extra_var)
-            r1, g1, bl1, nx1, ny1, nz1 = _varyings(i1, n_vert, n_batch_vert, b, colors, normals, nms, extra_var)
-            r2, g2, bl2, nx2, ny2, nz2 = _varyings(i2, n_vert, n_batch_vert, b, colors, normals, nms, extra_var)
             cr = (w0 * r0 + w1 * r1) + w2 * r2
             cg = (w0 * g0 + w1 * g1) + w2 * g2
             cb = (w0 * bl0 + w1 * bl1) + w2 * bl2
@@ -625,49 +646,57 @@ def shade_pixels(indices, n_tri, xy, rec, pieces, winner, won, won_start, won_co
             primitive[pix] = first_seq[b] + t
 
 
-# ---- frame buffers: clear and output -------------------------------------------------------
+# ---- output --------------------------------------------------------------------------------
+
+#: float32 bit patterns per bucket of :func:`srgb_buckets` (the sign, exponent and 7 bits of
+#: the mantissa pick the bucket).
+_BUCKET_SHIFT = np.uint32(16)
+_ABS_MASK = np.uint32(0x7FFFFFFF)
 
 
-@njit(cache=True, parallel=True)
-def clear_frame(key, linear, primitive, stamp, clear_key, clear_linear):
-    """Twin of ``render.FrameBuffers.__init__`` (``depth.clear_keys``, the clamped clear
-    colour, primitive -1), plus the Numba backend's per-pixel draw stamps (-1)."""
-    for p in prange(key.shape[0]):
-        key[p] = clear_key
-        linear[p, 0] = clear_linear[0]
-        linear[p, 1] = clear_linear[1]
-        linear[p, 2] = clear_linear[2]
-        primitive[p] = -1
-        stamp[p] = -1
+def srgb_buckets(thresholds: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """A lookup with the answers of ``np.searchsorted(thresholds, c, side="right")`` for every
+    float32 ``c`` in [0, 1]: ``(first, bounds)``.
 
-
-@njit(cache=True, parallel=True)
-def encode(linear, srgb, thresholds, color):
-    """Twin of ``output.encode`` on ``(N, 3) float32`` clamped colour -> ``(N, 3) uint8``.
-
-    sRGB: ``np.searchsorted(thresholds, c, side="right")``, the number of ``float64``
-    thresholds ``<= c``, found by bisection with the same comparisons. Linear:
-    ``floor(c * 255 + 0.5)`` in float64.
+    ``first`` ``(B,) uint8``: the answer for the smallest float32 of each bucket of
+    ``2**16`` consecutive bit patterns; ``bounds`` ``(T + 1,) float64``: the thresholds, then
+    +inf. No bucket holds more than one threshold (checked here), so the answer for ``c`` in
+    bucket ``b`` is ``first[b] + (bounds[first[b]] <= c)``: the reference's comparison.
     """
-    n_thr = thresholds.shape[0]
-    for p in prange(linear.shape[0]):
-        for k in range(3):
-            c = np.float64(linear[p, k])
-            if srgb:
-                lo, hi = 0, n_thr  # first index whose threshold is > c
-                while lo < hi:
-                    mid = (lo + hi) >> 1
-                    if thresholds[mid] <= c:
-                        lo = mid + 1
-                    else:
-                        hi = mid
-                color[p, k] = np.uint8(lo)
-            else:
-                color[p, k] = np.uint8(np.floor(c * 255.0 + 0.5))
+    bits = np.arange((int(np.float32(1.0).view(np.uint32)) >> 16) + 1, dtype=np.uint32) << 16
+    first = np.searchsorted(thresholds, bits.view(np.float32).astype(np.float64), side="right")
+    last = np.searchsorted(thresholds, (bits | 0xFFFF).view(np.float32).astype(np.float64), side="right")
+    if (last - first).max() > 1 or thresholds.shape[0] > 255:
+        raise ValueError("srgb_buckets: a bucket of float32 values holds two thresholds")
+    return first.astype(np.uint8), np.append(thresholds.astype(np.float64), np.inf)
 
 
 @njit(cache=True, parallel=True)
-def depth_from_keys(key, depth):
-    """Twin of ``depth.depth_from_keys``: ``(N,) uint64`` keys -> ``(N,) float32`` depth."""
-    for p in prange(key.shape[0]):
-        depth[p] = np.float32(np.float64(key[p] >> _SEQ_SHIFT) / _DEPTH_MAX_F)
+def finish_pixels(pixels, linear, linear_bits, primitive, key, stamp, srgb, first, bounds, color, linear_out,
+                  primitive_out, key_out):
+    """The output stage on the pixels a frame's triangles wrote (``pixels``, ``(N,) int32``).
+
+    Twin of ``output.encode`` (``color[p] = encode(linear[p])``): sRGB by
+    :func:`srgb_buckets` (``first``, ``bounds``; ``linear_bits`` is ``linear`` viewed as
+    ``uint32``), else ``floor(c * 255 + 0.5)`` in float64. Also copies each pixel's
+    ``linear``, ``primitive`` and ``key`` to entry ``i`` of the ``*_out`` arrays, and sets
+    its ``stamp`` back to -1 (the buffers' state between renders).
+
+    ``linear`` (H*W, 3) float32, clamped; ``color`` (H*W, 3) uint8; ``primitive``, ``key``,
+    ``stamp`` (H*W,).
+    """
+    for i in prange(pixels.shape[0]):
+        p = pixels[i]
+        for k in range(3):
+            c = linear[p, k]
+            if srgb:
+                code = first[(linear_bits[p, k] & _ABS_MASK) >> _BUCKET_SHIFT]  # (-0.0 is in bucket 0)
+                if bounds[code] <= np.float64(c):
+                    code += 1
+                color[p, k] = code
+            else:
+                color[p, k] = np.uint8(np.floor(np.float64(c) * 255.0 + 0.5))
+            linear_out[i, k] = c
+        primitive_out[i] = primitive[p]
+        key_out[i] = key[p]
+        stamp[p] = -1
