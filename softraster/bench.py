@@ -1,18 +1,22 @@
 """Timing softraster's backends against each other (``softraster bench``).
 
-Every measurement is of whole frames after one warm-up frame, reported as the median of the
-repeats; nothing here asserts a speed. Per backend:
+Every measurement is of whole frames, timed to the image in memory, after one warm-up frame
+per backend; the backends of one scene take turns frame by frame (interleaved, in an order
+that alternates), so that a burst of load on a shared machine falls on all of them; each
+row reports the minimum and the median of its warm frames. Nothing here asserts a speed.
+Per backend:
 
-* ``numpy``, ``numba``: wall time of ``render(scene)``, with a per-stage breakdown from
-  :class:`~softraster.pipeline.render.StageTimer` (vertex, clip and setup, raster, shade,
-  output). The Numba backend's first call in the process (compilation, or loading the
-  kernels from Numba's disk cache) is reported apart: ``first call - warm median``.
+* ``numpy``, ``numba``: wall time of ``render(scene)`` and reading ``Frame.color``, with a
+  per-stage breakdown from :class:`~softraster.pipeline.render.StageTimer` (vertex, clip and
+  setup, raster, shade, output). The Numba backend's first call in the process (compilation,
+  or loading the kernels from Numba's disk cache) is reported apart: ``first call - warm
+  median``.
 * ``gl``: the seed's draw loop on a real OpenGL context (the GL backend's own program,
-  state and draw calls), meshes uploaded once. On Mesa's llvmpipe / softpipe the frame time
-  is wall time from the clear through ``glFinish`` (their timer queries follow the CPU
-  clock, and the first ``GL_TIME_ELAPSED`` is garbage: ``spec/GL-ORACLE.md``); on other
-  drivers it is the difference of two ``GL_TIMESTAMP`` queries (``glQueryCounter``) around
-  the clear and the draws, as the exercise measures GPU time.
+  state and draw calls), meshes uploaded once: wall time from the clear through the draws,
+  ``glFinish`` and the colour readback (``glReadPixels`` into a NumPy image, as the GL
+  backend reads it). ``--gl-timing timestamp`` instead reports the GPU's time of the clear
+  and the draws (two ``GL_TIMESTAMP`` queries), as the exercise measures a GPU; on Mesa's
+  llvmpipe / softpipe those queries follow the CPU clock (``spec/GL-ORACLE.md``).
 """
 
 from __future__ import annotations
@@ -53,6 +57,10 @@ class Measurement:
     def median(self) -> float:
         return statistics.median(self.frames)
 
+    @property
+    def best(self) -> float:
+        return min(self.frames)
+
     def stage_median(self, stage: str) -> float | None:
         if not self.stages:
             return None
@@ -60,7 +68,7 @@ class Measurement:
 
     @property
     def triangles_per_second(self) -> float:
-        return self.triangles / self.median
+        return self.triangles / self.best
 
 
 def scene_triangles(scene: Scene) -> int:
@@ -69,6 +77,37 @@ def scene_triangles(scene: Scene) -> int:
 
 def _log(message: str) -> None:
     print(message, file=sys.stderr, flush=True)
+
+
+def measure_interleaved(runners: list, repeat: int, log=None) -> None:
+    """Warm every runner up once, then take ``repeat`` frames of each, taking turns: frame
+    ``i`` of every runner before frame ``i + 1`` of any, in an order that alternates (so
+    that no backend always follows the same one). A runner has ``warm_up()``, ``frame()``,
+    ``close()``, its :class:`Measurement` ``m`` and ``may_fail``: if such a runner raises
+    (a GL driver error), its measurement gets the error and the others go on without it."""
+    active = list(runners)
+
+    def step(r, call):
+        try:
+            call()
+        except Exception as exc:
+            if not r.may_fail:
+                raise
+            r.m.error, r.m.frames = f"{type(exc).__name__}: {exc}".splitlines()[0], []
+            _log(f"bench: {r.m.backend}: unavailable ({r.m.error})")
+            active.remove(r)
+
+    try:
+        for r in list(active):
+            step(r, r.warm_up)
+        for i in range(repeat):
+            for r in (active if i % 2 == 0 else active[::-1]):
+                step(r, r.frame)
+            if log is not None:
+                log(i + 1)
+    finally:
+        for r in runners:
+            r.close()
 
 
 # ---- numpy and numba ----------------------------------------------------------------------
@@ -94,24 +133,35 @@ def numba_cache_state() -> str:
     return f"compiled {misses} kernels, {hits} loaded from Numba's cache"
 
 
-def measure_software(backend: str, scene: Scene, repeat: int, m: Measurement) -> Measurement:
-    """Time ``render(scene, backend)``: one warm-up frame (timed as the first call), then
-    ``repeat`` frames with a stage timer each."""
-    from .render import render
+class SoftwareRunner:
+    """Frames of ``render(scene, backend)`` (``numpy`` or ``numba``), to ``Frame.color``."""
 
-    t0 = time.perf_counter()
-    render(scene, backend)
-    m.first_call = time.perf_counter() - t0
-    for _ in range(repeat):
+    may_fail = False
+
+    def __init__(self, backend: str, scene: Scene, m: Measurement):
+        self.backend, self.scene, self.m = backend, scene, m
+
+    def warm_up(self) -> None:
+        from .render import render
+
+        t0 = time.perf_counter()
+        render(self.scene, self.backend).color
+        self.m.first_call = time.perf_counter() - t0
+
+    def frame(self) -> None:
+        from .render import render
+
         timer = StageTimer()
         t0 = time.perf_counter()
-        render(scene, backend, timer=timer)
-        m.frames.append(time.perf_counter() - t0)
-        m.stages.append(dict(timer.seconds))
-    if backend == "numba":
-        m.note = (f"first call {m.first_call:.2f} s, {m.first_call - m.median:.2f} s more than a warm frame "
-                  f"({numba_cache_state()})")
-    return m
+        render(self.scene, self.backend, timer=timer).color
+        self.m.frames.append(time.perf_counter() - t0)
+        self.m.stages.append(dict(timer.seconds))
+
+    def close(self) -> None:
+        m = self.m
+        if self.backend == "numba" and m.frames:
+            m.note = (f"first call {m.first_call:.2f} s, {m.first_call - m.median:.2f} s more than a warm frame "
+                      f"({numba_cache_state()})")
 
 
 _COMPILE_CHILD = """
@@ -186,15 +236,10 @@ class _TimestampQueries:
         self._delete(2, self.ids)
 
 
-def is_software_gl(renderer: str) -> bool:
-    r = renderer.lower()
-    return "llvmpipe" in r or "softpipe" in r or "swrast" in r
-
-
 class GLBench:
     """One GL context for a whole bench run, with the renderer's strings."""
 
-    def __init__(self, timing: str = "auto"):
+    def __init__(self, timing: str = "wall"):
         from .gl_context import create_context
 
         self.ctx = create_context()
@@ -202,56 +247,57 @@ class GLBench:
         self.renderer = info.get("GL_RENDERER", "?")
         self.version = info.get("GL_VERSION", "?")
         self.vendor = info.get("GL_VENDOR", "?")
-        if timing == "auto":
-            timing = "wall" if is_software_gl(self.renderer) else "timestamp"
-        self.timing = timing
+        self.timing = timing  # "wall": to the image in memory; "timestamp": the GPU's clear + draws
 
     def release(self):
         self.ctx.release()
 
-    def measure(self, scene: Scene, repeat: int, m: Measurement) -> Measurement:
+    def runner(self, scene: Scene, m: Measurement) -> "GLRunner":
+        return GLRunner(self, scene, m)
+
+
+class GLRunner:
+    """Frames of the seed's draw loop on ``gl``'s context, meshes uploaded at the warm-up."""
+
+    may_fail = True
+
+    def __init__(self, gl: GLBench, scene: Scene, m: Measurement):
+        self.gl, self.scene, self.m = gl, scene, m
+        self.meshes, self.loop, self.queries = {}, None, None
+
+    def warm_up(self) -> None:
         from .backends import gl_backend as G
 
-        ctx = self.ctx
+        ctx, scene = self.gl.ctx, self.scene
         with ctx:
-            meshes = {}
             for d in scene.draws:
-                if d.mesh not in meshes:
-                    meshes[d.mesh] = G.upload_mesh(ctx, d.mesh)
-        try:
-            frame = G.render(scene, ctx=ctx, gl_meshes=meshes)  # warm-up (and a check that it renders)
-            m.first_call = frame.extras.get("draw_seconds")
-            with ctx:  # (G.render leaves no context current)
-                try:
-                    loop = _GLDrawLoop(ctx, scene, meshes)
-                except AttributeError as exc:  # the backend's helpers changed: use its own timing
-                    loop = None
-                    m.note = f"gl_backend's draw_seconds (wall time; no draw loop: {exc})"
-                queries = _TimestampQueries() if (self.timing == "timestamp" and loop is not None) else None
-                try:
-                    for _ in range(repeat):
-                        if loop is None:
-                            m.frames.append(G.render(scene, ctx=ctx, gl_meshes=meshes).extras["draw_seconds"])
-                        else:
-                            m.frames.append(loop.frame(queries))
-                finally:
-                    if queries is not None:
-                        queries.release()
-                    if loop is not None:
-                        loop.release()
-        finally:
-            with ctx:
-                for gm in meshes.values():
-                    gm.release()
-        if not m.note:
-            m.note = ("GL_TIMESTAMP queries around clear + draws" if queries is not None
-                      else "wall time, clear + draws + glFinish")
-        return m
+                if d.mesh not in self.meshes:
+                    self.meshes[d.mesh] = G.upload_mesh(ctx, d.mesh)
+            self.loop = _GLDrawLoop(ctx, scene, self.meshes)
+            if self.gl.timing == "timestamp":
+                self.queries = _TimestampQueries()
+            self.m.first_call = self.loop.frame(None)  # (shaders compiled, buffers resident)
+            G._check_clear(self.loop.fbo, scene, False)  # the GL backend's check of an sRGB clear
+        self.m.note = ("GL_TIMESTAMP queries around clear + draws" if self.queries is not None
+                       else "wall time, clear + draws + glFinish + colour readback")
+
+    def frame(self) -> None:
+        with self.gl.ctx:
+            self.m.frames.append(self.loop.frame(self.queries))
+
+    def close(self) -> None:
+        with self.gl.ctx:
+            if self.queries is not None:
+                self.queries.release()
+            if self.loop is not None:
+                self.loop.release()
+            for gm in self.meshes.values():
+                gm.release()
 
 
 class _GLDrawLoop:
-    """The GL backend's colour pass without the readback: its program, state and draw calls
-    into an sRGB8 + 24-bit depth framebuffer, timed frame by frame."""
+    """The GL backend's colour pass: its program, state and draw calls into an sRGB8 + 24-bit
+    depth framebuffer, and the colour readback, timed frame by frame."""
 
     def __init__(self, ctx, scene: Scene, meshes: dict):
         from .assets import asset
@@ -279,6 +325,8 @@ class _GLDrawLoop:
         self.created += [self.color, self.depth, self.fbo]
 
     def frame(self, queries) -> float:
+        """Seconds of one frame: wall time from the clear to the colour image in memory, or
+        with ``queries`` the GPU's time of the clear and the draws."""
         G, ctx, scene = self.G, self.ctx, self.scene
         self.fbo.use()
         G._set_state(ctx, scene, srgb_encode=scene.srgb)
@@ -291,6 +339,7 @@ class _GLDrawLoop:
         if queries is not None:
             queries.stamp(1)
         ctx.finish()
+        self.image = G._read(self.fbo, 3, "f1")  # the image, as the GL backend reads it
         wall = time.perf_counter() - t0
         return queries.seconds() if queries is not None else wall
 
@@ -342,33 +391,44 @@ def _ms(seconds) -> str:
 
 
 def markdown_table(results: list[Measurement]) -> list[str]:
-    header = ["scene", "mode", "backend", "triangles", "frame ms (median)", "Mtri/s"] + [f"{s} ms" for s in STAGES]
+    header = (["scene", "mode", "backend", "triangles", "frame ms (min)", "frame ms (median)", "Mtri/s (min)"]
+              + [f"{s} ms" for s in STAGES])
     lines = ["| " + " | ".join(header) + " |", "|" + "|".join(" --- " for _ in header) + "|"]
     for m in results:
+        row = [m.scene, m.mode, m.backend, f"{m.triangles:,}"]
         if m.error:
-            row = [m.scene, m.mode, m.backend, f"{m.triangles:,}", f"unavailable ({m.error})", ""] + [""] * len(STAGES)
+            row += [f"unavailable ({m.error})", "", ""] + [""] * len(STAGES)
         else:
-            row = [m.scene, m.mode, m.backend, f"{m.triangles:,}", _ms(m.median), f"{m.triangles_per_second / 1e6:,.1f}"]
+            row += [_ms(m.best), _ms(m.median), f"{m.triangles_per_second / 1e6:,.1f}"]
             row += [_ms(m.stage_median(s)) for s in STAGES]
         lines.append("| " + " | ".join(row) + " |")
     return lines
 
 
+def faster(a: str, ta: float, b: str, tb: float) -> str:
+    """``"a is 2.5x faster than b"`` or ``"b is 2.5x faster than a"``: the ratio said the way
+    round that makes it at least 1 (``ta``, ``tb``: seconds)."""
+    if ta <= tb:
+        return f"{a} is {tb / ta:.2f}x faster than {b}"
+    return f"{b} is {ta / tb:.2f}x faster than {a}"
+
+
 def ratio_lines(results: list[Measurement]) -> list[str]:
-    """Speed ratios from this run: backend against backend (same scene and mode), and
-    indexed against soup (same scene and backend)."""
+    """Speed ratios from this run, of the minima (the medians' in brackets): each backend
+    against the others (same scene and mode), and indexed against soup (same scene and
+    backend)."""
     ok = {(m.scene, m.mode, m.backend): m for m in results if not m.error and m.frames}
     lines = []
     for (scene, mode, backend), m in ok.items():
-        gl = ok.get((scene, mode, "gl"))
-        if gl is not None and backend != "gl":
-            r = gl.median / m.median
-            lines.append(f"- {scene} {mode}: {backend} is {r:.2f}x {'faster' if r >= 1 else 'slower'} than gl"
-                         + ("" if r >= 1 else f" (gl is {1 / r:.2f}x faster)"))
+        for (s2, mode2, other), m2 in ok.items():
+            if (s2, mode2) == (scene, mode) and BACKEND_NAMES.index(other) > BACKEND_NAMES.index(backend):
+                lines.append(f"- {scene} {mode}: {faster(backend, m.best, other, m2.best)} "
+                             f"(medians: {faster(backend, m.median, other, m2.median)})")
         if mode == "indexed":
             soup = ok.get((scene, "soup", backend))
             if soup is not None:
-                lines.append(f"- {scene} {backend}: indexed is {soup.median / m.median:.2f}x faster than soup")
+                lines.append(f"- {scene} {backend}: {faster('indexed', m.best, 'soup', soup.best)} "
+                             f"(medians: {faster('indexed', m.median, 'soup', soup.median)})")
     for m in results:
         if m.note:
             lines.append(f"- {m.scene} {m.mode} {m.backend}: {m.note}")

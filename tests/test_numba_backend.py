@@ -11,6 +11,7 @@ in depth.
 from __future__ import annotations
 
 import math
+import re
 import subprocess
 import sys
 
@@ -421,5 +422,7 @@ def test_bench_command_prints_a_table(capsys):
                  "--modes", "soup,indexed", "--repeat", "1"]) == 0
     out = capsys.readouterr().out
     rows = [line for line in out.splitlines() if line.startswith("| fig2-default")]
-    assert len(rows) == 4 and all(len(r.split("|")) == 13 for r in rows)
-    assert "indexed is" in out and "CPU:" in out
+    assert len(rows) == 4 and all(len(r.split("|")) == 14 for r in rows)
+    assert re.search(r"- fig2-default numba: (indexed is [\d.]+x faster than soup|soup is [\d.]+x faster than indexed)",
+                     out)
+    assert "slower" not in out and "CPU:" in out

@@ -11,36 +11,42 @@ from pathlib import Path
 from ._args import positive
 
 
-HELP = "time the numpy, numba and gl backends on figure scenes (soup and indexed); Markdown table"
+HELP = "time the numpy, numba and gl backends on figure scenes, interleaved; Markdown table"
 
 DESCRIPTION = """\
 Render each SCENE (default: fig4-roll, the exercise's performance scene) with each backend
-and each mode in one run, and print a Markdown table: the median frame time of --repeat
-warm frames (after one warm-up frame), triangles per second, and for numpy and numba the
-time per pipeline stage (vertex, clip and setup, raster, shade, output). Then the speed
-ratios of this run (each backend against gl, indexed against soup), how long the Numba
-backend's first call took (kernel compilation, or loading them from Numba's disk cache),
-and the machine: CPUs, Python / NumPy / Numba versions, the OpenGL renderer. --compile also
-measures how long compiling the Numba kernels takes (two fresh processes, the first with
-an empty kernel cache).
+and each mode, and print a Markdown table: the minimum and the median frame time of --repeat
+warm frames (after one warm-up frame each), triangles per second, and for numpy and numba
+the median time per pipeline stage (vertex, clip and setup, raster, shade, output). Then the
+speed ratios of this run (backend against backend, indexed against soup: of the minima, the
+medians' in brackets), how long the Numba backend's first call took (kernel compilation, or
+loading them from Numba's disk cache), and the machine: CPUs, Python / NumPy / Numba
+versions, the OpenGL renderer. --compile also measures how long compiling the Numba kernels
+takes (two fresh processes, the first with an empty kernel cache).
+
+Every frame is timed to the image in memory: render() and Frame.color for numpy and numba;
+for gl (the seed's program on a real OpenGL context) the clear, the draws, glFinish and the
+colour readback. The backends of a scene take turns frame by frame (numba, gl, gl, numba,
+...), so that load from other processes falls on all of them alike; the minimum is the
+figure least disturbed by it. --gl-timing timestamp reports the GPU's own time of the clear
+and the draws (GL_TIMESTAMP queries) instead: on a GPU driver, as the exercise measures
+it (on llvmpipe those queries follow the CPU clock). Where no GL context can be had the
+table says 'gl: unavailable (reason)' and the run goes on.
 
 SCENE is a figure view (fig2-top, fig4-roll, ...; 'softraster scenes' lists them) or a
-.toml scene file. --modes soup,indexed draws every mesh as the course loader's triangle
-soup (glDrawArrays) and as an indexed mesh (glDrawElements).
-
-The gl backend runs the seed's program on a real OpenGL context. On Mesa's llvmpipe or
-softpipe its frame time is wall time from the clear through glFinish (their timer
-queries follow the CPU clock); on a GPU driver, GL_TIMESTAMP queries around the clear and
-the draws (--gl-timing chooses). Where no context can be had the table says
-'gl: unavailable (reason)' and the run goes on.
+.toml scene file. --mode soup,indexed draws every mesh as the course loader's triangle
+soup (glDrawArrays) and as an indexed mesh (glDrawElements). The default run (the roll,
+indexed, numba and gl, 3 frames) takes about half a minute; --backend numpy,numba,gl
+--mode soup,indexed adds the NumPy reference (seconds a frame on the roll) and the soup.
 
 Progress goes to stderr, the table to stdout (or --output). Times are wall-clock: other
 processes on the machine change them; the load average is reported.
 
 examples:
   softraster bench
-  softraster bench fig4-roll --backends numba,gl --modes soup,indexed --repeat 5
-  softraster bench fig2-default fig3-lit-front --backends numpy,numba --width 640 --height 360
+  softraster bench fig4-roll --backend numpy,numba,gl --mode soup,indexed --repeat 5
+  softraster bench fig1-top fig2-default fig3-lit-front --backend numpy,numba,gl --repeat 9
+  softraster bench fig2-default --backend numpy,numba --width 640 --height 360
 """
 
 
@@ -61,16 +67,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
     parser.add_argument("scenes", metavar="SCENE", nargs="*", default=["fig4-roll"],
                         help="figure views or .toml scene files (default: fig4-roll)")
-    parser.add_argument("--backends", type=_csv(BACKEND_NAMES), default=list(BACKEND_NAMES),
-                        help="comma-separated (default: numpy,numba,gl)")
-    parser.add_argument("--modes", type=_csv(MODES), default=["soup", "indexed"],
-                        help="comma-separated (default: soup,indexed)")
+    parser.add_argument("--backend", "--backends", dest="backends", type=_csv(BACKEND_NAMES), default=["numba", "gl"],
+                        metavar="LIST", help="comma-separated, of numpy,numba,gl (default: numba,gl)")
+    parser.add_argument("--mode", "--modes", dest="modes", type=_csv(MODES), default=["indexed"], metavar="LIST",
+                        help="comma-separated, of soup,indexed (default: indexed)")
     parser.add_argument("--repeat", type=positive, default=3, metavar="N",
-                        help="warm frames per combination, after one warm-up frame (default: 3)")
+                        help="warm frames per backend, after one warm-up frame (default: 3)")
     parser.add_argument("--width", type=positive, metavar="W", help="image width (default: the scene's, 1280)")
     parser.add_argument("--height", type=positive, metavar="H", help="image height (default: the scene's, 720)")
-    parser.add_argument("--gl-timing", choices=["auto", "wall", "timestamp"], default="auto",
-                        help="auto: wall time on llvmpipe/softpipe, GL_TIMESTAMP queries on other drivers")
+    parser.add_argument("--gl-timing", choices=["wall", "timestamp"], default="wall",
+                        help="wall: clear to the colour image in memory, as the other backends (default); "
+                        "timestamp: the GPU's time of the clear and the draws")  # fmt: skip
     parser.add_argument("--compile", action="store_true",
                         help="also measure the Numba kernels' compile time: a small render in a fresh process with "
                         "an empty kernel cache, then in one using that cache")  # fmt: skip
@@ -110,29 +117,27 @@ def run(args) -> int:
     try:
         for (name, mode), scene in scenes.items():
             n_tri = B.scene_triangles(scene)
+            runners = []
             for backend in args.backends:
                 m = B.Measurement(name, mode, backend, n_tri)
+                results.append(m)
                 if backend == "gl" and gl is None:
                     m.error = gl_error or "not available"
-                    results.append(m)
-                    continue
-                B._log(f"bench: {name} {mode} {backend}: {len(scene.draws)} draws, {n_tri:,} triangles, "
-                       f"{args.repeat} frames after a warm-up ...")
-                t0 = time.perf_counter()
-                try:
-                    if backend == "gl":
-                        gl.measure(scene, args.repeat, m)
-                    else:
-                        B.measure_software(backend, scene, args.repeat, m)
-                except Exception as exc:
-                    if backend != "gl":
-                        raise
-                    m.error = f"{type(exc).__name__}: {exc}".splitlines()[0]
-                    print(f"gl: unavailable ({m.error})", file=sys.stderr)
+                elif backend == "gl":
+                    runners.append(gl.runner(scene, m))
                 else:
-                    B._log(f"bench: {name} {mode} {backend}: median {m.median * 1e3:,.1f} ms "
-                           f"({time.perf_counter() - t0:.1f} s in all)")
-                results.append(m)
+                    runners.append(B.SoftwareRunner(backend, scene, m))
+            names = ", ".join(r.m.backend for r in runners)
+            B._log(f"bench: {name} {mode}: {len(scene.draws)} draws, {n_tri:,} triangles; {names}: a warm-up "
+                   f"frame each, then {args.repeat} frames each, taking turns ...")
+            t0 = time.perf_counter()
+            B.measure_interleaved(runners, args.repeat,
+                                  log=lambda i: B._log(f"bench: {name} {mode}: {i} of {args.repeat} "
+                                                       f"({time.perf_counter() - t0:.1f} s)"))
+            for m in results[-len(args.backends):]:
+                if m.frames:
+                    B._log(f"bench: {name} {mode} {m.backend}: min {m.best * 1e3:,.1f} ms, "
+                           f"median {m.median * 1e3:,.1f} ms")
     finally:
         if gl is not None:
             gl.release()
@@ -145,8 +150,8 @@ def run(args) -> int:
                         f"with an empty cache (compiling), {loaded:.2f} s from the cache")
     load_after = os.getloadavg()[0] if hasattr(os, "getloadavg") else None
     lines = ["## softraster bench", ""]
-    lines += [f"{args.repeat} warm frames per row after one warm-up, median; "
-              f"{', '.join(args.scenes)} at {_size(scenes)}.", ""]
+    lines += [f"{args.repeat} warm frames per row after one warm-up, the backends of a scene taking turns; "
+              f"timed to the image in memory; {', '.join(args.scenes)} at {_size(scenes)}.", ""]
     lines += B.markdown_table(results) + [""] + B.ratio_lines(results) + ([compile_line] if compile_line else []) + [""]
     lines += B.machine_lines(gl, gl_error)
     if load_before is not None:
