@@ -9,6 +9,7 @@
 
 from . import vmlib
 from .errors import GLUnavailableError, MeshFormatError, SceneError, SingularMatrixError, SoftrasterError
+from .explain import explain
 from .frame import Frame
 from .mesh import SimpleMeshData, concatenate, make_cylinder, to_indexed, to_soup
 from .render import render
@@ -18,6 +19,6 @@ __version__ = "0.1.0"
 
 __all__ = [
     "Draw", "DirectionalLight", "Frame", "GLUnavailableError", "MeshFormatError", "OrbitCamera", "Scene",
-    "SceneError", "SimpleMeshData", "SingularMatrixError", "SoftrasterError", "concatenate", "make_cylinder",
+    "SceneError", "SimpleMeshData", "SingularMatrixError", "SoftrasterError", "concatenate", "explain", "make_cylinder",
     "render", "to_indexed", "to_soup", "vmlib",
 ]

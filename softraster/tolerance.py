@@ -30,7 +30,7 @@ code +-1 (often only two values: the exact code ``123.3`` admits 123 and 124).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -177,13 +177,45 @@ class _Batch:
     jitter: np.ndarray
 
 
-def _fragments(scene: Scene, subpixel_bits: int):
-    """Yield a :class:`_Batch` per chunk of every draw's tolerant rasterization."""
+def _near_window(geom, window, margin_px: float):
+    """``geom`` with only the triangles whose snapped corners come near ``window`` (``x0, x1,
+    y0, y1``, inclusive pixels): every triangle whose widened box reaches a centre inside
+    it, and every neighbour across an edge that passes that close (so that
+    :func:`_shared_edges` finds the same pairs there as on the whole draw)."""
+    x0, x1, y0, y1 = window
+    # a widened box reaches 3 deltas beyond the corners, an edge near a centre lies within
+    # 3 (|a| + |b|) / |(a, b)| <= 3 sqrt(2) deltas of it; a pixel more covers float slop
+    pad = int(np.ceil(5 * (margin_px + CLIP_SLACK_PX) * setup.ONE)) + setup.ONE
+    xs, ys = geom.win.x_fix[geom.tri], geom.win.y_fix[geom.tri]
+    near = ((xs.min(axis=1) <= x1 * setup.ONE + setup.HALF + pad) & (xs.max(axis=1) >= x0 * setup.ONE + setup.HALF - pad)
+            & (ys.min(axis=1) <= y1 * setup.ONE + setup.HALF + pad) & (ys.max(axis=1) >= y0 * setup.ONE + setup.HALF - pad))
+    return replace(geom, tri=geom.tri[near], seq=geom.seq[near], clipped=geom.clipped[near])
+
+
+def _within(window, tris: setup.Triangles, *per_triangle: np.ndarray):
+    """Clip the triangles' pixel boxes to ``window`` (``x0, x1, y0, y1``, inclusive) and drop
+    those left empty; ``per_triangle`` arrays are filtered alike. Returns ``(tris, *arrays)``."""
+    x0, x1, y0, y1 = window
+    box = tris.bbox.copy()
+    box[:, 0], box[:, 1] = np.maximum(box[:, 0], x0), np.minimum(box[:, 1], x1)
+    box[:, 2], box[:, 3] = np.maximum(box[:, 2], y0), np.minimum(box[:, 3], y1)
+    keep = (box[:, 0] <= box[:, 1]) & (box[:, 2] <= box[:, 3])
+    kept = setup.Triangles(tris.tri[keep], tris.seq[keep], tris.x[keep], tris.y[keep], tris.area2[keep], box[keep])
+    return (kept, *(a[keep] for a in per_triangle))
+
+
+def _fragments(scene: Scene, subpixel_bits: int, window=None):
+    """Yield a :class:`_Batch` per chunk of every draw's tolerant rasterization (of the
+    pixel centres inside ``window``, ``x0, x1, y0, y1`` inclusive, if given)."""
     margin_px = _margin_px(subpixel_bits)
     offsets = draw_offsets(scene)
     for d, draw in enumerate(scene.draws):
         geom = draw_geometry(scene, draw, int(offsets[d]))
+        if window is not None:
+            geom = _near_window(geom, window, margin_px)
         tris, delta, sure_facing, shared = _uncertain_triangles(scene, geom, margin_px)
+        if window is not None:
+            tris, delta, sure_facing, shared = _within(window, tris, delta, sure_facing, shared)
         if len(tris) == 0:
             continue
         a, b, _, _ = setup.edge_coefficients(tris)
@@ -268,8 +300,14 @@ def _code_range(scene: Scene, batch: _Batch, cand: np.ndarray, subpixel_bits: in
     return umin, umax
 
 
-def compute_tolerance(scene: Scene, subpixel_bits: int = 8) -> Tolerance:
-    """Per-pixel admissible colour bounds for ``scene`` (see the module docstring)."""
+def compute_tolerance(scene: Scene, subpixel_bits: int = 8, *, window=None) -> Tolerance:
+    """Per-pixel admissible colour bounds for ``scene`` (see the module docstring).
+
+    ``window`` (``x0, x1, y0, y1``, inclusive pixel indices, row 0 at the top) restricts the
+    work to the triangles that can reach a pixel centre inside it: the bounds there are
+    those of the whole frame (each pixel's bounds depend only on its own fragments); outside
+    it they are meaningless (what a frame with nothing drawn admits).
+    """
     _margin_px(subpixel_bits)  # validates
     n = scene.width * scene.height
 
@@ -283,7 +321,7 @@ def compute_tolerance(scene: Scene, subpixel_bits: int = 8) -> Tolerance:
         blocker, farthest = np.full(n, np.inf), np.full(n, -np.inf)
     else:
         blocker, farthest = np.full(n, -1, dtype=np.int64), np.full(n, np.iinfo(np.int64).max)
-    for bt in _fragments(scene, subpixel_bits):
+    for bt in _fragments(scene, subpixel_bits, window):
         pix, unsure = bt.frags.pix, ~bt.sure
         paired[pix[bt.blocks & unsure]] = True
         key = bt.z + bt.z_slack if depth_test else bt.tris.seq[bt.frags.tri]  # as deep as it may be
@@ -304,7 +342,7 @@ def compute_tolerance(scene: Scene, subpixel_bits: int = 8) -> Tolerance:
     hi = np.full((n, 3), -np.inf)
     reason = np.zeros(n, dtype=np.uint8)
     n_sure = np.zeros(n, dtype=np.int32)
-    for bt in _fragments(scene, subpixel_bits):
+    for bt in _fragments(scene, subpixel_bits, window):
         pix = bt.frags.pix
         if scene.depth_test:
             cand = bt.z - bt.z_slack <= blocker[pix]  # may be nearer than what surely blocks

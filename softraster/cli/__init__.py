@@ -19,6 +19,7 @@ COMMANDS = {
     "convert": "convert",
     "compare": "compare",
     "crosscheck": "crosscheck",
+    "explain": "explain",
     "bench": "bench",
 }
 

@@ -1,0 +1,488 @@
+"""The history of one pixel: what every stage of the reference did there, and why.
+
+Like the pixel history of RenderDoc or PIX, on the CPU: :func:`explain` lists, for one
+pixel (row 0 at the top), the cleared value; every triangle whose coverage reached the
+pixel centre, in submission order, with what the rasterizer and the fragment shader
+computed for it and how the depth test went against the buffer at that moment; the
+triangles that were culled or clipped away there; the final value; the admissible bounds
+(:mod:`softraster.tolerance`) with the fragments that make them wider than +-1; and,
+given another image, whether its value is admissible.
+
+Nothing here re-implements a stage: the draw's geometry comes from
+:func:`~softraster.pipeline.render.draw_geometry`, coverage from the pipeline's
+``setup`` and ``raster`` run on the few triangles whose pixel box holds the pixel, depth
+from ``raster.depth24`` and ``depth.depth_test``, colour from the draw's own fragment
+shader and ``output``; the bounds are :func:`~softraster.tolerance.compute_tolerance`
+restricted to the pixel. One pixel of figure 3 (172,972 triangles) takes a fraction of a
+second.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+from . import tolerance as tol
+from .pipeline import clip, depth, output, raster, setup, shade, vertex
+from .pipeline.render import draw_geometry, draw_offsets, fragment_shader
+from .scene import Scene
+
+#: reason flag -> name, as the cross-check names its classes
+REASONS = {tol.EDGE: "edge", tol.DEPTH: "depth", tol.INTERP: "interpolation"}
+
+
+@dataclass
+class Corner:
+    """One corner of a set-up triangle (in the order the rasterizer uses).
+
+    vertex : index among the draw's vertices (at or beyond the mesh's count: made by clipping)
+    x, y : snapped window position in pixels, image orientation (y down, row 0 at the top)
+    z : window depth; bary : its screen-space barycentric weight at the pixel centre
+    """
+
+    vertex: int
+    x: float
+    y: float
+    z: float
+    bary: float
+
+
+@dataclass
+class Fragment:
+    """A triangle whose coverage reached the pixel centre.
+
+    draw, triangle : the draw's index in the scene, the triangle's index in its mesh
+    seq : its submission index in the frame (``Frame.primitive``'s number)
+    piece : the triangle was clipped (at the near or far plane, or the guard band) and this
+        is one of its pieces
+    depth, depth24 : screen-linear window depth, and as the 24-bit buffer quantises it
+    color, normal : the interpolated (perspective-correct) v2fColor and v2fNormal
+    shader_output : the fragment shader's oColor (float32, before the colour buffer clamps)
+    code : the 8-bit value it would store (clamped, sRGB-encoded when sRGB is on)
+    depth_test : "passed" or "failed"; ``held`` what the buffer held when it was tested:
+        ``[draw, triangle]`` or ``None`` for the cleared buffer
+    """
+
+    draw: int
+    triangle: int
+    seq: int
+    piece: bool
+    corners: list
+    depth: float
+    depth24: int
+    color: list
+    normal: list
+    shader_output: list
+    code: list
+    depth_test: str
+    held: list | None
+
+
+@dataclass
+class Skipped:
+    """A triangle that would have reached the pixel but did not draw it.
+
+    why : "culled" (back face, culling on), "clipped away" (the part over the pixel lies
+        in front of the near plane or beyond the far plane) or "near miss" (the centre lies
+        outside it, or on an edge the tie rule gives to its neighbour, within the margin by
+        which another implementation's snapping may move the edge)
+    detail : one line saying so, with numbers
+    steps : for a near miss, how far the centre lies outside its nearest edge, in the
+        reference's sub-pixel steps (1/256 px; 0: on the edge)
+    """
+
+    draw: int
+    triangle: int
+    why: str
+    detail: str
+    steps: float | None = None
+
+
+@dataclass
+class Candidate:
+    """A fragment the tolerance model considers at this pixel (``tolerance._fragments``).
+
+    sure : every correct implementation covers the centre with this triangle
+    edge_steps : signed distance of the centre from the triangle's nearest edge, in the
+        reference's sub-pixel steps (1/256 px), positive inside: a near miss is negative
+    depth_lo, depth_hi : the window depths a correct implementation may give it
+    code_lo, code_hi : per channel, the unrounded 8-bit codes its colour spans over the
+        attribute set-up variants (snapped corners with sample jitter, unsnapped corners,
+        the other grid's corners)
+    code_unsnapped : the code with the attributes set up on the unsnapped corners (as
+        llvmpipe does), for comparison with the reference's
+    """
+
+    draw: int
+    triangle: int
+    sure: bool
+    edge_steps: float
+    depth_lo: float
+    depth_hi: float
+    code_lo: list
+    code_hi: list
+    code_unsnapped: list
+
+
+@dataclass
+class Bounds:
+    """What a correct implementation may put in the pixel (:class:`~softraster.tolerance.Tolerance`).
+
+    lower, upper : per channel, inclusive; reasons : names of the tolerance's flags set
+    (edge, depth, interpolation; none: exact up to +-1 rounding); notes : one line per
+    reason naming the fragments behind it; candidates : every fragment considered
+    """
+
+    lower: list
+    upper: list
+    subpixel_bits: int
+    reasons: list
+    notes: list
+    candidates: list
+
+
+@dataclass
+class Against:
+    """Another image's value at the pixel and the cross-check's verdict on it."""
+
+    name: str
+    value: list
+    admissible: bool
+    classification: str
+    why: str
+
+
+@dataclass
+class PixelHistory:
+    """Everything :func:`explain` found for pixel ``(x, y)`` (row 0 at the top)."""
+
+    x: int
+    y: int
+    width: int
+    height: int
+    clear_code: list
+    fragments: list = field(default_factory=list)
+    skipped: list = field(default_factory=list)
+    final_code: list | None = None
+    final_from: list | None = None  # [draw, triangle] that wrote the final value; None: the clear
+    bounds: Bounds | None = None
+    against: Against | None = None
+
+    def to_dict(self) -> dict:
+        """Plain lists, numbers and strings only (``json.dumps`` takes it as it is)."""
+        return asdict(self)
+
+    def to_json(self, indent: int | None = 2) -> str:
+        return json.dumps(self.to_dict(), indent=indent)
+
+    def format_text(self) -> str:
+        """The history as a few readable lines per event."""
+        return "\n".join(_text_lines(self))
+
+    __str__ = format_text
+
+
+def explain(scene: Scene, x: int, y: int, against=None, against_name: str = "image",
+            subpixel_bits: int = 8) -> PixelHistory:
+    """The history of pixel ``(x, y)`` (column, row; row 0 at the top) of ``scene``'s reference.
+
+    Parameters
+    ----------
+    against : (H, W, 3) uint8 image, optional -- another render of ``scene`` (row 0 at the
+        top): the history then says whether its value at the pixel is admissible
+    against_name : how to call that image in the output
+    subpixel_bits : precision of the implementation under test, for the bounds (default 8)
+    """
+    w, h = scene.width, scene.height
+    for name, v, size in (("x", x, w), ("y", y, h)):
+        if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or not 0 <= v < size:
+            raise ValueError(f"explain: {name} = {v!r} is outside the {w}x{h} image (0 <= x < {w}, 0 <= y < {h})")
+    x, y = int(x), int(y)
+    clear = output.clamp01(scene.clear_color)
+    hist = PixelHistory(x, y, w, h, _codes(output.encode(clear, scene.srgb)))
+    offsets = draw_offsets(scene)
+    for d, draw in enumerate(scene.draws):
+        frags, skipped = _draw_history(scene, d, draw, int(offsets[d]), x, y)
+        hist.fragments += frags
+        hist.skipped += skipped
+    _depth_test(scene, hist.fragments)
+    winners = [f for f in hist.fragments if f.depth_test == "passed"]
+    hist.final_code = winners[-1].code if winners else hist.clear_code
+    hist.final_from = [winners[-1].draw, winners[-1].triangle] if winners else None
+    bounds = tol.compute_tolerance(scene, subpixel_bits, window=(x, x, y, y))
+    hist.bounds = _bounds(scene, bounds, offsets, x, y)
+    hist.skipped += _near_misses(hist)
+    if against is not None:
+        hist.against = _against(hist, bounds, against, against_name, x, y)
+    return hist
+
+
+# ---- the reference, stage by stage, at one pixel ---------------------------------------
+
+
+def _codes(a) -> list:
+    return [int(v) for v in np.asarray(a).ravel()]
+
+
+def _floats(a) -> list:
+    return [float(v) for v in np.asarray(a).ravel()]
+
+
+def _at_pixel(t: setup.Triangles, x: int, y: int) -> setup.Triangles:
+    """The same triangles with their pixel boxes narrowed to the one pixel."""
+    box = np.tile(np.array([x, x, y, y], dtype=np.int64), (len(t), 1))
+    return setup.Triangles(t.tri, t.seq, t.x, t.y, t.area2, box)
+
+
+def _covering(t: setup.Triangles, x: int, y: int, width: int) -> raster.Fragments:
+    """The pipeline's coverage test of triangles ``t`` at the one centre: all fragments at once."""
+    parts = list(raster.rasterize(_at_pixel(t, x, y), width))
+    if not parts:
+        return raster.Fragments(np.empty(0, np.int64), np.empty(0, np.int64), np.empty((0, 3), np.int64))
+    return raster.Fragments(*(np.concatenate([getattr(p, k) for p in parts]) for k in ("tri", "pix", "edge")))
+
+
+def _draw_history(scene: Scene, d: int, draw, first_seq: int, x: int, y: int):
+    """Fragments and skipped triangles of draw ``d`` at pixel ``(x, y)``."""
+    geom = draw_geometry(scene, draw, first_seq)
+    win = geom.win
+    cx, cy = x * setup.ONE + setup.HALF, y * setup.ONE + setup.HALF
+    xs, ys = win.x_fix[geom.tri], win.y_fix[geom.tri]
+    # the triangles whose pixel box holds the pixel: the only ones that can cover its centre
+    rows = np.flatnonzero((xs.min(axis=1) <= cx) & (xs.max(axis=1) >= cx) & (ys.min(axis=1) <= cy)
+                          & (ys.max(axis=1) >= cy) & np.all(win.valid[geom.tri], axis=1))
+    sub_tri = geom.tri[rows]
+    # set up with ``seq`` = row number, so that each fragment leads back to its triangle
+    drawn = setup.setup_triangles(win, sub_tri, rows, scene.cull_back_faces, scene.width, scene.height)
+    frags = _covering(drawn, x, y, scene.width)
+    out = _fragments(scene, draw, d, geom, drawn, frags, first_seq)
+    skipped = []
+    if scene.cull_back_faces:
+        every = setup.setup_triangles(win, sub_tri, rows, False, scene.width, scene.height)
+        back = _covering(every, x, y, scene.width)
+        culled = np.setdiff1d(every.seq[back.tri], drawn.seq)
+        skipped += [Skipped(d, int(s) - first_seq, "culled",
+                            "back face (clockwise in GL's window space) with GL_CULL_FACE on")
+                    for s in np.unique(geom.seq[culled])]
+    skipped += _clipped_away(scene, draw, d, geom, x, y)
+    return out, skipped
+
+
+def _fragments(scene: Scene, draw, d: int, geom, drawn: setup.Triangles, frags: raster.Fragments,
+               first_seq: int) -> list:
+    """:class:`Fragment` records of the covering fragments, shaded as the pipeline shades them."""
+    if frags.tri.size == 0:
+        return []
+    rows = drawn.seq[frags.tri]
+    order = np.lexsort((rows, geom.seq[rows]))  # submission order; pieces in the order clipping made them
+    frags = raster.Fragments(frags.tri[order], frags.pix[order], frags.edge[order])
+    rows = rows[order]
+    win = geom.win
+    corners = drawn.tri[frags.tri]  # (F, 3) vertex indices
+    bary = raster.barycentrics(frags, drawn)
+    z_corner = win.z_win[corners]
+    z = bary[:, 0] * z_corner[:, 0] + bary[:, 1] * z_corner[:, 1] + bary[:, 2] * z_corner[:, 2]
+    d24 = raster.depth24(bary, z_corner)
+    v = shade.interpolate(shade.perspective_weights(bary, win.inv_w[corners]), geom.varyings_at(corners))
+    shaded = fragment_shader(scene, draw)(v)
+    codes = output.encode(output.clamp01(shaded), scene.srgb)
+    out = []
+    for i, r in enumerate(rows):
+        cs = [Corner(int(corners[i, k]), float(drawn.x[frags.tri[i], k]) / setup.ONE,
+                     float(drawn.y[frags.tri[i], k]) / setup.ONE, float(z_corner[i, k]), float(bary[i, k]))
+              for k in range(3)]
+        out.append(Fragment(d, int(geom.seq[r]) - first_seq, int(geom.seq[r]), bool(geom.clipped[r]), cs, float(z[i]), int(d24[i]),
+                            _floats(v[i, :3]), _floats(v[i, 3:]), _floats(shaded[i]), _codes(codes[i]), "", None))
+    return out
+
+
+def _depth_test(scene: Scene, fragments: list) -> None:
+    """Run the pipeline's depth test on a one-pixel buffer, fragment by fragment, in order."""
+    buffer = depth.clear_keys(1, scene.depth_test)
+    held = None
+    at = np.zeros(1, dtype=np.int64)
+    for f in fragments:
+        key = depth.fragment_keys(np.array([f.depth24]), np.array([f.seq]), scene.depth_test)
+        f.held = held
+        if depth.depth_test(buffer, at, key)[0]:
+            f.depth_test, held = "passed", [f.draw, f.triangle]
+        else:
+            f.depth_test = "failed"
+
+
+def _clipped_away(scene: Scene, draw, d: int, geom, x: int, y: int) -> list:
+    """Triangles clipping dropped or cut whose unclipped surface lies on the pixel's view ray
+    outside the near/far range (the ray test is homogeneous: valid for any ``w``)."""
+    planes = clip.clip_planes(scene.width, scene.height)
+    all_tri = vertex.assemble_triangles(draw.mesh)
+    inside, _ = clip.classify(geom.vs.pos_clip, all_tri, planes)
+    idx = np.flatnonzero(~inside)
+    if idx.size == 0:
+        return []
+    p = geom.vs.pos_clip[all_tri[idx]].astype(np.float64)  # (T, 3, 4)
+    # the centre's ray: clip points (xn w, yn w, z, w); GL's window y grows upwards
+    xn = 2.0 * (x + 0.5) / scene.width - 1.0
+    yn = 1.0 - 2.0 * (y + 0.5) / scene.height
+    m = np.stack([p[..., 0] - xn * p[..., 3], p[..., 1] - yn * p[..., 3], np.ones(p.shape[:2])], axis=1)
+    ok = np.abs(np.linalg.det(m)) > 1e-12
+    b = np.zeros((idx.size, 3))
+    b[ok] = np.linalg.solve(m[ok], np.tile([0.0, 0.0, 1.0], (int(ok.sum()), 1))[..., None])[..., 0]
+    zh, wh = (b * p[..., 2]).sum(1), (b * p[..., 3]).sum(1)
+    hit = ok & np.all(b >= 0, axis=1) & (wh > 0)
+    out = []
+    for i in np.flatnonzero(hit & ((zh < -wh) | (zh > wh))):
+        where = "in front of the near plane" if zh[i] < -wh[i] else "beyond the far plane"
+        out.append(Skipped(d, int(idx[i]), "clipped away",
+                           f"its surface on this pixel's ray is {where} (z_ndc {zh[i] / wh[i]:.4f})"))
+    return out
+
+
+# ---- bounds and the other image -------------------------------------------------------------
+
+
+def _bounds(scene: Scene, bounds: tol.Tolerance, offsets, x: int, y: int) -> Bounds:
+    """The pixel's bounds, and the tolerance model's fragments there, named."""
+    cands = []
+    for bt in tol._fragments(scene, bounds.subpixel_bits, window=(x, x, y, y)):
+        n = bt.frags.tri.size
+        lo, hi = tol._code_range(scene, bt, np.ones(n, dtype=bool), bounds.subpixel_bits)
+        unsnapped = _unsnapped_codes(scene, bt, x, y)
+        a, b, _ = bt.jitter
+        steps = (bt.frags.edge / np.hypot(a, b)).min(axis=1)
+        for i in range(n):
+            seq = int(bt.tris.seq[bt.frags.tri[i]])
+            d = int(np.searchsorted(offsets, seq, side="right") - 1)
+            cands.append(Candidate(d, seq - int(offsets[d]), bool(bt.sure[i]), float(steps[i]),
+                                   float(bt.z[i] - bt.z_slack[i]), float(bt.z[i] + bt.z_slack[i]),
+                                   _floats(lo[i]), _floats(hi[i]), _floats(unsnapped[i])))
+    flags = int(bounds.reason[y, x])
+    reasons = [name for bit, name in REASONS.items() if flags & bit]
+    return Bounds(_codes(bounds.lower[y, x]), _codes(bounds.upper[y, x]), bounds.subpixel_bits, reasons,
+                  _notes(reasons, cands), cands)
+
+
+def _near_misses(hist: PixelHistory) -> list:
+    """The tolerance model's candidates that the reference neither drew nor culled here."""
+    seen = {(f.draw, f.triangle) for f in hist.fragments} | {(s.draw, s.triangle) for s in hist.skipped}
+    outside = {}
+    for c in hist.bounds.candidates:  # pieces of one clipped triangle: the nearest counts
+        key = (c.draw, c.triangle)
+        if key not in seen:
+            outside[key] = max(outside.get(key, -np.inf), c.edge_steps)
+    out = []
+    for (d, t), inside in sorted(outside.items()):
+        miss = max(-inside, 0.0)
+        detail = (f"misses the centre by {miss:.2f} sub-pixel steps" if miss > 0 else
+                  "the centre lies on its edge, which the tie rule gives to the triangle beside it")
+        out.append(Skipped(d, t, "near miss", detail + " (within the snapping margin: the bounds admit it)", miss))
+    return out
+
+
+def _unsnapped_codes(scene: Scene, bt, x: int, y: int) -> np.ndarray:
+    """``(F, 3) float64`` unrounded codes of a batch's fragments with the attribute planes set
+    up on the unsnapped corners (the set-up llvmpipe uses)."""
+    corners = bt.tris.tri[bt.frags.tri]
+    win = bt.geom.win
+    xw = win.x_win[corners].astype(np.float64)
+    yw = scene.height - win.y_win[corners].astype(np.float64)
+    n = corners.shape[0]
+    bary = tol._bary_float(np.full(n, x + 0.5), np.full(n, y + 0.5), xw, yw)
+    v = shade.interpolate(shade.perspective_weights(np.nan_to_num(bary), win.inv_w[corners]),
+                          bt.geom.varyings_at(corners))
+    return tol._code_units(output.clamp01(fragment_shader(scene, bt.draw)(v)), scene.srgb)
+
+
+def _notes(reasons: list, cands: list) -> list:
+    """One line per reason naming the fragments behind it."""
+    def name(c):
+        return f"draw {c.draw} triangle {c.triangle}"
+
+    notes = []
+    if "edge" in reasons:
+        near = [f"{name(c)} ({_side(c.edge_steps)})" for c in cands if not c.sure]
+        notes.append("edge: the centre lies within the snapping margin of an edge of " + ", ".join(near))
+    if "depth" in reasons:
+        sure = [c for c in cands if c.sure]
+        front = min((c.depth_hi for c in sure), default=np.inf)
+        ties = [f"{name(c)} (depth {c.depth_lo:.7f} .. {c.depth_hi:.7f})" for c in sure if c.depth_lo <= front]
+        notes.append("depth: surfaces within the depth resolution of each other: " + ", ".join(ties))
+    if "interpolation" in reasons:
+        spread = [f"{name(c)} (codes {_range(c.code_lo, c.code_hi)}; unsnapped corners {_vec(c.code_unsnapped)})"
+                  for c in cands if max(h - lo for lo, h in zip(c.code_lo, c.code_hi)) > 0.5]
+        notes.append("interpolation: the colour moves with the attribute set-up (snapped or unsnapped corners): "
+                     + ", ".join(spread))
+    return notes
+
+
+def _side(steps: float) -> str:
+    if steps == 0:
+        return "the centre on its edge"
+    return f"the centre {'inside' if steps > 0 else 'outside'} by {abs(steps):.2f} steps"
+
+
+def _against(hist: PixelHistory, bounds: tol.Tolerance, other, name: str, x: int, y: int) -> Against:
+    from .crosscheck import CLASSES, classify
+
+    other = np.asarray(other)
+    if other.dtype != np.uint8 or other.ndim != 3 or other.shape[2] != 3:
+        raise ValueError(f"explain: expected an (H, W, 3) uint8 image to check against, got {other.dtype} {other.shape}")
+    if other.shape[:2] != (hist.height, hist.width):
+        raise ValueError(f"explain: {name} is {other.shape[1]}x{other.shape[0]}, the scene {hist.width}x{hist.height}")
+    one = tol.Tolerance(bounds.lower[y:y + 1, x:x + 1], bounds.upper[y:y + 1, x:x + 1],
+                        bounds.reason[y:y + 1, x:x + 1], bounds.subpixel_bits)
+    reference = np.array(hist.final_code, dtype=np.uint8)[None, None]
+    cls = CLASSES[int(classify(reference, other[y:y + 1, x:x + 1], one)[0, 0])]
+    value = _codes(other[y, x])
+    ok = bool(one.admits(other[y:y + 1, x:x + 1])[0, 0])
+    if cls == "equal":
+        why = "the same value as the reference"
+    elif cls == "rounding":
+        why = "within one code of the reference: rounding"
+    elif ok:
+        why = f"within the bounds, widened by {cls}: " + "; ".join(hist.bounds.notes)
+    else:
+        why = (f"outside the bounds {_vec(hist.bounds.lower)} .. {_vec(hist.bounds.upper)}: "
+               "no correct implementation puts this value here")
+    return Against(name, value, ok, cls, why)
+
+
+# ---- text -----------------------------------------------------------------------------------
+
+
+def _vec(v) -> str:
+    return "(" + ", ".join(f"{c:g}" if isinstance(c, int) else f"{c:.4f}" for c in v) + ")"
+
+
+def _range(lo, hi) -> str:
+    return ", ".join(f"{a:.1f}..{b:.1f}" for a, b in zip(lo, hi))
+
+
+def _text_lines(h: PixelHistory):
+    yield f"pixel ({h.x}, {h.y}) of {h.width}x{h.height} (row 0 at the top)"
+    yield f"  clear: {_vec(h.clear_code)}"
+    if not h.fragments:
+        yield "  no triangle covers the pixel centre"
+    for f in h.fragments:
+        piece = ", a piece left by clipping" if f.piece else ""
+        held = "the cleared buffer" if f.held is None else f"draw {f.held[0]} triangle {f.held[1]}"
+        yield f"  draw {f.draw} triangle {f.triangle}{piece}: depth test {f.depth_test} against {held}"
+        yield "    corners (px, y down): " + "  ".join(f"v{c.vertex} ({c.x:.4f}, {c.y:.4f}) z {c.z:.7f}" for c in f.corners)
+        yield "    barycentrics " + _vec([c.bary for c in f.corners]) + f"  depth {f.depth:.7f} = {f.depth24} / 2^24-1"
+        yield f"    colour {_vec(f.color)}  normal {_vec(f.normal)}"
+        yield f"    shader output {_vec(f.shader_output)} -> {_vec(f.code)}"
+    for s in h.skipped:
+        yield f"  draw {s.draw} triangle {s.triangle}: {s.why}: {s.detail}"
+    source = "the clear" if h.final_from is None else f"draw {h.final_from[0]} triangle {h.final_from[1]}"
+    yield f"  final: {_vec(h.final_code)} from {source}"
+    b = h.bounds
+    if b is not None:
+        why = ", ".join(b.reasons) if b.reasons else "exact up to +-1 rounding"
+        yield f"  admissible ({b.subpixel_bits} sub-pixel bits): {_vec(b.lower)} .. {_vec(b.upper)}  [{why}]"
+        for n in b.notes:
+            yield f"    {n}"
+    a = h.against
+    if a is not None:
+        verdict = "admissible" if a.admissible else "NOT admissible"
+        yield f"  {a.name}: {_vec(a.value)}: {verdict} ({a.classification}): {a.why}"
