@@ -195,28 +195,70 @@ def explain(scene: Scene, x: int, y: int, against=None, against_name: str = "ima
     against_name : how to call that image in the output
     subpixel_bits : precision of the implementation under test, for the bounds (default 8)
     """
+    return explain_pixels(scene, [(x, y)], against, against_name, subpixel_bits)[0]
+
+
+def explain_pixels(scene: Scene, pixels, against=None, against_name: str = "image", subpixel_bits: int = 8,
+                   tolerance: tol.Tolerance | None = None) -> list:
+    """:func:`explain` for several pixels ``[(x, y), ...]`` at once: each draw's geometry and
+    the tolerance model's pass are computed once for all of them. ``tolerance``: the
+    frame's bounds if already known (a cross-check has them), else they are computed for
+    the box around the pixels. Returns one :class:`PixelHistory` per pixel, in order.
+    """
     w, h = scene.width, scene.height
-    for name, v, size in (("x", x, w), ("y", y, h)):
-        if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or not 0 <= v < size:
-            raise ValueError(f"explain: {name} = {v!r} is outside the {w}x{h} image (0 <= x < {w}, 0 <= y < {h})")
-    x, y = int(x), int(y)
-    clear = output.clamp01(scene.clear_color)
-    hist = PixelHistory(x, y, w, h, _codes(output.encode(clear, scene.srgb)))
-    offsets = draw_offsets(scene)
-    for d, draw in enumerate(scene.draws):
-        frags, skipped = _draw_history(scene, d, draw, int(offsets[d]), x, y)
-        hist.fragments += frags
-        hist.skipped += skipped
-    _depth_test(scene, hist.fragments)
-    winners = [f for f in hist.fragments if f.depth_test == "passed"]
-    hist.final_code = winners[-1].code if winners else hist.clear_code
-    hist.final_from = [winners[-1].draw, winners[-1].triangle] if winners else None
-    bounds = tol.compute_tolerance(scene, subpixel_bits, window=(x, x, y, y))
-    hist.bounds = _bounds(scene, bounds, offsets, x, y)
-    hist.skipped += _near_misses(hist)
+    pixels = [_check_pixel(v, name, size) for x, y in pixels for v, name, size in ((x, "x", w), (y, "y", h))]
+    pixels = list(zip(pixels[0::2], pixels[1::2]))
+    if not pixels:
+        return []
     if against is not None:
-        hist.against = _against(hist, bounds, against, against_name, x, y)
-    return hist
+        against = _check_image(against, against_name, w, h)
+    window = (min(p[0] for p in pixels), max(p[0] for p in pixels), min(p[1] for p in pixels), max(p[1] for p in pixels))
+    if tolerance is None:
+        tolerance, origin = tol.compute_tolerance(scene, subpixel_bits, window=window), (window[0], window[2])
+    elif tolerance.lower.shape[:2] != (h, w) or tolerance.subpixel_bits != subpixel_bits:
+        raise ValueError(f"explain: the tolerance given is for {tolerance.lower.shape[1]}x{tolerance.lower.shape[0]} "
+                         f"at {tolerance.subpixel_bits} sub-pixel bits, the scene {w}x{h} at {subpixel_bits}")
+    else:
+        origin = (0, 0)
+    offsets = draw_offsets(scene)
+    draws = [_DrawAtPixels(scene, d, draw, int(offsets[d])) for d, draw in enumerate(scene.draws)]
+    candidates = _candidates(scene, subpixel_bits, window, pixels, offsets)
+    clear = _codes(output.encode(output.clamp01(scene.clear_color), scene.srgb))
+    out = []
+    for x, y in pixels:
+        hist = PixelHistory(x, y, w, h, clear)
+        for dp in draws:
+            frags, skipped = dp.history(x, y)
+            hist.fragments += frags
+            hist.skipped += skipped
+        _depth_test(scene, hist.fragments)
+        winners = [f for f in hist.fragments if f.depth_test == "passed"]
+        hist.final_code = winners[-1].code if winners else hist.clear_code
+        hist.final_from = [winners[-1].draw, winners[-1].triangle] if winners else None
+        j, i = y - origin[1], x - origin[0]
+        one = tol.Tolerance(*(a[j:j + 1, i:i + 1] for a in (tolerance.lower, tolerance.upper, tolerance.reason)),
+                            subpixel_bits)
+        hist.bounds = _bounds(one, candidates.get((x, y), []))
+        hist.skipped += _near_misses(hist)
+        if against is not None:
+            hist.against = _against(hist, one, against, against_name, x, y)
+        out.append(hist)
+    return out
+
+
+def _check_pixel(v, name: str, size: int) -> int:
+    if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or not 0 <= v < size:
+        raise ValueError(f"explain: {name} = {v!r} is outside the image (0 <= {name} < {size})")
+    return int(v)
+
+
+def _check_image(other, name: str, w: int, h: int) -> np.ndarray:
+    other = np.asarray(other)
+    if other.dtype != np.uint8 or other.ndim != 3 or other.shape[2] != 3:
+        raise ValueError(f"explain: expected an (H, W, 3) uint8 image to check against, got {other.dtype} {other.shape}")
+    if other.shape[:2] != (h, w):
+        raise ValueError(f"explain: {name} is {other.shape[1]}x{other.shape[0]}, the scene {w}x{h}")
+    return other
 
 
 # ---- the reference, stage by stage, at one pixel ---------------------------------------
@@ -244,58 +286,99 @@ def _covering(t: setup.Triangles, x: int, y: int, width: int) -> raster.Fragment
     return raster.Fragments(*(np.concatenate([getattr(p, k) for p in parts]) for k in ("tri", "pix", "edge")))
 
 
-def _draw_history(scene: Scene, d: int, draw, first_seq: int, x: int, y: int):
-    """Fragments and skipped triangles of draw ``d`` at pixel ``(x, y)``."""
-    geom = draw_geometry(scene, draw, first_seq)
-    win = geom.win
-    cx, cy = x * setup.ONE + setup.HALF, y * setup.ONE + setup.HALF
-    xs, ys = win.x_fix[geom.tri], win.y_fix[geom.tri]
-    # the triangles whose pixel box holds the pixel: the only ones that can cover its centre
-    rows = np.flatnonzero((xs.min(axis=1) <= cx) & (xs.max(axis=1) >= cx) & (ys.min(axis=1) <= cy)
-                          & (ys.max(axis=1) >= cy) & np.all(win.valid[geom.tri], axis=1))
-    sub_tri = geom.tri[rows]
-    # set up with ``seq`` = row number, so that each fragment leads back to its triangle
-    drawn = setup.setup_triangles(win, sub_tri, rows, scene.cull_back_faces, scene.width, scene.height)
-    frags = _covering(drawn, x, y, scene.width)
-    out = _fragments(scene, draw, d, geom, drawn, frags, first_seq)
-    skipped = []
-    if scene.cull_back_faces:
-        every = setup.setup_triangles(win, sub_tri, rows, False, scene.width, scene.height)
-        back = _covering(every, x, y, scene.width)
-        culled = np.setdiff1d(every.seq[back.tri], drawn.seq)
-        skipped += [Skipped(d, int(s) - first_seq, "culled",
-                            "back face (clockwise in GL's window space) with GL_CULL_FACE on")
-                    for s in np.unique(geom.seq[culled])]
-    skipped += _clipped_away(scene, draw, d, geom, x, y)
-    return out, skipped
+class _DrawAtPixels:
+    """One draw after stages 1-3 (:func:`draw_geometry`, once), asked about single pixels."""
 
+    def __init__(self, scene: Scene, d: int, draw, first_seq: int):
+        self.scene, self.d, self.draw, self.first_seq = scene, d, draw, first_seq
+        self.geom = geom = draw_geometry(scene, draw, first_seq)
+        # each triangle's box of snapped corners (fixed point); a triangle with an invalid
+        # corner is never drawn: its box starts beyond every centre
+        t0, t1, t2 = geom.tri.T
+        self.box = []
+        for v in (geom.win.x_fix, geom.win.y_fix):
+            a, b, c = v[t0], v[t1], v[t2]
+            self.box += [np.minimum(np.minimum(a, b), c), np.maximum(np.maximum(a, b), c)]
+        valid = geom.win.valid
+        self.box[0] = np.where(valid[t0] & valid[t1] & valid[t2], self.box[0], np.iinfo(np.int64).max)
+        # clipping's verdict on the draw's own triangles, for "clipped away"
+        all_tri = vertex.assemble_triangles(draw.mesh)
+        inside, _ = clip.classify(geom.vs.pos_clip, all_tri, clip.clip_planes(scene.width, scene.height))
+        self.cut = np.flatnonzero(~inside)
+        self.cut_pos = geom.vs.pos_clip[all_tri[self.cut]].astype(np.float64)  # (C, 3, 4)
 
-def _fragments(scene: Scene, draw, d: int, geom, drawn: setup.Triangles, frags: raster.Fragments,
-               first_seq: int) -> list:
-    """:class:`Fragment` records of the covering fragments, shaded as the pipeline shades them."""
-    if frags.tri.size == 0:
-        return []
-    rows = drawn.seq[frags.tri]
-    order = np.lexsort((rows, geom.seq[rows]))  # submission order; pieces in the order clipping made them
-    frags = raster.Fragments(frags.tri[order], frags.pix[order], frags.edge[order])
-    rows = rows[order]
-    win = geom.win
-    corners = drawn.tri[frags.tri]  # (F, 3) vertex indices
-    bary = raster.barycentrics(frags, drawn)
-    z_corner = win.z_win[corners]
-    z = bary[:, 0] * z_corner[:, 0] + bary[:, 1] * z_corner[:, 1] + bary[:, 2] * z_corner[:, 2]
-    d24 = raster.depth24(bary, z_corner)
-    v = shade.interpolate(shade.perspective_weights(bary, win.inv_w[corners]), geom.varyings_at(corners))
-    shaded = fragment_shader(scene, draw)(v)
-    codes = output.encode(output.clamp01(shaded), scene.srgb)
-    out = []
-    for i, r in enumerate(rows):
-        cs = [Corner(int(corners[i, k]), float(drawn.x[frags.tri[i], k]) / setup.ONE,
-                     float(drawn.y[frags.tri[i], k]) / setup.ONE, float(z_corner[i, k]), float(bary[i, k]))
-              for k in range(3)]
-        out.append(Fragment(d, int(geom.seq[r]) - first_seq, int(geom.seq[r]), bool(geom.clipped[r]), cs, float(z[i]), int(d24[i]),
-                            _floats(v[i, :3]), _floats(v[i, 3:]), _floats(shaded[i]), _codes(codes[i]), "", None))
-    return out
+    def history(self, x: int, y: int):
+        """``(fragments, skipped)`` of this draw at pixel ``(x, y)``."""
+        scene, geom = self.scene, self.geom
+        cx, cy = x * setup.ONE + setup.HALF, y * setup.ONE + setup.HALF
+        x0, x1, y0, y1 = self.box
+        # the triangles whose pixel box holds the pixel: the only ones that can cover its centre
+        rows = np.flatnonzero((x0 <= cx) & (x1 >= cx) & (y0 <= cy) & (y1 >= cy))
+        sub_tri = geom.tri[rows]
+        # set up with ``seq`` = row number, so that each fragment leads back to its triangle
+        drawn = setup.setup_triangles(geom.win, sub_tri, rows, scene.cull_back_faces, scene.width, scene.height)
+        out = self._fragments(drawn, _covering(drawn, x, y, scene.width))
+        skipped = []
+        if scene.cull_back_faces:
+            every = setup.setup_triangles(geom.win, sub_tri, rows, False, scene.width, scene.height)
+            culled = np.setdiff1d(every.seq[_covering(every, x, y, scene.width).tri], drawn.seq)
+            skipped += [Skipped(self.d, int(s) - self.first_seq, "culled",
+                                "back face (clockwise in GL's window space) with GL_CULL_FACE on")
+                        for s in np.unique(geom.seq[culled])]
+        return out, skipped + self._clipped_away(x, y)
+
+    def _fragments(self, drawn: setup.Triangles, frags: raster.Fragments) -> list:
+        """:class:`Fragment` records of the covering fragments, shaded as the pipeline shades them."""
+        if frags.tri.size == 0:
+            return []
+        geom = self.geom
+        rows = drawn.seq[frags.tri]
+        order = np.lexsort((rows, geom.seq[rows]))  # submission order; pieces in the order clipping made them
+        frags = raster.Fragments(frags.tri[order], frags.pix[order], frags.edge[order])
+        rows = rows[order]
+        win = geom.win
+        corners = drawn.tri[frags.tri]  # (F, 3) vertex indices
+        bary = raster.barycentrics(frags, drawn)
+        z_corner = win.z_win[corners]
+        z = bary[:, 0] * z_corner[:, 0] + bary[:, 1] * z_corner[:, 1] + bary[:, 2] * z_corner[:, 2]
+        d24 = raster.depth24(bary, z_corner)
+        v = shade.interpolate(shade.perspective_weights(bary, win.inv_w[corners]), geom.varyings_at(corners))
+        shaded = fragment_shader(self.scene, self.draw)(v)
+        codes = output.encode(output.clamp01(shaded), self.scene.srgb)
+        out = []
+        for i, r in enumerate(rows):
+            t = frags.tri[i]
+            cs = [Corner(int(corners[i, k]), float(drawn.x[t, k]) / setup.ONE, float(drawn.y[t, k]) / setup.ONE,
+                         float(z_corner[i, k]), float(bary[i, k])) for k in range(3)]
+            seq = int(geom.seq[r])
+            out.append(Fragment(self.d, seq - self.first_seq, seq, bool(geom.clipped[r]), cs, float(z[i]),
+                                int(d24[i]), _floats(v[i, :3]), _floats(v[i, 3:]), _floats(shaded[i]),
+                                _codes(codes[i]), "", None))
+        return out
+
+    def _clipped_away(self, x: int, y: int) -> list:
+        """Triangles clipping dropped or cut whose unclipped surface lies on the pixel's view
+        ray outside the near/far range (the ray test is homogeneous: valid for any ``w``)."""
+        if self.cut.size == 0:
+            return []
+        p = self.cut_pos
+        # the centre's ray: clip points (xn w, yn w, z, w); GL's window y grows upwards.
+        # Barycentrics b of its hit: sum b (x - xn w) = sum b (y - yn w) = 0, sum b = 1
+        xn = 2.0 * (x + 0.5) / self.scene.width - 1.0
+        yn = 1.0 - 2.0 * (y + 0.5) / self.scene.height
+        m = np.stack([p[..., 0] - xn * p[..., 3], p[..., 1] - yn * p[..., 3], np.ones(p.shape[:2])], axis=1)
+        scale = np.prod(np.linalg.norm(m, axis=2), axis=1)
+        ok = np.abs(np.linalg.det(m)) > 1e-9 * scale  # not seen edge-on
+        b = np.zeros((p.shape[0], 3))
+        b[ok] = np.linalg.solve(m[ok], np.tile([0.0, 0.0, 1.0], (int(ok.sum()), 1))[..., None])[..., 0]
+        zh, wh = (b * p[..., 2]).sum(1), (b * p[..., 3]).sum(1)
+        hit = ok & np.all(b >= 0, axis=1) & (wh > 0)
+        out = []
+        for i in np.flatnonzero(hit & ((zh < -wh) | (zh > wh))):
+            where = "in front of the near plane" if zh[i] < -wh[i] else "beyond the far plane"
+            out.append(Skipped(self.d, int(self.cut[i]), "clipped away",
+                               f"its surface on this pixel's ray is {where} (z_ndc {zh[i] / wh[i]:.4f})"))
+        return out
 
 
 def _depth_test(scene: Scene, fragments: list) -> None:
@@ -312,54 +395,38 @@ def _depth_test(scene: Scene, fragments: list) -> None:
             f.depth_test = "failed"
 
 
-def _clipped_away(scene: Scene, draw, d: int, geom, x: int, y: int) -> list:
-    """Triangles clipping dropped or cut whose unclipped surface lies on the pixel's view ray
-    outside the near/far range (the ray test is homogeneous: valid for any ``w``)."""
-    planes = clip.clip_planes(scene.width, scene.height)
-    all_tri = vertex.assemble_triangles(draw.mesh)
-    inside, _ = clip.classify(geom.vs.pos_clip, all_tri, planes)
-    idx = np.flatnonzero(~inside)
-    if idx.size == 0:
-        return []
-    p = geom.vs.pos_clip[all_tri[idx]].astype(np.float64)  # (T, 3, 4)
-    # the centre's ray: clip points (xn w, yn w, z, w); GL's window y grows upwards
-    xn = 2.0 * (x + 0.5) / scene.width - 1.0
-    yn = 1.0 - 2.0 * (y + 0.5) / scene.height
-    m = np.stack([p[..., 0] - xn * p[..., 3], p[..., 1] - yn * p[..., 3], np.ones(p.shape[:2])], axis=1)
-    ok = np.abs(np.linalg.det(m)) > 1e-12
-    b = np.zeros((idx.size, 3))
-    b[ok] = np.linalg.solve(m[ok], np.tile([0.0, 0.0, 1.0], (int(ok.sum()), 1))[..., None])[..., 0]
-    zh, wh = (b * p[..., 2]).sum(1), (b * p[..., 3]).sum(1)
-    hit = ok & np.all(b >= 0, axis=1) & (wh > 0)
-    out = []
-    for i in np.flatnonzero(hit & ((zh < -wh) | (zh > wh))):
-        where = "in front of the near plane" if zh[i] < -wh[i] else "beyond the far plane"
-        out.append(Skipped(d, int(idx[i]), "clipped away",
-                           f"its surface on this pixel's ray is {where} (z_ndc {zh[i] / wh[i]:.4f})"))
-    return out
-
-
 # ---- bounds and the other image -------------------------------------------------------------
 
 
-def _bounds(scene: Scene, bounds: tol.Tolerance, offsets, x: int, y: int) -> Bounds:
-    """The pixel's bounds, and the tolerance model's fragments there, named."""
-    cands = []
-    for bt in tol._fragments(scene, bounds.subpixel_bits, window=(x, x, y, y)):
-        n = bt.frags.tri.size
-        lo, hi = tol._code_range(scene, bt, np.ones(n, dtype=bool), bounds.subpixel_bits)
-        unsnapped = _unsnapped_codes(scene, bt, x, y)
+def _candidates(scene: Scene, subpixel_bits: int, window, pixels, offsets) -> dict:
+    """``{(x, y): [Candidate]}``: the tolerance model's fragments at the pixels, from one
+    pass of its tolerant rasterization over the box around them."""
+    wanted = np.array([y * scene.width + x for x, y in pixels], dtype=np.int64)
+    out = {}
+    for bt in tol._fragments(scene, subpixel_bits, window=window):
+        at = np.isin(bt.frags.pix, wanted)
+        if not at.any():
+            continue
+        lo, hi = tol._code_range(scene, bt, at, subpixel_bits)
+        idx = np.flatnonzero(at)
+        unsnapped = _unsnapped_codes(scene, bt, idx)
         a, b, _ = bt.jitter
-        steps = (bt.frags.edge / np.hypot(a, b)).min(axis=1)
-        for i in range(n):
+        steps = (bt.frags.edge[idx] / np.hypot(a[idx], b[idx])).min(axis=1)
+        for k, i in enumerate(idx):
             seq = int(bt.tris.seq[bt.frags.tri[i]])
             d = int(np.searchsorted(offsets, seq, side="right") - 1)
-            cands.append(Candidate(d, seq - int(offsets[d]), bool(bt.sure[i]), float(steps[i]),
-                                   float(bt.z[i] - bt.z_slack[i]), float(bt.z[i] + bt.z_slack[i]),
-                                   _floats(lo[i]), _floats(hi[i]), _floats(unsnapped[i])))
-    flags = int(bounds.reason[y, x])
+            pix = int(bt.frags.pix[i])
+            out.setdefault((pix % scene.width, pix // scene.width), []).append(Candidate(
+                d, seq - int(offsets[d]), bool(bt.sure[i]), float(steps[k]), float(bt.z[i] - bt.z_slack[i]),
+                float(bt.z[i] + bt.z_slack[i]), _floats(lo[k]), _floats(hi[k]), _floats(unsnapped[k])))
+    return out
+
+
+def _bounds(one: tol.Tolerance, cands: list) -> Bounds:
+    """The pixel's bounds (``one``: (1, 1) arrays), and the fragments behind them, named."""
+    flags = int(one.reason[0, 0])
     reasons = [name for bit, name in REASONS.items() if flags & bit]
-    return Bounds(_codes(bounds.lower[y, x]), _codes(bounds.upper[y, x]), bounds.subpixel_bits, reasons,
+    return Bounds(_codes(one.lower[0, 0]), _codes(one.upper[0, 0]), one.subpixel_bits, reasons,
                   _notes(reasons, cands), cands)
 
 
@@ -380,15 +447,15 @@ def _near_misses(hist: PixelHistory) -> list:
     return out
 
 
-def _unsnapped_codes(scene: Scene, bt, x: int, y: int) -> np.ndarray:
-    """``(F, 3) float64`` unrounded codes of a batch's fragments with the attribute planes set
-    up on the unsnapped corners (the set-up llvmpipe uses)."""
-    corners = bt.tris.tri[bt.frags.tri]
+def _unsnapped_codes(scene: Scene, bt, idx: np.ndarray) -> np.ndarray:
+    """``(F, 3) float64`` unrounded codes of a batch's fragments ``idx`` with the attribute
+    planes set up on the unsnapped corners (the set-up llvmpipe uses)."""
+    corners = bt.tris.tri[bt.frags.tri[idx]]
     win = bt.geom.win
     xw = win.x_win[corners].astype(np.float64)
     yw = scene.height - win.y_win[corners].astype(np.float64)
-    n = corners.shape[0]
-    bary = tol._bary_float(np.full(n, x + 0.5), np.full(n, y + 0.5), xw, yw)
+    pix = bt.frags.pix[idx]
+    bary = tol._bary_float(pix % scene.width + 0.5, pix // scene.width + 0.5, xw, yw)
     v = shade.interpolate(shade.perspective_weights(np.nan_to_num(bary), win.inv_w[corners]),
                           bt.geom.varyings_at(corners))
     return tol._code_units(output.clamp01(fragment_shader(scene, bt.draw)(v)), scene.srgb)
@@ -422,16 +489,10 @@ def _side(steps: float) -> str:
     return f"the centre {'inside' if steps > 0 else 'outside'} by {abs(steps):.2f} steps"
 
 
-def _against(hist: PixelHistory, bounds: tol.Tolerance, other, name: str, x: int, y: int) -> Against:
+def _against(hist: PixelHistory, one: tol.Tolerance, other: np.ndarray, name: str, x: int, y: int) -> Against:
+    """The cross-check's verdict on ``other``'s value at the pixel (``one``: its bounds, (1, 1))."""
     from .crosscheck import CLASSES, classify
 
-    other = np.asarray(other)
-    if other.dtype != np.uint8 or other.ndim != 3 or other.shape[2] != 3:
-        raise ValueError(f"explain: expected an (H, W, 3) uint8 image to check against, got {other.dtype} {other.shape}")
-    if other.shape[:2] != (hist.height, hist.width):
-        raise ValueError(f"explain: {name} is {other.shape[1]}x{other.shape[0]}, the scene {hist.width}x{hist.height}")
-    one = tol.Tolerance(bounds.lower[y:y + 1, x:x + 1], bounds.upper[y:y + 1, x:x + 1],
-                        bounds.reason[y:y + 1, x:x + 1], bounds.subpixel_bits)
     reference = np.array(hist.final_code, dtype=np.uint8)[None, None]
     cls = CLASSES[int(classify(reference, other[y:y + 1, x:x + 1], one)[0, 0])]
     value = _codes(other[y, x])

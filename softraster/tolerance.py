@@ -186,9 +186,11 @@ def _near_window(geom, window, margin_px: float):
     # a widened box reaches 3 deltas beyond the corners, an edge near a centre lies within
     # 3 (|a| + |b|) / |(a, b)| <= 3 sqrt(2) deltas of it; a pixel more covers float slop
     pad = int(np.ceil(5 * (margin_px + CLIP_SLACK_PX) * setup.ONE)) + setup.ONE
-    xs, ys = geom.win.x_fix[geom.tri], geom.win.y_fix[geom.tri]
-    near = ((xs.min(axis=1) <= x1 * setup.ONE + setup.HALF + pad) & (xs.max(axis=1) >= x0 * setup.ONE + setup.HALF - pad)
-            & (ys.min(axis=1) <= y1 * setup.ONE + setup.HALF + pad) & (ys.max(axis=1) >= y0 * setup.ONE + setup.HALF - pad))
+    near = np.ones(geom.tri.shape[0], dtype=bool)
+    for v, lo, hi in ((geom.win.x_fix, x0, x1), (geom.win.y_fix, y0, y1)):
+        a, b, c = v[geom.tri[:, 0]], v[geom.tri[:, 1]], v[geom.tri[:, 2]]
+        near &= np.minimum(np.minimum(a, b), c) <= hi * setup.ONE + setup.HALF + pad
+        near &= np.maximum(np.maximum(a, b), c) >= lo * setup.ONE + setup.HALF - pad
     return replace(geom, tri=geom.tri[near], seq=geom.seq[near], clipped=geom.clipped[near])
 
 
@@ -300,16 +302,32 @@ def _code_range(scene: Scene, batch: _Batch, cand: np.ndarray, subpixel_bits: in
     return umin, umax
 
 
+def _window_box(scene: Scene, window):
+    """``(x0, y0, width, height)`` of ``window`` (``x0, x1, y0, y1`` inclusive; ``None``: the
+    frame), checked to be a non-empty box inside the frame."""
+    if window is None:
+        return 0, 0, scene.width, scene.height
+    x0, x1, y0, y1 = (int(v) for v in window)
+    if not (0 <= x0 <= x1 < scene.width and 0 <= y0 <= y1 < scene.height):
+        raise ValueError(f"window {tuple(window)} (x0, x1, y0, y1) is not a box inside the "
+                         f"{scene.width}x{scene.height} frame")
+    return x0, y0, x1 - x0 + 1, y1 - y0 + 1
+
+
 def compute_tolerance(scene: Scene, subpixel_bits: int = 8, *, window=None) -> Tolerance:
     """Per-pixel admissible colour bounds for ``scene`` (see the module docstring).
 
-    ``window`` (``x0, x1, y0, y1``, inclusive pixel indices, row 0 at the top) restricts the
-    work to the triangles that can reach a pixel centre inside it: the bounds there are
-    those of the whole frame (each pixel's bounds depend only on its own fragments); outside
-    it they are meaningless (what a frame with nothing drawn admits).
+    ``window`` (``x0, x1, y0, y1``, inclusive pixel indices, row 0 at the top) gives the
+    bounds of that part of the frame only, ``(y1 - y0 + 1, x1 - x0 + 1, ...)`` arrays, from
+    the triangles that can reach it: the same as the whole frame's there (a pixel's bounds
+    depend on its own fragments only), at a fraction of the cost for a small window.
     """
     _margin_px(subpixel_bits)  # validates
-    n = scene.width * scene.height
+    x0, y0, w, h = _window_box(scene, window)
+    n = w * h
+
+    def local(pix):  # frame pixel index -> index in the window
+        return pix if window is None else (pix // scene.width - y0) * w + (pix % scene.width - x0)
 
     # pass 1: what certainly blocks each pixel: the nearest sure fragment; where only "one
     # of two neighbours across a shared edge" is sure, the farthest fragment that may be
@@ -322,7 +340,7 @@ def compute_tolerance(scene: Scene, subpixel_bits: int = 8, *, window=None) -> T
     else:
         blocker, farthest = np.full(n, -1, dtype=np.int64), np.full(n, np.iinfo(np.int64).max)
     for bt in _fragments(scene, subpixel_bits, window):
-        pix, unsure = bt.frags.pix, ~bt.sure
+        pix, unsure = local(bt.frags.pix), ~bt.sure
         paired[pix[bt.blocks & unsure]] = True
         key = bt.z + bt.z_slack if depth_test else bt.tris.seq[bt.frags.tri]  # as deep as it may be
         if depth_test:
@@ -343,7 +361,7 @@ def compute_tolerance(scene: Scene, subpixel_bits: int = 8, *, window=None) -> T
     reason = np.zeros(n, dtype=np.uint8)
     n_sure = np.zeros(n, dtype=np.int32)
     for bt in _fragments(scene, subpixel_bits, window):
-        pix = bt.frags.pix
+        pix = local(bt.frags.pix)
         if scene.depth_test:
             cand = bt.z - bt.z_slack <= blocker[pix]  # may be nearer than what surely blocks
         else:
@@ -365,7 +383,6 @@ def compute_tolerance(scene: Scene, subpixel_bits: int = 8, *, window=None) -> T
     lo[unblocked] = np.minimum(lo[unblocked], clear)
     hi[unblocked] = np.maximum(hi[unblocked], clear)
 
-    h, w = scene.height, scene.width
     return Tolerance(
         # an encoder may be off by one near a rounding boundary: admit every code within one
         # of the span (an exact pixel then admits its code and at most one more each side)

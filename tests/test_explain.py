@@ -177,7 +177,7 @@ def test_against_an_image_says_whether_the_value_is_admissible():
 @pytest.mark.parametrize("x, y", [(12, 0), (0, 12), (-1, 3), (2.5, 3)])
 def test_a_pixel_outside_the_image_is_a_clear_error(x, y):
     scene = flat_scene(quad(0.5, RED), 12, 12)
-    with pytest.raises(ValueError, match="outside the 12x12 image"):
+    with pytest.raises(ValueError, match=r"= .* is outside the image \(0 <= [xy] < 12\)"):
         sr.explain(scene, x, y)
 
 
@@ -228,3 +228,25 @@ def test_cli_explain_negative_pixel_is_an_argument_error(capsys):
     with pytest.raises(SystemExit) as exc:
         main(["explain", "fig2-top", "-3", "4"])
     assert exc.value.code == 2
+
+
+def test_explain_pixels_gives_the_histories_explain_gives_one_by_one():
+    from softraster.explain import explain_pixels
+
+    scene = figure_scene("fig2-default", width=96, height=54)
+    full = compute_tolerance(scene)
+    pixels = [(48, 27), (10, 40), (47, 20), (95, 53), (0, 0)]
+    together = explain_pixels(scene, pixels)
+    given = explain_pixels(scene, pixels, tolerance=full)
+    for (x, y), a, b in zip(pixels, together, given):
+        assert a.to_dict() == b.to_dict() == sr.explain(scene, x, y).to_dict()
+
+
+def test_a_window_of_the_tolerance_equals_the_whole_frame_there():
+    scene = figure_scene("fig3-lit-three-quarter", width=160, height=90)
+    full = compute_tolerance(scene)
+    part = compute_tolerance(scene, window=(61, 98, 20, 57))
+    for got, want in ((part.lower, full.lower), (part.upper, full.upper), (part.reason, full.reason)):
+        np.testing.assert_array_equal(got, want[20:58, 61:99])
+    with pytest.raises(ValueError, match=r"window \(5, 4, 0, 0\) .* is not a box inside the 160x90 frame"):
+        compute_tolerance(scene, window=(5, 4, 0, 0))
