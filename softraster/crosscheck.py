@@ -149,7 +149,7 @@ def write_report(result: CrosscheckResult, folder, overwrite: bool = False) -> P
     folder = Path(folder)
     index = folder / "index.html"
     if index.exists() and not overwrite:
-        raise FileExistsError(f"{index} exists; pass --force (overwrite=True) to replace the report")
+        raise FileExistsError(f"{index} exists; pass overwrite=True to replace the report")
     folder.mkdir(parents=True, exist_ok=True)
     pictures = {
         "reference.png": result.reference.color,

@@ -2,7 +2,7 @@
 
 ``load_scene_file("scenes/cylinder-and-armadillo.toml") -> Scene``. Every table is optional
 except that a ``[[draw]]`` needs a ``[[mesh]]`` to name; what a table leaves out takes the
-exercise's program setup (``spec/SCENES.md``), as ``Scene``'s defaults do.
+exercise's program setup (``docs/SCENES.md``), as ``Scene``'s defaults do.
 
 A complete example (every key, most at their default)::
 
@@ -38,7 +38,7 @@ A complete example (every key, most at their default)::
 
     [[mesh]]
     name = "bunny"
-    path = "../../shared/data/bunny.ply"   # .comp3811bin or .ply, relative to THIS file's folder
+    path = "../data/bunny.ply"        # .comp3811bin or .ply, relative to THIS file's folder
     center = true                    # .ply only: centre the bounding box on the origin,
     scale_to = 2.0                   #   scale so its largest extent is 2,
     rotate_degrees = [0, 180, 0]     #   rotate about x, then y, then z,

@@ -47,12 +47,12 @@ def test_render_writes_the_frame_of_softraster_render(tmp_path, capsys, fig2_top
     assert files(tmp_path) == ["top.png"]  # no temporary file left behind
 
 
-def test_refuses_to_overwrite_without_force(tmp_path, capsys, fig2_top):
+def test_refuses_to_overwrite_without_force_exit_3(tmp_path, capsys, fig2_top):
     out = tmp_path / "top.png"
     out.write_bytes(b"precious")
-    assert main(["render", "fig2-top", "-o", str(out), *SMALL]) == 2
+    assert main(["render", "fig2-top", "-o", str(out), *SMALL]) == 3
     err = capsys.readouterr().err
-    assert err.count("\n") == 1 and "exists" in err and "--force" in err
+    assert err == f"softraster render: not written: {out} exists; pass --force to replace it (nothing was written)\n"
     assert out.read_bytes() == b"precious"
     assert main(["render", "fig2-top", "-o", str(out), *SMALL, "--force"]) == 0
     assert_array_equal(png(out), fig2_top.color)
@@ -66,7 +66,7 @@ def test_an_existing_side_output_stops_everything_before_rendering(tmp_path, mon
 
     monkeypatch.setattr(sys.modules["softraster.render"], "render", must_not_render)
     code = main(["render", "fig2-top", "-o", str(tmp_path / "a.png"), *SMALL, "--depth", str(tmp_path / "d.npy")])
-    assert code == 2
+    assert code == 3
     assert files(tmp_path) == ["d.png"] and (tmp_path / "d.png").read_bytes() == b"keep"
 
 

@@ -231,7 +231,7 @@ def test_load_errors_name_the_file(tmp_path):
 
 @pytest.fixture
 def images(tmp_path, monkeypatch):
-    """Write a few images; run in tmp_path so default outputs land there."""
+    """Write a few images; run in tmp_path, so relative outputs land there."""
     monkeypatch.chdir(tmp_path)
     Image.fromarray(edge(x0=4)).save(tmp_path / "ref.png")
     np.save(tmp_path / "same.npy", edge(x0=4))
@@ -241,19 +241,27 @@ def images(tmp_path, monkeypatch):
     return tmp_path
 
 
+INPUTS = {"ref.png", "same.npy", "shifted.npy", "small.npy", "float.npy"}
+
+
 def outputs(folder):
-    return sorted(p.name for p in folder.iterdir() if ".diff." in p.name or p.name.startswith("."))
+    """Every file in ``folder`` that is not one of the fixture's inputs (temporary files too)."""
+    return sorted(p.name for p in folder.iterdir() if p.name not in INPUTS)
 
 
-def test_cli_identical_exit_0_writes_defaults(images, capsys):
-    assert main(["compare", "ref.png", "same.npy"]) == 0
-    out = capsys.readouterr().out
-    assert "pixels equal:       24 (100.000 %)" in out and "PSNR:               inf" in out and "PASS" in out
-    assert outputs(images) == ["ref-vs-same.diff.json", "ref-vs-same.diff.png"]
-    report = json.loads((images / "ref-vs-same.diff.json").read_text())
+def test_cli_identical_exit_0_writes_nothing_unless_named(images, capsys):
+    for _ in range(2):  # and again, in the same folder: nothing is in the way
+        assert main(["compare", "ref.png", "same.npy"]) == 0
+        out = capsys.readouterr().out
+        assert "pixels equal:       24 (100.000 %)" in out and "PSNR:               inf" in out and "PASS" in out
+        assert "wrote" not in out
+        assert outputs(images) == []
+    assert main(["compare", "ref.png", "same.npy", "--json", "d.json", "--heatmap", "d.png"]) == 0
+    assert outputs(images) == ["d.json", "d.png"]
+    report = json.loads((images / "d.json").read_text())
     assert report["psnr_db"] is None and report["passed"] is True and report["histogram"] == {"0": 24}
     assert report["a"] == "ref.png" and report["b"] == "same.npy"
-    assert_array_equal(load_image(images / "ref-vs-same.diff.png"), np.zeros((3, 8, 3), np.uint8))
+    assert_array_equal(load_image(images / "d.png"), np.zeros((3, 8, 3), np.uint8))
 
 
 def test_cli_difference_exit_1_then_0_with_deviation(images, capsys):
@@ -264,7 +272,7 @@ def test_cli_difference_exit_1_then_0_with_deviation(images, capsys):
     assert report["max_diff"] == {"R": 255, "G": 255, "B": 255} and report["cts_failed_pixels"] == 3
     mse = 3 * 3 * 255**2 / 72
     assert report["psnr_db"] == pytest.approx(10 * math.log10(255**2 / mse), rel=1e-12)  # JSON float round trip
-    assert main(["compare", "ref.png", "shifted.npy", "--deviation", "1", "--no-output"]) == 0
+    assert main(["compare", "ref.png", "shifted.npy", "--deviation", "1"]) == 0
 
 
 @pytest.mark.parametrize(
@@ -272,14 +280,21 @@ def test_cli_difference_exit_1_then_0_with_deviation(images, capsys):
     [("small.npy", "A is 8x3, B is 8x2"), ("missing.png", "missing.png"), ("float.npy", "float64")],
 )
 def test_cli_bad_input_exit_2_and_no_output(images, capsys, b, message):
-    assert main(["compare", "ref.png", b]) == 2
+    assert main(["compare", "ref.png", b, "--heatmap", "h.png", "--json", "r.json"]) == 2
     err = capsys.readouterr().err
     assert err.startswith("softraster compare: error:") and message in err and "Traceback" not in err
     assert outputs(images) == []  # nothing written, not even a temporary file
 
 
+@pytest.mark.parametrize("threshold", ["256", "300", "-1"])
+def test_cli_threshold_outside_0_255_is_refused(images, capsys, threshold):
+    with pytest.raises(SystemExit) as info:
+        main(["compare", "ref.png", "same.npy", "-t", threshold])
+    assert info.value.code == 2 and "0..255" in capsys.readouterr().err
+
+
 def test_cli_no_output_when_a_folder_is_missing_or_writing_fails(images, capsys, monkeypatch):
-    assert main(["compare", "ref.png", "shifted.npy", "--json", "nodir/r.json"]) == 2
+    assert main(["compare", "ref.png", "shifted.npy", "--heatmap", "h.png", "--json", "nodir/r.json"]) == 2
     assert "nodir" in capsys.readouterr().err
     assert outputs(images) == []  # the heat-map was not written either
 
@@ -287,19 +302,26 @@ def test_cli_no_output_when_a_folder_is_missing_or_writing_fails(images, capsys,
         raise OSError("disk full")
 
     monkeypatch.setattr("softraster.cli.compare.diff_heatmap", broken)
-    assert main(["compare", "ref.png", "shifted.npy"]) == 2
+    assert main(["compare", "ref.png", "shifted.npy", "--heatmap", "h.png"]) == 2
     assert "disk full" in capsys.readouterr().err
     assert outputs(images) == []  # the temporary file was removed
 
 
-def test_cli_refuses_to_overwrite_without_force(images, capsys):
-    (images / "ref-vs-same.diff.json").write_text("keep me")
-    assert main(["compare", "ref.png", "same.npy"]) == 2
-    assert "exists" in capsys.readouterr().err
-    assert (images / "ref-vs-same.diff.json").read_text() == "keep me"
-    assert not (images / "ref-vs-same.diff.png").exists()  # refused before writing either
-    assert main(["compare", "ref.png", "same.npy", "--force"]) == 0
-    assert json.loads((images / "ref-vs-same.diff.json").read_text())["passed"] is True
+def test_cli_refuses_to_overwrite_a_named_file_without_force_exit_3(images, capsys):
+    (images / "d.json").write_text("keep me")
+    assert main(["compare", "ref.png", "same.npy", "--heatmap", "d.png", "--json", "d.json"]) == 3
+    err = capsys.readouterr().err
+    assert err == "softraster compare: not written: d.json exists; pass --force to replace it (nothing was written)\n"
+    assert (images / "d.json").read_text() == "keep me"
+    assert not (images / "d.png").exists()  # refused before writing either
+    assert main(["compare", "ref.png", "same.npy", "--heatmap", "d.png", "--json", "d.json", "--force"]) == 0
+    assert json.loads((images / "d.json").read_text())["passed"] is True
+    assert main(["compare", "ref.png", "same.npy", "--heatmap", "d.png", "--json", "d.json", "-f"]) == 0
+
+
+def test_cli_the_same_file_twice_is_bad_input(images, capsys):
+    assert main(["compare", "ref.png", "same.npy", "--heatmap", "d.out", "--json", "./d.out"]) == 2
+    assert "would be the same file" in capsys.readouterr().err and outputs(images) == []
 
 
 def test_cli_help_explains_exit_codes(capsys):
@@ -308,3 +330,5 @@ def test_cli_help_explains_exit_codes(capsys):
     assert info.value.code == 0
     text = capsys.readouterr().out
     assert "exit status" in text and "deviation" in text and "--force" in text
+    for status in ("0", "1", "2", "3", "130", "141"):
+        assert f"\n  {status} " in text

@@ -16,8 +16,8 @@ from softraster.formats.comp3811bin import load_comp3811bin
 from softraster.formats.convert import ConvertOptions, acmr, convert_mesh, optimize, rotation_xyz
 from softraster.formats.ply import PlyMesh, read_ply
 
-DATA = Path(__file__).parents[1] / ".." / "shared" / "data"
 REPO = Path(__file__).parents[1]
+DATA = REPO / "data"  # the source PLYs, with data/SOURCES.md
 
 # a regular octahedron of radius 2 around (5, -3, 2), faces counter-clockwise from outside
 OCTA_CENTRE = np.array([5.0, -3.0, 2.0])
@@ -235,14 +235,15 @@ def test_conversion_errors(tmp_path, octa):
     assert not (tmp_path / "x.comp3811bin").exists()
 
 
-def test_refuses_to_overwrite_without_force(tmp_path, octa, capsys):
+def test_refuses_to_overwrite_without_force_exit_3(tmp_path, octa, capsys):
     out = tmp_path / "o.comp3811bin"
     out.write_bytes(b"precious")
-    assert convert(octa, out) == 2
-    assert "exists" in capsys.readouterr().err
+    assert convert(octa, out) == 3
+    assert capsys.readouterr().err == f"softraster convert: not written: {out} exists; pass --force to replace it (nothing was written)\n"
     assert out.read_bytes() == b"precious"
     assert convert(octa, out, "--force") == 0
     assert load_comp3811bin(out).vertex_count == 24
+    assert convert(octa, out, "-f") == 0  # the short form, as in every subcommand
 
 
 # --- reordering and the cache miss ratio --------------------------------------------------
@@ -320,12 +321,11 @@ def test_optimize_moves_every_attribute_with_its_vertex():
 ARMADILLO_RECIPE = ["--center", "--scale-to", "2", "--rotate-y", "180", "--normals", "area", "--color", "0.8", "0.8", "0.8", "--optimize"]
 
 
-@pytest.mark.skipif(not (DATA / "armadillo.ply").exists(), reason="../shared/data/armadillo.ply is absent")
 def test_armadillo_asset_rebuilds_to_the_same_bytes(tmp_path, capsys):
     out = tmp_path / "Armadillo.comp3811bin"
     assert convert(DATA / "armadillo.ply", out, *ARMADILLO_RECIPE) == 0
     printed = capsys.readouterr().out
-    assert "86488 vertices, 172972 triangles, 518916 soup vertices" in printed
+    assert "86,488 vertices, 172,972 triangles, 518,916 soup vertices" in printed
     assert out.read_bytes() == (REPO / "assets" / "Armadillo.comp3811bin").read_bytes()
     # the turn is exact: the asset is the centred, scaled PLY with x and z negated
     ply = read_ply(DATA / "armadillo.ply")

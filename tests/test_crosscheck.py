@@ -129,10 +129,10 @@ def test_cli_crosscheck_against_an_image(tmp_path):
     assert "FAIL" in (tmp_path / "b" / "index.html").read_text()
     assert main(args + ["--against", str(tmp_path / "small.png"), "--no-report"]) == 2
     assert main(args + ["--against", str(tmp_path / "missing.png"), "--no-report"]) == 2
-    # an existing report is not replaced without --force
-    before = (tmp_path / "g" / "index.html").read_text()
-    assert main(args + ["--against", str(tmp_path / "bad.png"), "--report", str(tmp_path / "g")]) == 2
-    assert (tmp_path / "g" / "index.html").read_text() == before
+    # the next run replaces softraster's own report (tests/test_cli_outputs.py: the rule in full)
+    assert "OK" in (tmp_path / "g" / "index.html").read_text()
+    assert main(args + ["--against", str(tmp_path / "bad.png"), "--report", str(tmp_path / "g")]) == 1
+    assert "FAIL" in (tmp_path / "g" / "index.html").read_text()
 
 
 # ---- against a real OpenGL: llvmpipe here, the GPU's driver elsewhere -----------------------

@@ -1,7 +1,7 @@
 """The reference images are guarded: every figure re-renders to exactly the stored PNG.
 
 If this fails after a deliberate change to a pixel rule, regenerate them with
-``python -m softraster.refimages --write`` and say so in the commit message.
+``softraster refimages --write`` and say so in the commit message.
 """
 
 import numpy as np

@@ -346,7 +346,7 @@ def test_the_docstring_example_is_a_valid_scene(tmp_path):
     block = doc.split("A complete example (every key, most at their default)::\n", 1)[1].split("\nThe rules", 1)[0]
     text = textwrap.dedent(block)
     assert "[[draw]]" in text and "bunny.ply" in text
-    # the example's PLY path is ../../shared/data/bunny.ply: put a small tetrahedron there
+    # the example's PLY path is ../data/bunny.ply: put a small tetrahedron there
     write(tmp_path, """
         ply
         format ascii 1.0
@@ -365,8 +365,8 @@ def test_the_docstring_example_is_a_valid_scene(tmp_path):
         3 0 1 3
         3 0 3 2
         3 1 2 3
-        """, "shared/data/bunny.ply")  # fmt: skip
-    base = tmp_path / "a" / "b"
+        """, "data/bunny.ply")  # fmt: skip
+    base = tmp_path / "a"
     base.mkdir(parents=True)
     s = parse_scene(text, base, "example.toml")
     assert len(s.draws) == 1 + 3 * 1 * 2  # the cylinder, then the armadillo's 3 x 1 x 2 grid

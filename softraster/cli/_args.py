@@ -5,19 +5,26 @@ from __future__ import annotations
 import argparse
 
 
-def whole_number(minimum: int):
-    """An argparse ``type``: a whole number >= ``minimum``, with a readable error otherwise."""
+def whole_number(minimum: int, maximum: int | None = None):
+    """An argparse ``type``: a whole number in ``minimum..maximum``, with a readable error otherwise."""
 
     def parse(text: str) -> int:
         try:
             n = int(text)
         except ValueError:
             raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+        if maximum is not None and not minimum <= n <= maximum:
+            raise argparse.ArgumentTypeError(f"must be in {minimum}..{maximum}, got {n}")
         if n < minimum:
             raise argparse.ArgumentTypeError(f"must be >= {minimum}, got {n}")
         return n
 
     return parse
+
+
+def plural(n: int, word: str, words: str | None = None) -> str:
+    """``"1 triangle"``, ``"1,024 triangles"``: the count with thousands separators and the right form."""
+    return f"{n:,} {word if n == 1 else (words or word + 's')}"
 
 
 #: a positive whole number: image sides, repeat counts

@@ -9,11 +9,12 @@ import time
 from pathlib import Path
 
 from ._args import positive
+from ._output import RULE_FILES, check_new_files, exit_status_help
 
 
 HELP = "time the numpy, numba and gl backends on figure scenes (soup and indexed); Markdown table"
 
-DESCRIPTION = """\
+DESCRIPTION = f"""\
 Render each SCENE (default: fig4-roll, the exercise's performance scene) with each backend
 and each mode in one run, and print a Markdown table: the median frame time of --repeat
 warm frames (after one warm-up frame), triangles per second, and for numpy and numba the
@@ -34,13 +35,23 @@ queries follow the CPU clock); on a GPU driver, GL_TIMESTAMP queries around the 
 the draws (--gl-timing chooses). Where no context can be had the table says
 'gl: unavailable (reason)' and the run goes on.
 
-Progress goes to stderr, the table to stdout (or --output). Times are wall-clock: other
-processes on the machine change them; the load average is reported.
+Progress goes to stderr, the table to stdout, or with -o FILE.md to that file instead.
+Times are wall-clock: other processes on the machine change them; the load average is
+reported.
+
+{RULE_FILES}
 
 examples:
   softraster bench
   softraster bench fig4-roll --backends numba,gl --modes soup,indexed --repeat 5
   softraster bench fig2-default fig3-lit-front --backends numpy,numba --width 640 --height 360
+  softraster bench fig2-top --backend numba --mode indexed -o bench.md
+
+{exit_status_help(
+    ok="measured; the table is printed or written (a backend that is not available is a row saying so)",
+    bad_input="unknown scene or backend, invalid scene file, an unwritable -o",
+    exists="-o names a file that exists and --force was not given",
+)}
 """
 
 
@@ -61,10 +72,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
     parser.add_argument("scenes", metavar="SCENE", nargs="*", default=["fig4-roll"],
                         help="figure views or .toml scene files (default: fig4-roll)")
-    parser.add_argument("--backends", type=_csv(BACKEND_NAMES), default=list(BACKEND_NAMES),
-                        help="comma-separated (default: numpy,numba,gl)")
-    parser.add_argument("--modes", type=_csv(MODES), default=["soup", "indexed"],
-                        help="comma-separated (default: soup,indexed)")
+    # the singular spellings are render's and crosscheck's option names: one backend is a list of one
+    parser.add_argument("--backends", "--backend", dest="backends", type=_csv(BACKEND_NAMES), default=list(BACKEND_NAMES),
+                        metavar="LIST", help="comma-separated, any of numpy,numba,gl (default: all three)")
+    parser.add_argument("--modes", "--mode", dest="modes", type=_csv(MODES), default=["soup", "indexed"],
+                        metavar="LIST", help="comma-separated, any of soup,indexed (default: both)")
     parser.add_argument("--repeat", type=positive, default=3, metavar="N",
                         help="warm frames per combination, after one warm-up frame (default: 3)")
     parser.add_argument("--width", type=positive, metavar="W", help="image width (default: the scene's, 1280)")
@@ -75,6 +87,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="also measure the Numba kernels' compile time: a small render in a fresh process with "
                         "an empty kernel cache, then in one using that cache")  # fmt: skip
     parser.add_argument("--output", "-o", type=Path, metavar="FILE.md", help="write the report here instead of stdout")
+    parser.add_argument("--force", "-f", action="store_true", help="replace the -o file if it exists")
 
 
 def _scene(name: str, mode: str, args):
@@ -93,6 +106,8 @@ def _scene(name: str, mode: str, args):
 def run(args) -> int:
     from .. import bench as B
 
+    if args.output is not None:
+        check_new_files([(args.output, "report (-o)")], args.force)  # before minutes of timing
     load_before = os.getloadavg()[0] if hasattr(os, "getloadavg") else None
     scenes = {(name, mode): _scene(name, mode, args) for name in args.scenes for mode in args.modes}  # bad names fail early
 
@@ -153,7 +168,9 @@ def run(args) -> int:
         lines.append(f"- 1-minute load average: {load_before:.2f} before, {load_after:.2f} after")
     text = "\n".join(lines) + "\n"
     if args.output:
-        args.output.write_text(text)
+        from ..fileio import write_bytes_atomic
+
+        write_bytes_atomic(args.output, text.encode("utf-8"), overwrite=args.force)
         print(f"bench: wrote {args.output}", file=sys.stderr)
     else:
         sys.stdout.write(text)

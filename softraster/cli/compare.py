@@ -9,11 +9,12 @@ from pathlib import Path
 from ..compare import ComparisonReport, compare_images, diff_heatmap, load_image
 from ..fileio import atomic_output
 from ._args import whole_number
+from ._output import RULE_FILES, check_new_files, exit_status_help
 
 
 HELP = "compare two images pixel by pixel (exact statistics and the CTS tolerance test)"
 
-DESCRIPTION = """\
+DESCRIPTION = f"""\
 Compare images A and B (PNG or .npy uint8 frames, the same size) pixel by pixel.
 
 Prints: pixels equal, the largest difference per channel (R G B), a histogram of
@@ -29,34 +30,37 @@ With --deviation 0 this is the plain per-pixel test |A - B| <= T. A difference
 equal to T passes. Alpha channels are ignored; a grayscale image counts as
 three equal channels.
 
-Also writes a diff heat-map PNG (black = equal; a logarithmic purple -> red ->
-yellow ramp for differences 1..255, so 1 is visible) and a JSON report. Unless
---heatmap / --json say otherwise they go to the current folder as
-A_STEM-vs-B_STEM.diff.png and A_STEM-vs-B_STEM.diff.json; --no-output writes
-neither. An existing file is never replaced without --force. Files are written
-atomically: a failed run leaves none half-written.
+--heatmap OUT.png writes a diff heat-map (black = equal; a logarithmic purple ->
+red -> yellow ramp for differences 1..255, so 1 is visible); --json OUT.json writes
+the statistics as JSON. Without them nothing is written: compare only prints, so
+it can run again and again in one folder (as ImageMagick's compare and pixelmatch
+write a diff only where it is named).
 
-exit status:
-  0  the images agree within --threshold and --deviation
-  1  they do not
-  2  bad input: a missing or unreadable file, images of different sizes, a wrong
-     dtype or shape, an output file that exists (without --force)
+{RULE_FILES}
+
+examples:
+  softraster compare reference.png mine.png
+  softraster compare reference.png mine.png -t 1 -d 1 --heatmap diff.png --json diff.json
+
+{exit_status_help(
+    ok="the images agree within --threshold and --deviation",
+    failed="they do not",
+    bad_input="a missing or unreadable file, images of different sizes, a wrong dtype or shape",
+    exists="--heatmap or --json names a file that exists and --force was not given",
+)}
 """
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("a", metavar="A", type=Path, help="first image (e.g. the reference): .png or .npy")
     parser.add_argument("b", metavar="B", type=Path, help="second image (e.g. the GPU's frame): .png or .npy")
-    parser.add_argument("--threshold", "-t", metavar="T", type=whole_number(0), default=0,
+    parser.add_argument("--threshold", "-t", metavar="T", type=whole_number(0, 255), default=0,
                         help="largest accepted difference per channel, 0-255 (default 0: exact)")  # fmt: skip
     parser.add_argument("--deviation", "-d", metavar="D", type=whole_number(0), default=0,
                         help="how many pixels away a matching pixel may be (default 0)")  # fmt: skip
-    parser.add_argument("--heatmap", metavar="OUT.png", type=Path,
-                        help="where to write the diff heat-map (default ./A_STEM-vs-B_STEM.diff.png)")  # fmt: skip
-    parser.add_argument("--json", metavar="OUT.json", type=Path,
-                        help="where to write the JSON report (default ./A_STEM-vs-B_STEM.diff.json)")  # fmt: skip
-    parser.add_argument("--no-output", action="store_true", help="write no heat-map and no JSON report")
-    parser.add_argument("--force", "-f", action="store_true", help="replace output files that exist")
+    parser.add_argument("--heatmap", metavar="OUT.png", type=Path, help="write a diff heat-map PNG here (default: none)")
+    parser.add_argument("--json", metavar="OUT.json", type=Path, help="write the statistics as JSON here (default: none)")
+    parser.add_argument("--force", "-f", action="store_true", help="replace --heatmap / --json files that exist")
 
 
 # histogram bins shown in the summary: exact for 0..2, then powers of two
@@ -86,35 +90,25 @@ def format_summary(report: ComparisonReport, name_a: str, name_b: str) -> str:
 
 
 def run(args) -> int:
-    outputs = []  # (path, kind)
-    if not args.no_output:
-        stem = f"{args.a.stem}-vs-{args.b.stem}.diff"
-        heatmap = args.heatmap or Path(f"{stem}.png")
-        report_path = args.json or Path(f"{stem}.json")
-        if heatmap.resolve() == report_path.resolve():
-            raise ValueError(f"--heatmap and --json name the same file, {heatmap}")
-        outputs = [(heatmap, "heatmap"), (report_path, "json")]
-        # refuse before any work, so neither file is written when one would be refused
-        for path, _ in outputs:
-            if path.exists() and not args.force:
-                raise FileExistsError(f"{path} exists; pass --force to replace it")
-            if not path.parent.is_dir():
-                raise FileNotFoundError(f"cannot write {path}: folder {path.parent} does not exist")
+    outputs = [(p, what) for p, what in ((args.heatmap, "heat-map (--heatmap)"), (args.json, "JSON report (--json)"))
+               if p is not None]
+    check_new_files(outputs, args.force)  # before any work: nothing is written when one is refused
 
     a = load_image(args.a)
     b = load_image(args.b)
     report = compare_images(a, b, threshold=args.threshold, deviation=args.deviation)
 
     written = []
-    for path, kind in outputs:
-        with atomic_output(path, overwrite=args.force) as tmp:
-            if kind == "heatmap":
-                from PIL import Image
+    if args.heatmap is not None:
+        from PIL import Image
 
-                Image.fromarray(diff_heatmap(a, b)).save(tmp, format="PNG")
-            else:
-                tmp.write_text(report.to_json(a=str(args.a), b=str(args.b)) + "\n", encoding="utf-8")
-        written.append(str(path))
+        with atomic_output(args.heatmap, overwrite=args.force) as tmp:
+            Image.fromarray(diff_heatmap(a, b)).save(tmp, format="PNG")
+        written.append(str(args.heatmap))
+    if args.json is not None:
+        with atomic_output(args.json, overwrite=args.force) as tmp:
+            tmp.write_text(report.to_json(a=str(args.a), b=str(args.b)) + "\n", encoding="utf-8")
+        written.append(str(args.json))
 
     print(format_summary(report, str(args.a), str(args.b)))
     if written:

@@ -7,22 +7,32 @@ from pathlib import Path
 
 from ..formats.comp3811bin import save_comp3811bin
 from ..formats.convert import CACHE_SIZES, NORMAL_MODES, ConvertOptions, convert_ply
+from ._args import plural
+from ._output import RULE_FILES, check_new_files, exit_status_help
 
 HELP = "convert a PLY mesh to .comp3811bin (centre, scale, rotate, normals, cache order)"
-DESCRIPTION = """\
+DESCRIPTION = f"""\
 Convert a PLY mesh (vertex x, y, z; faces as index lists, polygons split into fans;
 optional nx, ny, nz and red, green, blue) into the course's .comp3811bin format.
 
 Steps, in this order, in float64 (stored as float32): drop vertices no face uses;
 --center; --scale-to; rotate about x, then y, then z; normals; colour; --optimize.
 
-The Armadillo asset (spec/SCENES.md) is built with:
-  softraster convert ../shared/data/armadillo.ply assets/Armadillo.comp3811bin \\
-      --center --scale-to 2 --rotate-y 180 --normals area --color 0.8 0.8 0.8 --optimize
+The Armadillo asset (docs/SCENES.md) is built, in a checkout, from data/armadillo.ply
+(data/SOURCES.md: where it comes from, and its terms) with:
+  softraster convert data/armadillo.ply assets/Armadillo.comp3811bin \\
+      --center --scale-to 2 --rotate-y 180 --normals area --color 0.8 0.8 0.8 --optimize --force
 
 Prints vertex and triangle counts and the average cache miss ratio (misses per triangle,
-FIFO caches of 16 and 32 entries) before and after reordering. OUT is written atomically
-and an existing OUT is kept unless --force is given.
+FIFO caches of 16 and 32 entries) before and after reordering.
+
+{RULE_FILES}
+
+{exit_status_help(
+    ok="converted and written",
+    bad_input="not a PLY, a malformed PLY, a missing file, an unwritable OUT",
+    exists="OUT exists and --force was not given",
+)}
 """
 
 
@@ -52,14 +62,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default=False,
         help="reorder triangles and vertices for the vertex caches with meshoptimizer (default: keep the file's order)",
     )
-    parser.add_argument("--force", action="store_true", help="overwrite OUT if it exists")
+    parser.add_argument("--force", "-f", action="store_true", help="replace OUT if it exists")
 
 
 def run(args: argparse.Namespace) -> int:
     if args.input.suffix.lower() != ".ply":
         raise ValueError(f"{args.input}: only PLY input is supported (got suffix {args.input.suffix!r})")
-    if args.output.exists() and not args.force:  # fail before the (slow) conversion
-        raise FileExistsError(f"{args.output} exists; pass --force to replace it")
+    check_new_files([(args.output, "mesh (OUT)")], args.force)  # before the (slow) conversion
     options = ConvertOptions(
         center=args.center,
         scale_to=args.scale_to,
@@ -72,8 +81,9 @@ def run(args: argparse.Namespace) -> int:
     save_comp3811bin(args.output, mesh, overwrite=args.force)
 
     print(f"{args.input} -> {args.output}")
-    dropped = f" ({report.dropped_vertices} unused vertices dropped)" if report.dropped_vertices else ""
-    print(f"  {report.vertices} vertices{dropped}, {report.triangles} triangles, {3 * report.triangles} soup vertices")
+    dropped = f" ({plural(report.dropped_vertices, 'unused vertex', 'unused vertices')} dropped)" if report.dropped_vertices else ""
+    print(f"  {plural(report.vertices, 'vertex', 'vertices')}{dropped}, {plural(report.triangles, 'triangle')}, "
+          f"{plural(3 * report.triangles, 'soup vertex', 'soup vertices')}")
     print(f"  normals: {report.normals}, colours: {report.colors}")
     for k in CACHE_SIZES:
         line = f"  ACMR (FIFO {k}): {report.acmr_before[k]:.3f}"

@@ -9,11 +9,12 @@ from pathlib import Path
 from ..figures import MODES
 from ..scene import SHADINGS
 from ._args import positive
+from ._output import RULE_REPORT, check_report_folder, exit_status_help, report_folder
 from .render import resolve_scene
 
 HELP = "check a GPU's (or OpenGL's) image of a scene pixel by pixel against the reference"
 
-DESCRIPTION = """\
+DESCRIPTION = f"""\
 Render SCENE with the reference, take the other image (render it with the GL backend,
 or read IMAGE.png), and sort every pixel where the two differ:
 
@@ -27,7 +28,11 @@ or read IMAGE.png), and sort every pixel where the two differ:
   unexplained  no correct implementation puts that value there: a real error
 
 Writes an HTML report (index.html: the reference, the other image, the difference and a
-map of the classes, with report.json) into --report DIR, one folder per view.
+map of the classes, with report.json) into --report DIR (default: ./crosscheck-SCENE);
+for a sheet, one subfolder per view. --no-report writes nothing and only prints.
+
+{RULE_REPORT}
+So a second cross-check of the same SCENE in the same folder replaces the first's report.
 
 SCENE is a figure view (fig2-top), a figure sheet (fig3: every view of it) or a .toml
 scene file, as for 'softraster render'. IMAGE must be the same size, row 0 at the top
@@ -38,8 +43,12 @@ examples:
   softraster crosscheck fig3 --report out/fig3
   softraster crosscheck fig3-lit-front --against my-gpu.png --subpixel-bits 4
 
-exit status: 0 every difference explained; 1 unexplained pixels; 2 bad input
-(unreadable image, different size, unknown scene, no OpenGL for --against gl)
+{exit_status_help(
+    ok="every difference explained",
+    failed="unexplained pixels (in some view of a sheet)",
+    bad_input="unreadable image, different size, unknown scene, no OpenGL for --against gl",
+    exists="--report names a file, or a non-empty folder that is not a softraster report",
+)}
 """
 
 
@@ -50,9 +59,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--subpixel-bits", type=int, default=8, choices=range(1, 17), metavar="BITS",
                         help="sub-pixel precision of the implementation under test (default 8; 4 on some GPUs)")
     parser.add_argument("--report", type=Path, metavar="DIR",
-                        help="folder for the HTML report (default: ./crosscheck-SCENE); one subfolder per view of a sheet")
+                        help="the report's folder (default: ./crosscheck-SCENE), replaced by the next run; "
+                        "one subfolder per view of a sheet")  # fmt: skip
     parser.add_argument("--no-report", action="store_true", help="write no report, only print the verdict")
-    parser.add_argument("--force", "-f", action="store_true", help="replace a report that exists")
     parser.add_argument("--width", type=positive, metavar="W", help="image width (default: the scene's)")
     parser.add_argument("--height", type=positive, metavar="H", help="image height (default: the scene's)")
     parser.add_argument("--mode", choices=MODES, help="draw meshes indexed or as a triangle soup (same image)")
@@ -73,22 +82,30 @@ def _other_image(args, scene, view: str):
 
 
 def run(args) -> int:
-    from ..crosscheck import crosscheck, write_report
-
     job = resolve_scene(args)
     args.views = job.views
+    if args.no_report:
+        return _check_views(args, job, None)
     folder = args.report or Path(f"crosscheck-{Path(job.label).stem}")
-    if not args.no_report and len(job.views) == 1 and (folder / "index.html").exists() and not args.force:
-        raise FileExistsError(f"{folder / 'index.html'} exists; pass --force to replace the report")
+    check_report_folder(folder)  # before any work
+    with report_folder(folder, "crosscheck report") as building:
+        status = _check_views(args, job, building)
+    for view, _ in job.views:
+        print(f"report: {folder if len(job.views) == 1 else folder / view}/index.html")
+    return status
+
+
+def _check_views(args, job, building) -> int:
+    """Check every view of ``job``, print each verdict; write reports into ``building``, if given."""
+    from ..crosscheck import crosscheck, write_report
+
     failed = 0
     for view, scene in job.views:
         other, name = _other_image(args, scene, view)
         result = crosscheck(scene, other, other_name=name, subpixel_bits=args.subpixel_bits)
-        line = f"{view}: {result.summary()}"
-        if not args.no_report:
-            target = folder if len(job.views) == 1 else folder / view
-            line += f"\n  report: {write_report(result, target, overwrite=args.force)}"
-        print(line)
+        print(f"{view}: {result.summary()}", flush=True)
+        if building is not None:
+            write_report(result, building if len(job.views) == 1 else building / view)
         failed += not result.ok
     if failed:
         print(f"{failed} of {len(job.views)} views have unexplained pixels", file=sys.stderr)

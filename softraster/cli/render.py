@@ -15,12 +15,13 @@ import numpy as np
 from ..backends import BACKENDS
 from ..figures import FIGURES, MODES, SHEETS, figure_scene
 from ..scene import SHADINGS, Draw, Scene
-from ._args import positive
+from ._args import plural, positive
+from ._output import RULE_FILES, check_new_files, exit_status_help
 
 
 HELP = "render a figure (fig2-top), a figure sheet (fig3) or a TOML scene file to PNG"
 
-DESCRIPTION = """\
+DESCRIPTION = f"""\
 Render SCENE and write the framebuffer (sRGB, 8 bits per channel) as a PNG.
 
 SCENE is one of:
@@ -41,9 +42,9 @@ beside it D.png, a picture of it: near is bright, normalised over the covered pi
 uncovered pixels black. --linear L.npy writes the linear colour before encoding,
 (H, W, 3) float32. Both need a single view, not a sheet.
 
-Nothing is overwritten without --force: if any output exists the command stops
-before rendering. Outputs are written atomically, and only once the render has
-succeeded, so a failed or interrupted run leaves no partial files.
+{RULE_FILES}
+They are written only once the render has succeeded; so a second run with the same -o
+stops with exit 3 unless --force is given.
 
 Prints one line: scene, size, draws, triangles, covered pixels, render time, backend.
 
@@ -54,8 +55,11 @@ examples:
   softraster render scenes/cylinder-and-armadillo.toml -o out.png --shading normals
   softraster render fig3-lit-front -o a.png --depth a-depth.npy --linear a-linear.npy
 
-exit status: 0 rendered and written; 2 bad input (unknown scene, invalid scene file,
-an output that exists without --force, a backend that is not available)
+{exit_status_help(
+    ok="rendered and written",
+    bad_input="unknown scene, invalid scene file, an unwritable output, a backend that is not available",
+    exists="an output file exists and --force was not given",
+)}
 """
 
 
@@ -127,6 +131,11 @@ def _with_shading(scene: Scene, shading: str) -> Scene:
 # ---- outputs -----------------------------------------------------------------------------
 
 
+#: what each kind of output is called in messages
+OUTPUT_WORDS = {"color": "image (-o)", "depth": "depth array (--depth)", "depth_png": "depth picture (beside --depth)",
+                "linear": "linear colour array (--linear)"}
+
+
 def planned_outputs(args, job: Job) -> list[tuple[Path, str]]:
     """``[(path, kind)]`` of every file this run will write; checked before any rendering."""
     if args.output.suffix.lower() != ".png":
@@ -143,19 +152,7 @@ def planned_outputs(args, job: Job) -> list[tuple[Path, str]]:
         outputs.append((p, kind))
         if kind == "depth":
             outputs.append((p.with_suffix(".png"), "depth_png"))
-    seen = {}
-    for path, kind in outputs:
-        key = path.resolve()
-        if key in seen:
-            raise ValueError(f"two outputs would be the same file, {path} ({seen[key]} and {kind})")
-        seen[key] = kind
-    for path, _ in outputs:
-        if path.exists() and not args.force:
-            raise FileExistsError(f"{path} exists; pass --force to replace it")
-        if path.is_dir():
-            raise IsADirectoryError(f"{path} is a folder, not a file")
-        if not path.parent.is_dir():
-            raise FileNotFoundError(f"cannot write {path}: folder {path.parent} does not exist")
+    check_new_files([(p, OUTPUT_WORDS[k]) for p, k in outputs], args.force)
     return outputs
 
 
@@ -281,10 +278,10 @@ def run(args) -> int:
         coverage = "covered pixels unknown (no primitive ids, no depth test)"
     else:
         covered = sum(int(m.sum()) for m in masks)
-        coverage = f"{covered:,} covered pixels ({100.0 * covered / pixels:.1f} %)"
+        coverage = f"{plural(covered, 'covered pixel')} ({100.0 * covered / pixels:.1f} %)"
     size = f"{scenes[0].width}x{scenes[0].height}" + (f" x {len(scenes)} views -> sheet {image.shape[1]}x{image.shape[0]}" if many else "")
     print(
-        f"{job.label}: {size}, {draws:,} draw{'s' if draws != 1 else ''}, {triangles:,} triangles, {coverage}, "
+        f"{job.label}: {size}, {plural(draws, 'draw')}, {plural(triangles, 'triangle')}, {coverage}, "
         f"{seconds:.2f} s, backend {args.backend} -> {', '.join(str(p) for p, _ in outputs)}"
     )
     return 0

@@ -5,21 +5,26 @@ from __future__ import annotations
 from pathlib import Path
 
 from ..figures import FIGURES, SHEETS
+from ._output import exit_status_help
 
 HELP = "list the named scenes (the exercise's figures) and the figure sheets"
 
-DESCRIPTION = """\
+DESCRIPTION = f"""\
 List the scenes 'softraster render SCENE' accepts by name: every view of the
 exercise's figures 1-4 with what it shows, then the figure sheets (fig1..fig4),
 which render all of a figure's views into one contact sheet. Any .toml scene
 file is accepted as well; the example files of a source checkout are listed last.
 --schema prints the scene-file format with a complete example.
 
+outputs: none; scenes only prints (to stdout).
+
 examples:
   softraster scenes
   softraster scenes --names            # one name per line, for scripts
   softraster scenes --schema           # how to write a scene.toml
   for s in $(softraster scenes --names); do softraster render $s -o $s.png; done
+
+{exit_status_help(ok="printed", bad_input="an unknown option")}
 """
 
 #: the example scene files of a source checkout (absent from an installed wheel)
