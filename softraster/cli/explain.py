@@ -8,11 +8,12 @@ from pathlib import Path
 from ..figures import MODES
 from ..scene import SHADINGS
 from ._args import positive, whole_number
+from ._output import exit_status_help
 from .render import resolve_scene
 
 HELP = "the history of one pixel: every triangle that reached it, the depth test, the bounds"
 
-DESCRIPTION = """\
+DESCRIPTION = f"""\
 Follow pixel (X, Y) of SCENE through the reference pipeline, as a GPU debugger's pixel
 history does (X counts columns from the left, Y rows from the top, both from 0):
 
@@ -36,13 +37,17 @@ SCENE is a figure view (fig3-lit-front) or a .toml scene file, as for 'softraste
 (a sheet such as fig3 holds several views: name one). IMAGE is a PNG or .npy of the same
 size, row 0 at the top.
 
+outputs: none; explain only prints (to stdout), text or --json.
+
 examples:
   softraster explain fig3-lit-front 640 360
   softraster explain fig3-lit-front 640 360 --against my-gpu.png
   softraster explain scenes/cylinder-and-armadillo.toml 10 20 --json > pixel.json
 
-exit status: 0 explained (whatever the verdict on IMAGE); 2 bad input (unknown scene, a
-sheet, X or Y outside the image, an unreadable IMAGE or one of another size)
+{exit_status_help(
+    ok="explained (whatever the verdict on IMAGE)",
+    bad_input="unknown scene, a sheet, X or Y outside the image, an unreadable IMAGE or one of another size",
+)}
 """
 
 
