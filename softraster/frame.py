@@ -10,6 +10,10 @@ from dataclasses import dataclass, field
 import numpy as np
 
 
+class NoPrimitiveIdsError(RuntimeError):
+    """The frame has no primitive ids (``Frame.primitive is None``), so no coverage either."""
+
+
 @dataclass(eq=False)
 class Frame:
     """One rendered frame.
@@ -24,10 +28,12 @@ class Frame:
     depth : (H, W) float32
         Window depth as the 24-bit depth buffer holds it (``d24 / (2**24 - 1)``); 1.0 where
         cleared.
-    primitive : (H, W) int64
+    primitive : (H, W) int64 or None
         Submission index of the triangle that wrote the pixel (triangles of all draws
         counted in order), -1 where none did. :meth:`draw_index` and
-        :meth:`triangle_index` split it.
+        :meth:`triangle_index` split it. ``None`` where the backend did not find out (the
+        GL backend without ``primitive_ids=True``); :attr:`covered` and the two methods
+        then raise :class:`NoPrimitiveIdsError`.
     draw_offsets : (D + 1,) int64
         ``draw_offsets[d]`` is the submission index of draw ``d``'s first triangle.
     renderer : str
@@ -58,11 +64,27 @@ class Frame:
     @property
     def covered(self) -> np.ndarray:
         """``(H, W) bool``: pixels some triangle wrote."""
-        return self.primitive >= 0
+        return self._primitive() >= 0
+
+    def _primitive(self) -> np.ndarray:
+        if self.primitive is None:
+            raise NoPrimitiveIdsError(
+                f"this frame ({self.renderer}) does not say which triangle wrote each pixel, so neither "
+                "covered, draw_index() nor triangle_index() is known; with the GL backend render with "
+                "primitive_ids=True (a second pass)"
+            )
+        return self.primitive
+
+    def save(self, path, overwrite: bool = False):
+        """Write :attr:`color` as a PNG at ``path``, atomically, and return the ``Path``; an
+        existing file is replaced only with ``overwrite=True`` (else ``FileExistsError``)."""
+        from .images import save_png
+
+        return save_png(path, self.color, overwrite=overwrite)
 
     def draw_index(self) -> np.ndarray:
         """``(H, W) int64``: which draw wrote each pixel, -1 for none."""
-        d = np.searchsorted(self.draw_offsets, self.primitive, side="right") - 1
+        d = np.searchsorted(self.draw_offsets, self._primitive(), side="right") - 1
         return np.where(self.covered, d, -1)
 
     def triangle_index(self) -> np.ndarray:

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import difflib
+import inspect
+
 from .backends import get_backend
 from .frame import Frame
 from .scene import Scene
@@ -13,13 +16,34 @@ def render(scene: Scene, backend: str = "numpy", progress=None, tolerance=False,
     ``progress(done, total)``, if given, is called after each draw. ``tolerance``: also
     compute :attr:`Frame.tolerance`, the values a correct implementation with 8 sub-pixel
     bits (or ``tolerance`` bits, if an int) could put in each pixel. ``options`` go to the
-    backend (e.g. the GL backend's ``ctx``).
+    backend: ``timer`` (numpy, numba: seconds per stage), ``ctx``, ``float_target``,
+    ``primitive_ids``, ``gl_meshes`` (gl). An option the backend does not take is a
+    ``TypeError`` naming it, never silently ignored.
     """
     if not isinstance(scene, Scene):
         raise TypeError(f"render: expected a Scene, got {type(scene).__name__}")
-    frame = get_backend(backend).render(scene, progress=progress, **options)
+    module = get_backend(backend)
+    _check_options(backend, module.render, options)
+    frame = module.render(scene, progress=progress, **options)
     if tolerance is not False:
         from .tolerance import compute_tolerance
 
         frame.tolerance = compute_tolerance(scene, 8 if tolerance is True else int(tolerance))
     return frame
+
+
+def backend_options(function) -> list[str]:
+    """The keyword options a backend's ``render`` names (its ``**rest``, if any, does not count)."""
+    kinds = (inspect.Parameter.POSITIONAL_OR_KEYWORD, inspect.Parameter.KEYWORD_ONLY)
+    return [n for n, p in inspect.signature(function).parameters.items()
+            if p.kind in kinds and n not in ("scene", "progress")]
+
+
+def _check_options(backend: str, function, options: dict) -> None:
+    known = backend_options(function)
+    for name in options:
+        if name not in known:
+            close = difflib.get_close_matches(name, known, n=1, cutoff=0.6)
+            hint = f" (did you mean {close[0]!r}?)" if close else ""
+            takes = f"it takes {', '.join(known)}" if known else "it takes none"
+            raise TypeError(f"render: backend {backend!r} has no option {name!r}{hint}; {takes}")

@@ -8,6 +8,8 @@ colour 0.2, depth test and back-face culling on, sRGB output.
 
 from __future__ import annotations
 
+import math
+import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -76,9 +78,28 @@ class Draw:
             raise SingularMatrixError(f"Draw.model2world has no normal matrix: {exc}") from None
 
 
+def degrees_hint(name: str, radians: float) -> str | None:
+    """What to say about an orbit angle of ``radians`` that is more than a full turn, else None.
+
+    The camera's angles are radians, and a value beyond 2 pi (``phi = 30``) is almost
+    always meant in degrees; the hint gives both readings.
+    """
+    if abs(radians) <= 2 * math.pi:
+        return None
+    return f"{name} = {radians:g} is in radians, and {radians:g} rad is {math.degrees(radians):,.1f} degrees, more than a full turn"
+
+
+class AngleWarning(UserWarning):
+    """An orbit camera angle that is implausible as radians (probably meant in degrees)."""
+
+
 @dataclass(frozen=True)
 class OrbitCamera:
-    """The G.4 arc-ball: ``world2camera = T(0, 0, -radius) @ Rx(theta) @ Ry(phi)``."""
+    """The G.4 arc-ball: ``world2camera = T(0, 0, -radius) @ Rx(theta) @ Ry(phi)``.
+
+    ``phi`` and ``theta`` are radians; one beyond a full turn (``|angle| > 2 pi``) gets an
+    :class:`AngleWarning` saying what it would be in degrees.
+    """
 
     phi: float = 0.0
     theta: float = 0.0
@@ -90,6 +111,12 @@ class OrbitCamera:
             # finite as float32: the matrices are float32
             if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)) or not abs(v) < 3.4e38:
                 raise SceneError(f"OrbitCamera.{name} must be a finite number, got {v!r}")
+        for name in ("phi", "theta"):
+            hint = degrees_hint(name, float(getattr(self, name)))
+            if hint:
+                v = float(getattr(self, name))
+                warnings.warn(f"OrbitCamera: {hint}; for {v:g} degrees pass np.radians({v:g}) = {math.radians(v):.6g}",
+                              AngleWarning, stacklevel=3)
 
     @property
     def world2camera(self) -> np.ndarray:

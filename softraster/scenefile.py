@@ -86,7 +86,8 @@ The rules
   many draws use it.
 * **Draws** are drawn in file order (order breaks depth ties: the earlier one wins).
 * The orbit camera takes ``phi``/``theta`` in radians *or* ``phi_degrees``/``theta_degrees``;
-  a table with ``matrix`` takes no other key. The same holds for ``[projection]``. Without a
+  a radian value beyond a full turn (``phi = 30``) is an error that says what it would be in
+  degrees (write ``phi_degrees = 30``). A table with ``matrix`` takes no other key. The same holds for ``[projection]``. Without a
   ``[projection]`` table (or without ``matrix`` in it) the aspect ratio is ``width/height`` of
   the final size, so ``load_scene_file(..., width=, height=)`` keeps the picture undistorted.
 
@@ -115,6 +116,7 @@ import math
 import operator
 import re
 import tomllib
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -122,7 +124,7 @@ import numpy as np
 from . import vmlib
 from .errors import MeshFormatError, SceneError
 from .mesh import SimpleMeshData, make_cylinder, to_indexed, to_soup
-from .scene import MAX_SIDE, SHADINGS, DirectionalLight, Draw, OrbitCamera, Scene
+from .scene import MAX_SIDE, SHADINGS, AngleWarning, DirectionalLight, Draw, OrbitCamera, Scene, degrees_hint
 
 F32 = np.float32
 
@@ -386,10 +388,15 @@ def _camera_table(where, t: dict):
             raise where.error((f"{name}_degrees",), f"give '{name}' (radians) or '{name}_degrees', not both")
         if name in t:
             angles[name] = _number(where, (name,), t[name])
+            hint = degrees_hint(name, angles[name])
+            if hint:
+                raise where.error((name,), f"{hint}; for {t[name]} degrees write {name}_degrees = {t[name]}", show=())
         elif f"{name}_degrees" in t:
             angles[name] = float(np.radians(_number(where, (f"{name}_degrees",), t[f"{name}_degrees"])))
     radius = _number(where, ("radius",), t["radius"]) if "radius" in t else 10.0
-    return OrbitCamera(angles.get("phi", 0.0), angles.get("theta", 0.0), radius)
+    with warnings.catch_warnings():  # radians were checked above; degrees beyond a turn are as written
+        warnings.simplefilter("ignore", AngleWarning)
+        return OrbitCamera(angles.get("phi", 0.0), angles.get("theta", 0.0), radius)
 
 
 def _projection_table(where, t: dict, width: int, height: int):

@@ -31,6 +31,7 @@ from softraster.assets import asset
 from softraster.backends import gl_backend
 from softraster.errors import GLUnavailableError
 from softraster.figures import figure_scene
+from softraster.frame import NoPrimitiveIdsError
 from softraster.mesh import SimpleMeshData, make_cylinder, to_indexed
 from softraster.pipeline import vertex
 from softraster.scene import Draw, OrbitCamera, Scene
@@ -310,8 +311,11 @@ def test_random_triangles_off_grid(gl_ctx, coords, data, depth_test, cull, shadi
 def test_clear_02_reads_124(gl_ctx, float_target):
     frame = gl_backend.render(Scene([], width=16, height=8), ctx=gl_ctx, float_target=float_target)
     assert np.all(frame.color == 124)
-    assert np.all(frame.depth == 1.0) and np.all(frame.primitive == -1)
+    assert np.all(frame.depth == 1.0) and frame.primitive is None  # not asked for, so not known
     assert frame.extras["primitive_ids"] is False
+    with pytest.raises(NoPrimitiveIdsError, match="primitive_ids=True"):
+        frame.covered
+    assert np.all(gl_backend.render(Scene([], width=16, height=8), ctx=gl_ctx, primitive_ids=True).primitive == -1)
     linear = gl_backend.render(Scene([], width=16, height=8, srgb=False), ctx=gl_ctx, float_target=float_target)
     assert np.all(linear.color == 51)  # round(0.2 * 255), no encoding
 

@@ -36,7 +36,8 @@ Two colour modes:
 GL does not say which primitive won a pixel. ``primitive_ids=True`` renders the scene a
 second time with the same vertex shader and state and a small fragment shader that writes
 ``gl_PrimitiveID`` plus the draw's first submission index into an ``R32I`` target; without
-it ``Frame.primitive`` is all -1 and ``Frame.extras["primitive_ids"]`` is ``False``.
+it ``Frame.primitive`` is ``None`` (so ``Frame.covered`` raises, saying so) and
+``Frame.extras["primitive_ids"]`` is ``False``.
 """
 
 from __future__ import annotations
@@ -348,8 +349,8 @@ def render(scene: Scene, progress=None, ctx=None, float_target: bool = False, pr
     -------
     Frame
         ``color (H, W, 3) uint8``, ``linear (H, W, 3) float32``, ``depth (H, W) float32``
-        (read as ``GL_FLOAT`` from the 24-bit buffer), ``primitive (H, W) int64``, row 0 at
-        the top. ``renderer`` is ``GL_RENDERER``. ``extras``: ``primitive_ids``,
+        (read as ``GL_FLOAT`` from the 24-bit buffer), ``primitive (H, W) int64`` with
+        ``primitive_ids=True`` (else ``None``), row 0 at the top. ``renderer`` is ``GL_RENDERER``. ``extras``: ``primitive_ids``,
         ``float_target``, ``attachments`` (what the driver allocated), ``meshes_uploaded``,
         ``draw_seconds`` (wall time from the first clear through ``glFinish``),
         ``readback_seconds``, and with ids ``id_pass_depth_identical`` (the id pass left the
@@ -464,7 +465,7 @@ def _render(ctx, scene, offsets, progress, float_target, primitive_ids, preloade
             primitive = _read(id_fbo, 1, "i4")[:, :, 0].astype(np.int64)
             extras["id_pass_depth_identical"] = bool(np.array_equal(_read(id_fbo, 1, "f4", -1)[:, :, 0], depth_win))
         else:
-            primitive = np.full((scene.height, scene.width), -1, np.int64)
+            primitive = None  # not known: Frame.covered says so rather than claim "nothing covered"
 
         error = ctx.error
         if error != "GL_NO_ERROR":

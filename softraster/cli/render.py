@@ -160,10 +160,10 @@ def covered_pixels(frame, scene: Scene):
     """``(H, W) bool`` pixels some triangle wrote, or ``None`` where the frame cannot say.
 
     A backend that does not report primitives (the GL backend without its primitive-id pass
-    leaves ``Frame.primitive`` at -1, ``extras["primitive_ids"] = False``) is judged by depth:
-    with the depth test on, a written pixel has depth < 1 (one exactly at the far plane is missed).
+    leaves ``Frame.primitive`` at ``None``) is judged by depth: with the depth test on, a
+    written pixel has depth < 1 (one exactly at the far plane is missed).
     """
-    if frame.extras.get("primitive_ids", True):
+    if frame.primitive is not None:
         return frame.covered
     if scene.depth_test:
         return frame.depth < 1.0
