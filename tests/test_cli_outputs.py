@@ -13,7 +13,8 @@ from numpy.testing import assert_array_equal
 
 from softraster.cli import COMMANDS, build_parser, main
 from softraster.cli._output import REPORT_MARKER
-from softraster.figures import figure_scene
+from softraster.compare import load_image
+from softraster.figures import FIGURES, figure_scene
 from softraster.images import save_png
 from softraster.render import render
 
@@ -232,3 +233,30 @@ def test_version_and_a_closed_pipe(tmp_path):
     done = subprocess.run(["bash", "-o", "pipefail", "-c", shell], capture_output=True, text=True, cwd=tmp_path)
     assert done.stdout.count("\n") == 1 and done.stderr == ""
     assert done.returncode in (0, 141)
+
+
+# ---- scenes --show: a figure's exact setup as a scene file ----------------------------------
+
+@pytest.mark.parametrize("view", list(FIGURES))
+def test_scenes_show_prints_a_scene_file_that_renders_the_same_pixels(here, capsys, view):
+    assert main(["scenes", "--show", view]) == 0
+    text = capsys.readouterr().out
+    assert text.startswith(f"# {view}: ") and "[camera]" in text and "[light]" in text and "[[draw]]" in text
+    (here / "v.toml").write_text(text)
+    assert main(["render", "v.toml", "-o", "file.png", *SMALL]) == 0
+    assert main(["render", view, "-o", "name.png", *SMALL]) == 0
+    capsys.readouterr()
+    assert main(["compare", "file.png", "name.png"]) == 0  # threshold 0: bit for bit
+    assert_array_equal(load_image(here / "file.png"), render(figure_scene(view, width=160, height=90)).color)
+
+
+def test_scenes_show_of_a_sheet_or_unknown_name_is_bad_input(capsys):
+    assert main(["scenes", "--show", "fig3"]) == 2
+    assert "fig3 is a sheet of fig3-lit-front" in capsys.readouterr().err
+    assert main(["scenes", "--show", "fig9"]) == 2
+
+
+def test_the_roll_is_written_as_one_grid(capsys):
+    assert main(["scenes", "--show", "fig4-roll"]) == 0
+    text = capsys.readouterr().out
+    assert text.count("[[draw]]") == 1 and "grid = { count = [20, 1, 20], spacing = [2.5, 0.0, 2.5] }" in text
