@@ -10,7 +10,7 @@ repeats; nothing here asserts a speed. Per backend:
 * ``gl``: the seed's draw loop on a real OpenGL context (the GL backend's own program,
   state and draw calls), meshes uploaded once. On Mesa's llvmpipe / softpipe the frame time
   is wall time from the clear through ``glFinish`` (their timer queries follow the CPU
-  clock, and the first ``GL_TIME_ELAPSED`` is garbage: ``spec/GL-ORACLE.md``); on other
+  clock, and the first ``GL_TIME_ELAPSED`` is garbage: ``docs/GL-ORACLE.md``); on other
   drivers it is the difference of two ``GL_TIMESTAMP`` queries (``glQueryCounter``) around
   the clear and the draws, as the exercise measures GPU time.
 """

@@ -1,6 +1,6 @@
 """Comparing two 8-bit colour images: exact statistics and the Khronos CTS tolerance test.
 
-A GPU's frame and the reference's frame may legitimately differ (``spec/PIPELINE.md``,
+A GPU's frame and the reference's frame may legitimately differ (``docs/PIPELINE.md``,
 "Where two correct implementations may differ"): an edge moved by a sub-pixel step flips
 pixels along it, and rounding moves colours by 1. So besides plain statistics (equal pixels,
 per-channel maximum difference, a histogram, PSNR) this module implements the test the

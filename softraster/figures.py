@@ -1,4 +1,4 @@
-"""The exercise's figures 1-4 as named scenes (``SCENES.md``, "The figures").
+"""The exercise's figures 1-4 as named scenes (``docs/SCENES.md``, "The figures").
 
 ``figure_scene("fig2-top")`` builds one view; ``FIGURES`` lists them all and ``SHEETS`` how
 the exercise lays each figure out (rows of views) for a contact sheet.

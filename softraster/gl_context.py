@@ -3,7 +3,7 @@
 The GL backend (:mod:`softraster.backends.gl_backend`) and the tests' ``gl_ctx`` fixture get
 their context here: a standalone moderngl context over EGL (``backend="egl"``; without it
 moderngl looks for an X display). On a machine without a GPU this is Mesa's llvmpipe; on one
-with a GPU, the vendor's driver through the glvnd EGL loader (``spec/GL-ORACLE.md``).
+with a GPU, the vendor's driver through the glvnd EGL loader (``docs/GL-ORACLE.md``).
 
 Nothing here is cached: every call makes a new context that the caller owns and releases
 (no module-level GL state, ``DESIGN.md``).

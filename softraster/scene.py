@@ -1,7 +1,7 @@
 """The scene model: what to draw, from where, under which light and GL state.
 
 This is the contract every backend renders (``render(scene, backend=...)``) and every tool
-reads. Defaults are the exercise's program setup (``SCENES.md``): 1280 x 720, a 60 degree
+reads. Defaults are the exercise's program setup (``docs/SCENES.md``): 1280 x 720, a 60 degree
 perspective with planes 0.1 and 100, the orbit camera at radius 10, the seed's light, clear
 colour 0.2, depth test and back-face culling on, sRGB output.
 """

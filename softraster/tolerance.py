@@ -1,6 +1,6 @@
 """Where two correct implementations may differ: per-pixel bounds on the admissible colour.
 
-``PIPELINE.md`` ("Where two correct implementations may differ") lists what the OpenGL
+``docs/PIPELINE.md`` ("Where two correct implementations may differ") lists what the OpenGL
 specification leaves to the implementation. For every pixel this module works out which
 values a correct implementation could legally put there:
 

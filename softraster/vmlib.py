@@ -1,6 +1,6 @@
 """vmlib, the course's matrix library, under its own names.
 
-Conventions (``PIPELINE.md``, "Coordinates and matrices"):
+Conventions (``docs/PIPELINE.md``, "Coordinates and matrices"):
 
 * every matrix is a NumPy ``(4, 4)`` or ``(3, 3)`` ``float32`` array, **row-major**, acting
   on column vectors: ``p' = M @ p``; ``A @ B`` applies ``B`` first;

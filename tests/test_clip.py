@@ -1,4 +1,4 @@
-"""Clipping (``PIPELINE.md`` step 3): near/far clipping in clip space, the x/y guard band.
+"""Clipping (``docs/PIPELINE.md`` step 3): near/far clipping in clip space, the x/y guard band.
 
 The module-level tests call ``softraster.pipeline.clip`` directly; the render-level ones
 check what reaches the image against an independent float64 model: the triangle clipped

@@ -1,6 +1,6 @@
 """The GL backend against the reference: a real OpenGL (Mesa llvmpipe here) as the oracle.
 
-What must agree exactly, and why (``spec/PIPELINE.md``, ``spec/GL-ORACLE.md``):
+What must agree exactly, and why (``docs/PIPELINE.md``, ``docs/GL-ORACLE.md``):
 
 * coverage (which pixel centres a triangle owns, the tie rule (llvmpipe's: left and bottom edges own their centres, in the picture), 8-bit sub-pixel
   snapping) of every triangle llvmpipe does not clip. llvmpipe clips against all six planes
@@ -141,7 +141,7 @@ def test_figure_3_matches_reference(gl_ctx, reference, name):
     report(f"{name} float", stats, seconds, gl)
     assert (stats["only_ref"], stats["only_gl"]) == (0, 0)
     # a different winner only where the two surfaces' depths are within 24-bit rounding
-    # (interpolation rounding may swap them: PIPELINE.md, "Where two correct implementations may differ")
+    # (interpolation rounding may swap them: docs/PIPELINE.md, "Where two correct implementations may differ")
     swapped = ref.covered & (ref.primitive != gl.primitive)
     assert np.abs(d24(ref.depth) - d24(gl.depth))[swapped].max(initial=0) <= 2
     assert swapped.sum() <= 20  # seen: 2 to 7 pixels a view

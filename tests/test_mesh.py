@@ -1,4 +1,4 @@
-"""SimpleMeshData, make_cylinder, soup <-> indexed and concatenate (``spec/SCENES.md``)."""
+"""SimpleMeshData, make_cylinder, soup <-> indexed and concatenate (``docs/SCENES.md``)."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""The output stage (``PIPELINE.md`` step 11): clamp, exact sRGB (or linear) to 8 bits, the clear colour."""
+"""The output stage (``docs/PIPELINE.md`` step 11): clamp, exact sRGB (or linear) to 8 bits, the clear colour."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""The reference pipeline against answers worked out by hand (``spec/PIPELINE.md``).
+"""The reference pipeline against answers worked out by hand (``docs/PIPELINE.md``).
 
 Every scene here uses the identity camera and projection (``softraster.testing.flat_scene``),
 so object coordinates are NDC, ``x_win = (x + 1) W/2``, ``y_win = (y + 1) H/2`` (GL, y up), and

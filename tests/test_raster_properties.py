@@ -1,4 +1,4 @@
-"""Coverage properties of the rasterizer (``PIPELINE.md`` steps 5-7), with Hypothesis.
+"""Coverage properties of the rasterizer (``docs/PIPELINE.md`` steps 5-7), with Hypothesis.
 
 Triangles are drawn as integer fixed-point corners in image orientation (256 steps per
 pixel, y down; ``softraster.testing.strategies``) and placed with the identity camera and

@@ -1,4 +1,4 @@
-"""The scene model (``softraster.scene``): validation, the orbit camera, the light, the defaults of ``SCENES.md``."""
+"""The scene model (``softraster.scene``): validation, the orbit camera, the light, the defaults of ``docs/SCENES.md``."""
 
 from __future__ import annotations
 
@@ -176,7 +176,7 @@ def test_orbit_camera_sits_at_its_radius_looking_at_the_origin(cam):
 
 
 def test_orbit_camera_named_views():
-    """SCENES.md: the default view looks down -z from (0, 0, 10); the figures' "top" view
+    """docs/SCENES.md: the default view looks down -z from (0, 0, 10); the figures' "top" view
     (0, pi/3, 20) looks down on the scene from above (+y)."""
     np.testing.assert_array_equal(sr.OrbitCamera().world2camera, vmlib.make_translation((0, 0, -10)))
     eye = np.linalg.solve(sr.OrbitCamera(0.0, np.pi / 3, 20.0).world2camera.astype(np.float64), [0, 0, 0, 1])[:3]

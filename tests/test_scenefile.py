@@ -30,7 +30,7 @@ def write(folder: Path, text: str, name: str = "scene.toml") -> Path:
 
 
 def write_comp3811bin(path: Path, positions, indices, color=(0.5, 0.5, 0.5)) -> None:
-    """A .comp3811bin by hand, from spec/SCENES.md (not with the project's writer)."""
+    """A .comp3811bin by hand, from docs/SCENES.md (not with the project's writer)."""
     pos = np.asarray(positions, np.float32)
     idx = np.asarray(indices, np.uint32)
     normals = np.tile(np.array([0, 0, 1], np.float32), (len(pos), 1))

@@ -1,4 +1,4 @@
-"""vmlib against ``spec/PIPELINE.md`` ("Coordinates and matrices"), and the normal matrix's laws."""
+"""vmlib against ``docs/PIPELINE.md`` ("Coordinates and matrices"), and the normal matrix's laws."""
 
 from __future__ import annotations
 
@@ -25,7 +25,7 @@ def expected(entries: dict, diagonal_one=()) -> np.ndarray:
     return m
 
 
-# --- each function against its PIPELINE.md entry, exactly ---------------------------------
+# --- each function against its docs/PIPELINE.md entry, exactly ---------------------------------
 
 
 @pytest.mark.parametrize("angle", [0.0, 0.3, -1.2, np.pi / 2, np.pi, 2.5])

@@ -31,7 +31,7 @@ Two colour modes:
 * ``float_target=True``: an ``RGBA32F`` target holds the shader's output unrounded;
   ``Frame.linear`` is that (clamped to [0, 1]) and ``Frame.color`` is encoded with the
   reference's exactly rounded encoder. This removes llvmpipe's inexact sRGB encoder (off by
-  one on ~7 % of values, ``GL-ORACLE.md``) from a comparison of shading.
+  one on ~7 % of values, ``docs/GL-ORACLE.md``) from a comparison of shading.
 
 GL does not say which primitive won a pixel. ``primitive_ids=True`` renders the scene a
 second time with the same vertex shader and state and a small fragment shader that writes
@@ -65,7 +65,7 @@ GL_TRIANGLES = 0x0004
 GL_FRAMEBUFFER_SRGB = 0x8DB9
 GL_SRGB8_ALPHA8 = 0x8C43
 
-#: The seed's uniform and attribute locations (``SCENES.md``, "Program setup").
+#: The seed's uniform and attribute locations (``docs/SCENES.md``, "Program setup").
 SEED_LOCATIONS = {
     "uProjCameraWorld": 0, "uNormalMatrix": 1, "uLightDir": 2, "uLightDiffuse": 3, "uSceneAmbient": 4,
     "iPosition": 0, "iColor": 1, "iNormal": 2,
@@ -265,7 +265,7 @@ def _read(fbo, components: int, dtype: str, attachment: int = 0) -> np.ndarray:
 def _check_clear(fbo, scene: Scene, float_target: bool) -> None:
     """Raise :class:`GLCheckError` unless the cleared pixel (0, 0) holds the clear colour.
 
-    Catches Mesa's sRGB clear bug (``GL-ORACLE.md``): an sRGB target cleared with
+    Catches Mesa's sRGB clear bug (``docs/GL-ORACLE.md``): an sRGB target cleared with
     ``GL_FRAMEBUFFER_SRGB`` off and later on may store 0.2 as 51 instead of 124.
     """
     clear = output.clamp01(scene.clear_color)
@@ -276,7 +276,7 @@ def _check_clear(fbo, scene: Scene, float_target: bool) -> None:
         return
     got = np.frombuffer(fbo.read(viewport=(0, 0, 1, 1), components=3), np.uint8).astype(int)
     want = output.encode(clear, scene.srgb).astype(int)
-    # llvmpipe's sRGB encoder may be one off (GL-ORACLE.md); an unencoded clear is far off
+    # llvmpipe's sRGB encoder may be one off (docs/GL-ORACLE.md); an unencoded clear is far off
     if np.max(np.abs(got - want)) > 1:
         linear = output.encode(clear, False).astype(int)
         hint = (" (stored unencoded: the sRGB clear bug; GL_FRAMEBUFFER_SRGB must be enabled once, "

@@ -1,4 +1,4 @@
-"""The course's binary mesh format, ``.comp3811bin`` (``spec/SCENES.md``).
+"""The course's binary mesh format, ``.comp3811bin`` (``docs/SCENES.md``).
 
 Layout, little-endian, no padding::
 

@@ -32,7 +32,7 @@ from .reference import assert_matches_reference
 
 F32 = np.float32
 
-#: Fixed-point steps per pixel (8 sub-pixel bits, ``PIPELINE.md`` step 5).
+#: Fixed-point steps per pixel (8 sub-pixel bits, ``docs/PIPELINE.md`` step 5).
 ONE = 256
 
 #: A light under which ``lit`` shading of a ``(0, 0, 1)`` normal returns the vertex colour exactly.
