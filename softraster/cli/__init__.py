@@ -23,6 +23,7 @@ COMMANDS = {
     "convert": "convert",
     "compare": "compare",
     "crosscheck": "crosscheck",
+    "explain": "explain",
     "bench": "bench",
     "refimages": "refimages",
 }
