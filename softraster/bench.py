@@ -16,7 +16,7 @@ Per backend:
   ``glFinish`` and the colour readback (``glReadPixels`` into a NumPy image, as the GL
   backend reads it). ``--gl-timing timestamp`` instead reports the GPU's time of the clear
   and the draws (two ``GL_TIMESTAMP`` queries), as the exercise measures a GPU; on Mesa's
-  llvmpipe / softpipe those queries follow the CPU clock (``spec/GL-ORACLE.md``).
+  llvmpipe / softpipe those queries follow the CPU clock (``docs/GL-ORACLE.md``).
 """
 
 from __future__ import annotations
