@@ -374,11 +374,9 @@ def machine_lines(gl: GLBench | None, gl_error: str | None) -> list[str]:
     if "numba" in sys.modules:
         import numba
 
-        lines[-1] += f", Numba {numba.__version__} ({numba.get_num_threads()} threads, "
-        try:
-            lines[-1] += f"threading layer {numba.threading_layer()})"
-        except ValueError:
-            lines[-1] += "threading layer not started)"
+        from .backends.numba_backend import thread_count
+
+        lines[-1] += f", Numba {numba.__version__} (up to {thread_count()} threads)"
     if gl is not None:
         lines.append(f"- OpenGL: {gl.renderer}; {gl.version}; {gl.vendor}; timing: {gl.timing}")
     elif gl_error:

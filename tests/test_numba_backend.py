@@ -276,6 +276,49 @@ def test_edge_cases_of_the_frame():
 # ---- pieces of the design -------------------------------------------------------------------
 
 
+@pytest.mark.parametrize("threads", [2, 3])
+def test_any_number_of_threads_gives_the_same_frame(monkeypatch, threads):
+    """Every stage split over threads (bands of rows, ranges of vertices and triangles), even
+    on a small frame: the same bits as the reference."""
+    from softraster.backends import numba_backend
+
+    monkeypatch.setattr(numba_backend, "thread_count", lambda: threads)
+    monkeypatch.setattr(numba_backend, "SMALL_WORK", 0)
+    monkeypatch.setattr(numba_backend, "SMALL_RASTER", 0)
+    mesh = figure_scene("fig2-default").draws[0].mesh
+    check(Scene([Draw(mesh), Draw(mesh, vmlib.make_translation((0.5, 0.2, 8.0)), shading="normals")], width=97,
+                height=61, camera=OrbitCamera(0.3, 0.2, 10.0)))  # (the near plane cuts the second draw)
+
+
+def test_the_first_render_says_when_it_compiles(monkeypatch, capsys):
+    """A kernel the disk cache lacks is announced on stderr before its first call, once; a
+    cached or already loaded one is not."""
+    from types import SimpleNamespace
+
+    from softraster.backends import numba_backend, numba_kernels as K
+
+    numba_render(Scene([Draw(figure_scene("fig2-default").draws[0].mesh)], width=8, height=6))
+    assert all(numba_backend._cached(k) is True for k in K.KERNELS)  # (Numba's cache index read as Numba does)
+
+    class Kernel:  # what _say_if_compiling reads of a dispatcher
+        def __init__(self, name, signatures):
+            self.__name__, self.signatures, self._cache = name, signatures, SimpleNamespace(_cache_path="/c")
+
+    def fake(name, signatures=()):
+        return Kernel(name, list(signatures))
+
+    cold, warm, loaded = fake("cold"), fake("warm"), fake("loaded", ["sig"])
+    monkeypatch.setattr(numba_backend, "_cached", lambda k: k is warm)
+    monkeypatch.setattr(numba_backend, "_CHECKED", set())
+    numba_backend._say_if_compiling([warm, loaded])
+    assert capsys.readouterr().err == ""
+    numba_backend._say_if_compiling([cold, warm, loaded])
+    numba_backend._say_if_compiling([cold])
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "compiling the Numba backend's kernels (cold), once" in err
+    assert "later runs load them from the cache in /c" in err
+
+
 def test_frames_of_one_size_share_no_pixels():
     """The per-pixel buffers kept between renders of one size start each frame cleared:
     a frame that covers less, or draws without the depth test, after one that covered more;
@@ -402,7 +445,7 @@ def test_encode_matches_the_reference_around_every_threshold():
     for srgb in (True, False):
         color, stamp = np.zeros((n, 3), np.uint8), np.full(n, 7, np.int32)
         out = np.empty((n - 1, 3), F32), np.empty(n - 1, np.int64), np.empty(n - 1, np.uint64)
-        K.finish_pixels(listed, linear, linear.view(np.uint32), primitive, key, stamp, srgb,
+        K.finish_pixels(0, n - 1, listed, linear, linear.view(np.uint32), primitive, key, stamp, srgb,
                         *K.srgb_buckets(output.SRGB_THRESHOLDS), color, *out)
         np.testing.assert_array_equal(color[:-1], output.encode(linear[:-1], srgb))
         assert not color[-1].any() and stamp[-1] == 7 and (stamp[:-1] == -1).all()

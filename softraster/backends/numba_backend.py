@@ -36,7 +36,9 @@ costs more than it saves there, and far more when other processes hold the cores
 
 from __future__ import annotations
 
+import sys
 import threading
+from concurrent.futures import ThreadPoolExecutor, wait
 
 import numba
 import numpy as np
@@ -137,6 +139,7 @@ class _Frame:
         self.won_start = _group_starts(w, h, n_groups)
         self.won_count = np.zeros(n_groups, np.int64)
         self.touched_count = np.zeros(n_groups, np.int64)
+        self.n_groups = n_groups
         self.won_start_1, self.won_count_1 = np.zeros(1, np.int64), np.zeros(1, np.int64)  # one group: all rows
 
     def to_frame(self, scene: Scene, offsets: np.ndarray) -> Frame:
@@ -149,7 +152,7 @@ class _Frame:
         color = _filled((h, w), np.uint8, output.encode(clear_linear, scene.srgb)).reshape(h * w, 3)
         n = touched.shape[0]
         linear, primitive, key = np.empty((n, 3), F32), np.empty(n, np.int64), np.empty(n, np.uint64)
-        K.finish_pixels(touched, pb.linear, pb.linear.view(np.uint32), pb.primitive, pb.key, pb.stamp,
+        _in_threads(self.n_groups, n, K.finish_pixels, touched, pb.linear, pb.linear.view(np.uint32), pb.primitive, pb.key, pb.stamp,
                         bool(scene.srgb), *_SRGB_BUCKETS, color, linear, primitive, key)
         _give_back(pb)
         self.pixels = None
@@ -245,6 +248,62 @@ class _Batch:
         return len(self.draw_ids)
 
 
+_EXECUTOR = None
+_EXECUTOR_LOCK = threading.Lock()
+_CHECKED = set()  # kernels whose cache entry has been looked for in this process
+
+
+def _cached(kernel) -> bool | None:
+    """Whether Numba's disk cache holds ``kernel`` compiled for this machine and this source
+    (its index, as Numba reads it before it loads one), None if that cannot be told."""
+    try:
+        cache = kernel._cache
+        wanted = cache._index_key(None, kernel.targetctx.codegen())[1:]  # all but the signature
+        return any(key[1:] == wanted for key in cache._cache_file._load_index())
+    except Exception:  # (Numba's private cache API changed: say nothing rather than something wrong)
+        return None
+
+
+def _say_if_compiling(kernels) -> None:
+    """Before the first call in this process of ``kernels``: if the disk cache lacks any of
+    them, say on stderr that they are compiled now, once, and where later runs load them from."""
+    todo = [k for k in kernels if k not in _CHECKED and not k.signatures]
+    _CHECKED.update(todo)
+    missing = [k for k in todo if _cached(k) is False]
+    if missing:
+        where = missing[0]._cache._cache_path
+        print(f"softraster: compiling the Numba backend's kernels ({', '.join(k.__name__ for k in missing)}), once: "
+              f"some seconds; later runs load them from the cache in {where}", file=sys.stderr, flush=True)
+
+
+def thread_count() -> int:
+    """Threads a large frame runs on: ``NUMBA_NUM_THREADS`` (default: the CPUs)."""
+    return max(1, int(numba.config.NUMBA_NUM_THREADS))
+
+
+def _in_threads(n_threads: int, n_items: int, kernel, *args) -> None:
+    """``kernel(lo, hi, *args)`` on ``n_threads`` even ranges of ``range(n_items)`` at once:
+    the calling thread does the first, a pool's threads the others (the kernels release the
+    GIL and write disjoint outputs)."""
+    n = min(n_threads, n_items)
+    if n <= 1:
+        kernel(0, n_items, *args)
+        return
+    global _EXECUTOR
+    with _EXECUTOR_LOCK:
+        if _EXECUTOR is None or _EXECUTOR._max_workers < n - 1:
+            _EXECUTOR = ThreadPoolExecutor(max_workers=n - 1, thread_name_prefix="softraster-numba")
+        executor = _EXECUTOR
+    cuts = [n_items * k // n for k in range(n + 1)]
+    others = [executor.submit(kernel, cuts[k], cuts[k + 1], *args) for k in range(1, n)]
+    try:
+        kernel(cuts[0], cuts[1], *args)
+    finally:
+        wait(others)
+    for f in others:
+        f.result()  # (raises what a thread raised)
+
+
 def _n_chunks(n_items: int, n_work: int) -> int:
     return int(max(1, min(4 * n_work, n_items // MIN_CHUNK)))
 
@@ -255,16 +314,12 @@ def render(scene: Scene, progress=None, timer=None, **_options) -> Frame:
     ``progress(i, n)`` is called after each draw; ``timer`` (a
     :class:`~softraster.pipeline.render.StageTimer`) collects seconds per stage.
     """
+    _say_if_compiling(K.KERNELS)
     timer = NO_TIMER if timer is None else timer
     offsets = draw_offsets(scene)
-    threads = numba.get_num_threads()
     work = scene.width * scene.height // 4 + sum(d.mesh.vertex_count + d.mesh.triangle_count for d in scene.draws)
-    n_groups = 1 if work < SMALL_WORK else threads
-    numba.set_num_threads(n_groups)  # (numba's thread count is per calling thread)
-    try:
-        return _render(scene, progress, timer, offsets, n_groups)
-    finally:
-        numba.set_num_threads(threads)
+    n_groups = 1 if work < SMALL_WORK else thread_count()
+    return _render(scene, progress, timer, offsets, n_groups)
 
 
 def _render(scene, progress, timer, offsets, n_groups):
@@ -340,16 +395,18 @@ def _render_batch(scene, batch, batch_id, view, fb, scratch, n_groups, timer):
     # 1. vertex shader (positions), outcodes, divide, viewport, snap
     with timer("vertex"):
         per_draw = max(1, -(-4 * n_groups // n_draws))  # work items: about 4 per thread in all
-        K.vertex_stage(px, py, pz, mats, view.view, width, height, _n_chunks(n_vert, per_draw), scratch.xy,
-                       scratch.key)
+        n_chunks = _n_chunks(n_vert, per_draw)
+        _in_threads(n_groups, n_draws * n_chunks, K.vertex_stage, px, py, pz, mats, view.view, width, height,
+                    n_chunks, scratch.xy, scratch.key)
 
     # 2.-3. pixel-centre boxes, classification, facing, culling; clip the few crossing triangles
     with timer("clip and setup"):
         n_chunks = _n_chunks(n_tri, per_draw)
         rec_count = np.zeros((n_draws, n_chunks), np.int64)
         cross_count = np.zeros((n_draws, n_chunks), np.int64)
-        K.setup_triangles(indices, n_tri, scratch.xy, scratch.key, px, py, pz, mats, view.view,
-                          scene.cull_back_faces, n_chunks, scratch.rec, rec_count, scratch.crossing, cross_count)
+        _in_threads(n_groups, n_draws * n_chunks, K.setup_triangles, indices, n_tri, scratch.xy, scratch.key, px, py,
+                    pz, mats, view.view, scene.cull_back_faces, n_chunks, scratch.rec, rec_count, scratch.crossing,
+                    cross_count)
         normal_mats = np.ascontiguousarray(np.array(batch.normal_mats, F32))
         pieces, piece_start = _EMPTY_PIECES, np.zeros(n_draws + 1, np.int64)
         extra_var, extra_depth = _EMPTY_VAR, _EMPTY_DEPTH
@@ -362,26 +419,21 @@ def _render_batch(scene, batch, batch_id, view, fb, scratch, n_groups, timer):
     serial = n_groups > 1 and n_records < SMALL_RASTER
     won_start, won_count = (fb.won_start_1, fb.won_count_1) if serial else (fb.won_start, fb.won_count)
     pb = fb.pixels
-    if serial:
-        numba.set_num_threads(1)
-    try:
-        # 4.-5. coverage, depth, depth test
-        with timer("raster"):
-            K.rasterize(indices, n_tri, scratch.xy, scratch.rec, rec_count, pieces, piece_start, px, py, pz, mats,
-                        extra_depth, first_seq, scene.depth_test, width, height, BAND_SHIFT, batch_id, fb.clear_key,
-                        pb.key, pb.winner, pb.stamp, pb.won, won_start, won_count, pb.touched, fb.won_start,
-                        fb.touched_count)
+    n_raster = won_start.shape[0]
+    # 4.-5. coverage, depth, depth test
+    with timer("raster"):
+        _in_threads(n_raster, n_raster, K.rasterize, indices, n_tri, scratch.xy, scratch.rec, rec_count, pieces,
+                    piece_start, px, py, pz, mats, extra_depth, first_seq, scene.depth_test, width, height, BAND_SHIFT,
+                    batch_id, fb.clear_key, pb.key, pb.winner, pb.stamp, pb.won, won_start, won_count, pb.touched,
+                    fb.won_start, fb.touched_count)
 
-        # 6. fragment shader on the pixels this batch won
-        with timer("shade"):
-            light = scene.light
-            K.shade_pixels(indices, n_tri, scratch.xy, scratch.rec, pieces, pb.winner, pb.won, won_start, won_count,
-                           px, py, pz, mats, extra_depth, first_seq, width, mesh.colors, mesh.normals, normal_mats,
-                           extra_var, np.array(batch.lit), light.direction, light.diffuse, light.ambient, pb.linear,
-                           pb.primitive)
-    finally:
-        if serial:
-            numba.set_num_threads(n_groups)
+    # 6. fragment shader on the pixels this batch won
+    with timer("shade"):
+        light = scene.light
+        _in_threads(n_raster, n_raster, K.shade_pixels, indices, n_tri, scratch.xy, scratch.rec, pieces, pb.winner,
+                    pb.won, won_start, won_count, px, py, pz, mats, extra_depth, first_seq, width, mesh.colors,
+                    mesh.normals, normal_mats, extra_var, np.array(batch.lit), light.direction, light.diffuse,
+                    light.ambient, pb.linear, pb.primitive)
 
 
 def _clip_crossing(scene, batch, mats, normal_mats, view, cross_count, scratch):
@@ -433,6 +485,7 @@ def _clip_crossing(scene, batch, mats, normal_mats, view, cross_count, scratch):
         lo, hi = piece_start[b], piece_start[b + 1]
         part = np.zeros((hi - lo, K.REC_COLUMNS), np.int32)
         part[:, K.REC_TRI], part[:, K.REC_DRAW] = all_tri_of[lo:hi], b
+        _say_if_compiling([K.setup_pieces])
         n_kept = K.setup_pieces(np.ascontiguousarray(all_corners[lo:hi]), scratch.xy, scene.width, scene.height,
                                 scene.cull_back_faces, part) if hi > lo else 0
         kept.append(part[:n_kept])

@@ -38,10 +38,14 @@ rasterizer, so they are computed there (:func:`window_depth`, the same bits as
 fragments that win a pixel.
 
 Kernels work on a *batch*: ``B`` consecutive draws of one mesh (``mats`` holds their
-matrices; draw ``b``'s vertex ``v`` is entry ``b V + v`` of ``xy`` and ``key``). They are
-parallel over the cores and deterministic: vertices and triangles are split into fixed
-ranges that write disjoint outputs, and pixels into interleaved horizontal bands, each band
-visiting the draws in order and each draw's triangles in submission order. The depth
+matrices; draw ``b``'s vertex ``v`` is entry ``b V + v`` of ``xy`` and ``key``). Each kernel
+does one range of its work items (its first two arguments) and releases the GIL
+(``nogil``): :mod:`~softraster.backends.numba_backend` calls it from several threads at once
+on disjoint ranges. (Numba's ``parallel=True`` would do the same with twice the compile
+time, and its threads spin while they wait, which costs a loaded machine dearly.) The
+results are deterministic: vertices and triangles are split into fixed ranges that write
+disjoint outputs, and pixels into interleaved horizontal bands, each band visiting the
+draws in order and each draw's triangles in submission order. The depth
 resolve is the reference's per-pixel lexicographic minimum of ``(depth24, seq)``
 (:mod:`softraster.pipeline.depth`), so the partition cannot change a result.
 
@@ -54,7 +58,7 @@ kernel has one signature.
 from __future__ import annotations
 
 import numpy as np
-from numba import njit, prange
+from numba import njit
 
 from ..pipeline.depth import SEQ_BITS, SEQ_LIMIT
 from ..pipeline.raster import DEPTH_MAX
@@ -93,7 +97,7 @@ _DEPTH_MAX_F = float(DEPTH_MAX)
 # ---- scalar helpers with NumPy's exact semantics ------------------------------------------
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def np_maximum(a, b):
     """``np.maximum(a, b)`` for scalars: NaN propagates, ``maximum(0, -0.0)`` is ``-0.0``."""
     if a > b or a != a:
@@ -101,7 +105,7 @@ def np_maximum(a, b):
     return b
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def np_clip(x, lo, hi):
     """``np.clip(x, lo, hi)`` for scalars: NaN passes through, ``clip(-0.0, 0, 1)`` is ``-0.0``."""
     if x < lo:
@@ -111,7 +115,7 @@ def np_clip(x, lo, hi):
     return x
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def clamp01(c):
     """Twin of ``output.clamp01`` for one float32: NaN becomes +0, then clip to [0, 1]."""
     if c != c:
@@ -119,7 +123,7 @@ def clamp01(c):
     return np_clip(c, np.float32(0.0), np.float32(1.0))
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _chunk(i, n_items, n_chunks):
     """``[lo, hi)`` of chunk ``i`` when ``n_items`` are cut into ``n_chunks`` even ranges."""
     return (i * n_items) // n_chunks, ((i + 1) * n_items) // n_chunks
@@ -128,7 +132,7 @@ def _chunk(i, n_items, n_chunks):
 # ---- stage 1-3, per vertex -----------------------------------------------------------------
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _clip_position(x, y, z, m, r):
     """Row ``r`` of ``vertex.transform_positions``: ``((m0 x + m1 y) + m2 z) + m3``, float32."""
     return ((m[r, 0] * x + m[r, 1] * y) + m[r, 2] * z) + m[r, 3]
@@ -175,8 +179,8 @@ def _vertex_range(px, py, pz, m, view, width, height, xy, key):
         key[v] = np.uint32((first_x + last_x + 1) | ((first_y + last_y + 1) << 16)) if ok else KEY_ALWAYS
 
 
-@njit(cache=True, parallel=True, error_model="numpy")
-def vertex_stage(px, py, pz, mats, view, width, height, n_chunks, xy, key):
+@njit(cache=True, nogil=True, error_model="numpy")
+def vertex_stage(lo_item, hi_item, px, py, pz, mats, view, width, height, n_chunks, xy, key):
     """Per-vertex work of a batch of draws of one mesh, once per stored vertex and draw (a
     soup: once per corner).
 
@@ -190,11 +194,12 @@ def vertex_stage(px, py, pz, mats, view, width, height, n_chunks, xy, key):
     px, py, pz : (V,) float32 -- object positions, one array per coordinate
     mats : (B, 4, 4) float32 -- uProjCameraWorld of each draw
     view : (6,) float32 -- see ``VIEW_*``
-    width, height, n_chunks : int -- ``n_chunks`` vertex ranges per draw
+    width, height, n_chunks : int -- ``n_chunks`` vertex ranges per draw, work items
+        ``b * n_chunks + c``: this call does items ``lo_item .. hi_item - 1``
     xy : (>= B V,) int64, out; key : (>= B V,) uint32, out
     """
     n = px.shape[0]
-    for item in prange(mats.shape[0] * n_chunks):
+    for item in range(lo_item, hi_item):
         b, c = item // n_chunks, item % n_chunks
         lo, hi = _chunk(c, n, n_chunks)
         base = b * n
@@ -236,7 +241,7 @@ def vertex_flags(v, px, py, pz, m, view):
     return flags
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@njit(cache=True, error_model="numpy")
 def window_depth(v, n_vert, px, py, pz, mats, extra_depth):
     """``(z_win, inv_w)`` float32 of batch vertex ``v`` (draw ``v // V``'s vertex ``v % V``):
     twin of ``setup.to_window``'s ``np.clip(z_win, 0, 1)`` and ``1 / w``. Vertices that
@@ -254,13 +259,13 @@ def window_depth(v, n_vert, px, py, pz, mats, extra_depth):
 # ---- stage 2-3, per triangle ---------------------------------------------------------------
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _corners(indices, t, base):
     """Primitive assembly (``vertex.assemble_triangles``): batch vertices of triangle ``t``."""
     return base + np.int64(indices[3 * t]), base + np.int64(indices[3 * t + 1]), base + np.int64(indices[3 * t + 2])
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _box(p0, p1, p2, width, height):
     """Twin of ``setup.pixel_bbox`` (``centre_range`` of the corners' min and max) from the
     corners' ``xy`` words: ``(x0, x1, y0, y1)``, inclusive, empty where ``x0 > x1``."""
@@ -329,8 +334,8 @@ def _setup_range(idx, n, t_first, v_first, xy, key, px, py, pz, m, view, cull_ba
     return n_out, n_cross
 
 
-@njit(cache=True, parallel=True, error_model="numpy")
-def setup_triangles(indices, n_tri, xy, key, px, py, pz, mats, view, cull_back_faces, n_chunks, rec, rec_count,
+@njit(cache=True, nogil=True, error_model="numpy")
+def setup_triangles(lo_item, hi_item, indices, n_tri, xy, key, px, py, pz, mats, view, cull_back_faces, n_chunks, rec, rec_count,
                     crossing, crossing_count):
     """Classify and set up the triangles of a batch of draws; keep those that can cover a
     pixel centre.
@@ -347,7 +352,7 @@ def setup_triangles(indices, n_tri, xy, key, px, py, pz, mats, view, cull_back_f
     n_tri : int, T
     xy, key : (>= B V,) -- :func:`vertex_stage` output
     px, py, pz, mats, view -- as for :func:`vertex_stage`
-    n_chunks : int -- triangle ranges per draw, processed in parallel
+    n_chunks : int -- triangle ranges per draw, work items as for :func:`vertex_stage`
     rec : (>= B T,) int32, out -- kept triangle ``t`` of draw ``b``, chunk ``c``: from entry
         ``b T + lo_c`` (``lo_c`` the chunk's first triangle), ``rec_count[b, c]`` of them;
         ``~t`` when it is a front face (``setup_triangles`` swaps two corners)
@@ -355,7 +360,7 @@ def setup_triangles(indices, n_tri, xy, key, px, py, pz, mats, view, cull_back_f
         clipped, laid out as ``rec``, ``crossing_count[b, c]`` of them
     """
     n_vert = px.shape[0]
-    for item in prange(mats.shape[0] * n_chunks):
+    for item in range(lo_item, hi_item):
         b, c = item // n_chunks, item % n_chunks
         lo, hi = _chunk(c, n_tri, n_chunks)
         r = b * n_tri
@@ -403,7 +408,7 @@ def setup_pieces(corners, xy, width, height, cull_back_faces, pieces):
 # ---- stage 4-5: coverage, depth, depth test ------------------------------------------------
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _edge(xs, ys, xe, ye):
     """The edge from corner ``(xs, ys)`` to ``(xe, ye)`` as ``(a, b, c, bias)``, int64: twin of
     ``setup.edge_coefficients`` (``E = a Px + b Py + c``; llvmpipe's tie rule: an edge that runs
@@ -414,13 +419,13 @@ def _edge(xs, ys, xe, ye):
     return -dy, dx, dy * xs - dx * ys, bias
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _doubled_area(xa, ya, xb, yb, xc, yc):
     """Twin of ``setup.doubled_area`` for one triangle (int64)."""
     return (xb - xa) * (yc - ya) - (yb - ya) * (xc - xa)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _record(s, n_mesh_rec, n_tri, rec, indices, n_vert, pieces):
     """Corners (swapped as set up), draw in the batch and triangle index of record ``s``: a
     mesh triangle (``s < B T``, entry ``s`` of ``rec``) or a piece (``pieces[s - B T]``)."""
@@ -437,17 +442,18 @@ def _record(s, n_mesh_rec, n_tri, rec, indices, n_vert, pieces):
             np.int64(pieces[j, REC_DRAW]), np.int64(pieces[j, REC_TRI]))
 
 
-@njit(cache=True, parallel=True, error_model="numpy")
-def rasterize(indices, n_tri, xy, rec, rec_count, pieces, piece_start, px, py, pz, mats, extra_depth,
+@njit(cache=True, nogil=True, error_model="numpy")
+def rasterize(lo_group, hi_group, indices, n_tri, xy, rec, rec_count, pieces, piece_start, px, py, pz, mats, extra_depth,
               first_seq, depth_test, width, height, band_shift, batch_id, clear_key, key, winner, stamp, won, won_start,
               won_count, touched, touched_start, touched_count):
     """Coverage, depth and the depth test of a batch's set-up triangles, draw by draw.
 
     Twin of ``raster.rasterize`` (pixel centres, exact int64 edge functions, the tie rule of
     :func:`_edge`), ``raster.barycentrics`` and ``raster.depth24`` (float64), ``depth.fragment_keys``
-    and ``depth.depth_test``. Parallel over ``len(won_start)`` groups of interleaved bands of
-    ``2**band_shift`` rows; each group visits the draws in order, and each draw's triangles in
-    order (its pieces of clipped triangles last, as in the reference).
+    and ``depth.depth_test``. The pixels are ``len(won_start)`` groups of interleaved bands of
+    ``2**band_shift`` rows (this call does groups ``lo_group .. hi_group - 1``, which other
+    threads' calls do not touch); each group visits the draws in order, and each draw's
+    triangles in order (its pieces of clipped triangles last, as in the reference).
 
     ``rec``, ``rec_count`` (B, C): :func:`setup_triangles` output; ``pieces`` (P, 8) int32 and
     ``piece_start`` (B + 1,): draw ``b``'s pieces are rows ``piece_start[b] ..
@@ -470,7 +476,7 @@ def rasterize(indices, n_tri, xy, rec, rec_count, pieces, piece_start, px, py, p
     n_vert = px.shape[0]
     n_mesh_rec = n_batch * n_tri
     frame_groups = touched_start.shape[0]
-    for g in prange(n_groups):
+    for g in range(lo_group, hi_group):
         n_won = 0
         for b in range(n_batch):
             n_items = n_chunks + 1
@@ -546,14 +552,14 @@ def rasterize(indices, n_tri, xy, rec, rec_count, pieces, piece_start, px, py, p
 # ---- stage 6: fragment shading of the pixels a batch won -----------------------------------
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _normalize3(x, y, z):
     """Twin of ``vertex.normalize_rows`` for one float32 row."""
     length = np.sqrt((x * x + y * y) + z * z)
     return x / length, y / length, z / length
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _varyings(v, n_vert, n_batch_vert, b, colors, normals, nms, extra_var):
     """v2fColor and v2fNormal of batch vertex ``v`` (of draw ``b``): a mesh vertex (``colors``
     as is, and the twin of ``vertex.transform_normals``) or one that clipping made."""
@@ -570,11 +576,12 @@ def _varyings(v, n_vert, n_batch_vert, b, colors, normals, nms, extra_var):
     return extra_var[e, 0], extra_var[e, 1], extra_var[e, 2], extra_var[e, 3], extra_var[e, 4], extra_var[e, 5]
 
 
-@njit(cache=True, parallel=True, error_model="numpy")
-def shade_pixels(indices, n_tri, xy, rec, pieces, winner, won, won_start, won_count, px, py, pz, mats,
+@njit(cache=True, nogil=True, error_model="numpy")
+def shade_pixels(lo_group, hi_group, indices, n_tri, xy, rec, pieces, winner, won, won_start, won_count, px, py, pz, mats,
                  extra_depth, first_seq, width, colors, normals, nms, extra_var, lit, light_dir, diffuse, ambient,
                  linear, primitive):
-    """Shade the pixels a batch won, each with the triangle that holds it.
+    """Shade the pixels a batch won, each with the triangle that holds it (the corners of the
+    previous pixel's triangle are kept: neighbours mostly share one).
 
     Twin of ``raster.barycentrics``, ``shade.perspective_weights``, ``shade.interpolate``,
     ``shade.shade_lit`` / ``shade.shade_normals`` and ``output.clamp01``, followed by the
@@ -584,14 +591,15 @@ def shade_pixels(indices, n_tri, xy, rec, pieces, winner, won, won_start, won_co
 
     ``colors``, ``normals`` (V, 3) float32 are the mesh's; ``nms`` (B, 3, 3) float32 the
     normal matrices; ``extra_var`` (E, 6) float32 the varyings of the vertices clipping made;
-    ``lit`` (B,) bool: ``default.frag``, else the normals shader.
+    ``lit`` (B,) bool: ``default.frag``, else the normals shader. This call shades the pixels
+    of groups ``lo_group .. hi_group - 1`` (see :func:`rasterize`).
     """
     n_vert = px.shape[0]
     n_batch = mats.shape[0]
     n_batch_vert = n_batch * n_vert
     n_mesh_rec = n_batch * n_tri
     zero = np.float32(0.0)
-    for g in prange(won_start.shape[0]):
+    for g in range(lo_group, hi_group):
         # the winning record's corners, as of the last pixel (neighbours mostly share one)
         held = np.int64(-1)
         b = t = xa = ya = xb = yb = xc = yc = np.int64(0)
@@ -671,8 +679,8 @@ def srgb_buckets(thresholds: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return first.astype(np.uint8), np.append(thresholds.astype(np.float64), np.inf)
 
 
-@njit(cache=True, parallel=True)
-def finish_pixels(pixels, linear, linear_bits, primitive, key, stamp, srgb, first, bounds, color, linear_out,
+@njit(cache=True, nogil=True)
+def finish_pixels(lo, hi, pixels, linear, linear_bits, primitive, key, stamp, srgb, first, bounds, color, linear_out,
                   primitive_out, key_out):
     """The output stage on the pixels a frame's triangles wrote (``pixels``, ``(N,) int32``).
 
@@ -685,7 +693,7 @@ def finish_pixels(pixels, linear, linear_bits, primitive, key, stamp, srgb, firs
     ``linear`` (H*W, 3) float32, clamped; ``color`` (H*W, 3) uint8; ``primitive``, ``key``,
     ``stamp`` (H*W,).
     """
-    for i in prange(pixels.shape[0]):
+    for i in range(lo, hi):
         p = pixels[i]
         for k in range(3):
             c = linear[p, k]
@@ -700,3 +708,8 @@ def finish_pixels(pixels, linear, linear_bits, primitive, key, stamp, srgb, firs
         primitive_out[i] = primitive[p]
         key_out[i] = key[p]
         stamp[p] = -1
+
+
+#: The kernels the backend calls on every render (and :func:`setup_pieces`, when a triangle is
+#: clipped); the others are compiled into them.
+KERNELS = (vertex_stage, setup_triangles, rasterize, shade_pixels, finish_pixels)
