@@ -4,6 +4,7 @@ each runs twice in a row in one folder, and what it writes, refuses and exits wi
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 
@@ -228,11 +229,20 @@ def test_version_and_a_closed_pipe(tmp_path):
 
     done = subprocess.run([sys.executable, "-m", "softraster", "--version"], capture_output=True, text=True)
     assert done.returncode == 0 and done.stdout == f"softraster {softraster.__version__}\n"
-    # the reader of stdout goes away after one line: no traceback, no "Exception ignored"
+    # the reader of stdout went away before anything was written: exit 141, not a word on stderr
+    # (no traceback, no "Exception ignored"); with '| head -1' the same happens whenever head
+    # exits before the last write
+    read_end, write_end = os.pipe()
+    os.close(read_end)
+    try:
+        done = subprocess.run([sys.executable, "-m", "softraster", "scenes"], stdout=write_end, stderr=subprocess.PIPE,
+                              text=True, cwd=tmp_path)
+    finally:
+        os.close(write_end)
+    assert (done.returncode, done.stderr) == (141, "")
     shell = f"'{sys.executable}' -m softraster scenes | head -1"
-    done = subprocess.run(["bash", "-o", "pipefail", "-c", shell], capture_output=True, text=True, cwd=tmp_path)
+    done = subprocess.run(["bash", "-c", shell], capture_output=True, text=True, cwd=tmp_path)
     assert done.stdout.count("\n") == 1 and done.stderr == ""
-    assert done.returncode in (0, 141)
 
 
 # ---- scenes --show: a figure's exact setup as a scene file ----------------------------------
