@@ -270,3 +270,12 @@ def test_the_roll_is_written_as_one_grid(capsys):
     assert main(["scenes", "--show", "fig4-roll"]) == 0
     text = capsys.readouterr().out
     assert text.count("[[draw]]") == 1 and "grid = { count = [20, 1, 20], spacing = [2.5, 0.0, 2.5] }" in text
+
+
+@pytest.mark.parametrize("command", ["render fig2-top -o a.png", "crosscheck fig2-top --no-report", "bench fig2-top"])
+def test_an_image_side_beyond_the_limit_is_refused_by_the_option(here, capsys, command):
+    with pytest.raises(SystemExit) as info:
+        main([*command.split(), "--width", "20000"])
+    assert info.value.code == 2
+    assert "argument --width: must be in 1..16384, got 20000" in capsys.readouterr().err  # not "Scene.width"
+    assert tree(here) == []

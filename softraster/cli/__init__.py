@@ -34,7 +34,12 @@ def build_parser() -> argparse.ArgumentParser:
         prog="softraster",
         description="A CPU ground truth for OpenGL 4.3 rendering: the exercise G.5 pipeline "
         "(normal matrix, ambient + diffuse light, z-buffered rasterization, sRGB) in NumPy.",
-        epilog="Run 'softraster COMMAND --help' for a command's options, its outputs and its exit statuses.",
+        epilog="Run 'softraster COMMAND --help' for a command's options, its outputs and its exit statuses.\n\n"
+        "outputs: a command writes a file only where you name it, and replaces one only with --force;\n"
+        "a cross-check report goes into a folder of its own, which the next run replaces.\n"
+        "exit status: 0 done; 1 a check ran and failed; 2 bad input; 3 not written (an output exists);\n"
+        "130 interrupted; 141 the reader of stdout went away.",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     from .. import __version__
 

@@ -27,5 +27,15 @@ def plural(n: int, word: str, words: str | None = None) -> str:
     return f"{n:,} {word if n == 1 else (words or word + 's')}"
 
 
-#: a positive whole number: image sides, repeat counts
+#: a positive whole number: repeat counts
 positive = whole_number(1)
+
+
+def _side():
+    from ..scene import MAX_SIDE
+
+    return whole_number(1, MAX_SIDE)
+
+
+#: an image side in pixels, 1..16384 (the scene's limit, checked where the option is read)
+side = _side()

@@ -8,7 +8,7 @@ import sys
 import time
 from pathlib import Path
 
-from ._args import positive
+from ._args import positive, side
 from ._output import RULE_FILES, check_new_files, exit_status_help
 
 
@@ -85,8 +85,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         metavar="LIST", help="comma-separated, any of soup,indexed (default: indexed)")
     parser.add_argument("--repeat", type=positive, default=3, metavar="N",
                         help="warm frames per backend, after one warm-up frame (default: 3)")
-    parser.add_argument("--width", type=positive, metavar="W", help="image width (default: the scene's, 1280)")
-    parser.add_argument("--height", type=positive, metavar="H", help="image height (default: the scene's, 720)")
+    parser.add_argument("--width", type=side, metavar="W", help="image width (default: the scene's, 1280)")
+    parser.add_argument("--height", type=side, metavar="H", help="image height (default: the scene's, 720)")
     parser.add_argument("--gl-timing", choices=["wall", "timestamp"], default="wall",
                         help="wall: clear to the colour image in memory, as the other backends (default); "
                         "timestamp: the GPU's time of the clear and the draws")  # fmt: skip

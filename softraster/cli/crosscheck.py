@@ -8,7 +8,7 @@ from pathlib import Path
 
 from ..figures import MODES
 from ..scene import SHADINGS
-from ._args import positive
+from ._args import side
 from ._output import RULE_REPORT, check_report_folder, exit_status_help, report_folder
 from .render import resolve_scene
 
@@ -62,8 +62,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="the report's folder (default: ./crosscheck-SCENE), replaced by the next run; "
                         "one subfolder per view of a sheet")  # fmt: skip
     parser.add_argument("--no-report", action="store_true", help="write no report, only print the verdict")
-    parser.add_argument("--width", type=positive, metavar="W", help="image width (default: the scene's)")
-    parser.add_argument("--height", type=positive, metavar="H", help="image height (default: the scene's)")
+    parser.add_argument("--width", type=side, metavar="W", help="image width (default: the scene's)")
+    parser.add_argument("--height", type=side, metavar="H", help="image height (default: the scene's)")
     parser.add_argument("--mode", choices=MODES, help="draw meshes indexed or as a triangle soup (same image)")
     parser.add_argument("--shading", choices=SHADINGS, help="override every draw's shading")
 
@@ -108,5 +108,6 @@ def _check_views(args, job, building) -> int:
             write_report(result, building if len(job.views) == 1 else building / view)
         failed += not result.ok
     if failed:
-        print(f"{failed} of {len(job.views)} views have unexplained pixels", file=sys.stderr)
+        print(f"{failed} of {len(job.views)} {'view has' if len(job.views) == 1 else 'views have'} unexplained pixels",
+              file=sys.stderr)
     return 1 if failed else 0

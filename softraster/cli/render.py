@@ -15,7 +15,7 @@ import numpy as np
 from ..backends import BACKENDS
 from ..figures import FIGURES, MODES, SHEETS, figure_scene
 from ..scene import SHADINGS, Draw, Scene
-from ._args import plural, positive
+from ._args import plural, side
 from ._output import RULE_FILES, check_new_files, exit_status_help
 
 
@@ -66,8 +66,8 @@ examples:
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("scene", metavar="SCENE", help="figure view, figure sheet (fig1..fig4) or scene.toml")
     parser.add_argument("-o", "--output", metavar="OUT.png", type=Path, required=True, help="the PNG to write")
-    parser.add_argument("--width", type=positive, metavar="W", help="image width in pixels (default: the scene's, 1280 for figures)")
-    parser.add_argument("--height", type=positive, metavar="H", help="image height in pixels (default: the scene's, 720 for figures)")
+    parser.add_argument("--width", type=side, metavar="W", help="image width in pixels (default: the scene's, 1280 for figures)")
+    parser.add_argument("--height", type=side, metavar="H", help="image height in pixels (default: the scene's, 720 for figures)")
     parser.add_argument("--backend", choices=list(BACKENDS), default="numpy",
                         help="numpy: the reference (default); numba: the same pipeline compiled, bit-identical; "
                         "gl: a real OpenGL 4.3 context running the seed's shaders")  # fmt: skip
