@@ -339,35 +339,15 @@ def test_a_size_override_out_of_range_is_a_scene_error(tmp_path):
         load_scene_file(write(tmp_path, ""), width=100_000)
 
 
-def test_the_docstring_example_is_a_valid_scene(tmp_path):
+def test_the_docstring_example_is_a_valid_scene():
     import softraster.scenefile as sf
 
     doc = sf.__doc__
     block = doc.split("A complete example (every key, most at their default)::\n", 1)[1].split("\nThe rules", 1)[0]
     text = textwrap.dedent(block)
     assert "[[draw]]" in text and "bunny.ply" in text
-    # the example's PLY path is ../data/bunny.ply: put a small tetrahedron there
-    write(tmp_path, """
-        ply
-        format ascii 1.0
-        element vertex 4
-        property float x
-        property float y
-        property float z
-        element face 4
-        property list uchar int vertex_indices
-        end_header
-        0 0 0
-        1 0 0
-        0 1 0
-        0 0 1
-        3 0 2 1
-        3 0 1 3
-        3 0 3 2
-        3 1 2 3
-        """, "data/bunny.ply")  # fmt: skip
-    base = tmp_path / "a"
-    base.mkdir(parents=True)
+    # the example's PLY path is ../data/bunny.ply: the repository's bunny, seen from scenes/
+    base = Path(__file__).resolve().parents[1] / "scenes"
     s = parse_scene(text, base, "example.toml")
     assert len(s.draws) == 1 + 3 * 1 * 2  # the cylinder, then the armadillo's 3 x 1 x 2 grid
     assert [d.shading for d in s.draws] == ["lit"] + ["normals"] * 6
