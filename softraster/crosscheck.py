@@ -42,6 +42,8 @@ class CrosscheckResult:
     tolerance : Tolerance
     classes : (H, W) uint8 -- index into :data:`CLASSES` for every pixel
     other_name : str -- where the other image came from (renderer string or file)
+    scene, scene_name : the scene checked and what the CLI calls it, for the report's pixel
+        histories (none without the scene)
     """
 
     reference: Frame
@@ -49,6 +51,8 @@ class CrosscheckResult:
     tolerance: Tolerance
     classes: np.ndarray
     other_name: str
+    scene: Scene | None = None
+    scene_name: str = "SCENE"
 
     @property
     def counts(self) -> dict:
@@ -119,8 +123,9 @@ def classify(reference: np.ndarray, other: np.ndarray, tolerance: Tolerance) -> 
 
 
 def crosscheck(scene: Scene, other: np.ndarray, other_name: str = "image", subpixel_bits: int = 8,
-               reference: Frame | None = None) -> CrosscheckResult:
-    """Sort every pixel of ``other`` ((H, W, 3) uint8, row 0 at the top) against ``scene``'s reference."""
+               reference: Frame | None = None, scene_name: str = "SCENE") -> CrosscheckResult:
+    """Sort every pixel of ``other`` ((H, W, 3) uint8, row 0 at the top) against ``scene``'s reference
+    (``scene_name``: how ``softraster explain`` names the scene, for the report)."""
     from .render import render
 
     other = np.asarray(other)
@@ -129,7 +134,8 @@ def crosscheck(scene: Scene, other: np.ndarray, other_name: str = "image", subpi
     if reference is None:
         reference = render(scene, "numpy")
     tolerance = compute_tolerance(scene, subpixel_bits)
-    return CrosscheckResult(reference, other, tolerance, classify(reference.color, other, tolerance), other_name)
+    return CrosscheckResult(reference, other, tolerance, classify(reference.color, other, tolerance), other_name,
+                            scene, scene_name)
 
 
 def class_map(result: CrosscheckResult) -> np.ndarray:
@@ -144,6 +150,7 @@ def write_report(result: CrosscheckResult, folder, overwrite: bool = False) -> P
     """Write an HTML report (``index.html`` + PNGs + ``report.json``) into ``folder``; return its path."""
     from .compare import diff_heatmap
     from .fileio import write_bytes_atomic
+    from .history_html import history_section
     from .images import save_png
 
     folder = Path(folder)
@@ -184,6 +191,7 @@ img{{max-width:46vw;image-rendering:pixelated;border:1px solid #ccc}} .sw{{displ
 margin-right:.4em;vertical-align:middle;border:1px solid #888}} td{{padding:.2em .8em}} .ok{{color:#080}} .fail{{color:#c00}}</style>
 </head><body><h1>softraster crosscheck: <span class={'ok' if result.ok else 'fail'}>{'OK' if result.ok else 'FAIL'}</span></h1>
 <p>{html.escape(result.summary())}</p><table>{rows}</table>{figures}
+{history_section(result)}
 {'<h2>First unexplained pixels</h2><table><tr><th>x</th><th>y</th><th>reference</th><th>other</th><th>admissible</th></tr>' + bad + '</table>' if bad else ''}
 <p>Classes: <b>rounding</b> = off by one code; <b>edge</b> = the pixel centre lies within a sub-pixel step of an edge;
 <b>depth</b> = surfaces within the depth buffer's resolution; <b>interpolation</b> = attributes set up on slightly different corners; <b>unexplained</b> = no correct implementation produces it.</p>

@@ -221,16 +221,17 @@ def explain_pixels(scene: Scene, pixels, against=None, against_name: str = "imag
     else:
         origin = (0, 0)
     offsets = draw_offsets(scene)
-    draws = [_DrawAtPixels(scene, d, draw, int(offsets[d])) for d, draw in enumerate(scene.draws)]
-    candidates = _candidates(scene, subpixel_bits, window, pixels, offsets)
     clear = _codes(output.encode(output.clamp01(scene.clear_color), scene.srgb))
-    out = []
-    for x, y in pixels:
-        hist = PixelHistory(x, y, w, h, clear)
-        for dp in draws:
-            frags, skipped = dp.history(x, y)
+    out = [PixelHistory(x, y, w, h, clear) for x, y in pixels]
+    for d, draw in enumerate(scene.draws):  # one draw's geometry in memory at a time
+        at = _DrawAtPixels(scene, d, draw, int(offsets[d]))
+        for hist in out:
+            frags, skipped = at.history(hist.x, hist.y)
             hist.fragments += frags
             hist.skipped += skipped
+    candidates = _candidates(scene, subpixel_bits, window, pixels, offsets)
+    for hist in out:
+        x, y = hist.x, hist.y
         _depth_test(scene, hist.fragments)
         winners = [f for f in hist.fragments if f.depth_test == "passed"]
         hist.final_code = winners[-1].code if winners else hist.clear_code
@@ -242,7 +243,6 @@ def explain_pixels(scene: Scene, pixels, against=None, against_name: str = "imag
         hist.skipped += _near_misses(hist)
         if against is not None:
             hist.against = _against(hist, one, against, against_name, x, y)
-        out.append(hist)
     return out
 
 
@@ -300,7 +300,11 @@ class _DrawAtPixels:
             a, b, c = v[t0], v[t1], v[t2]
             self.box += [np.minimum(np.minimum(a, b), c), np.maximum(np.maximum(a, b), c)]
         valid = geom.win.valid
-        self.box[0] = np.where(valid[t0] & valid[t1] & valid[t2], self.box[0], np.iinfo(np.int64).max)
+        valid = valid[t0] & valid[t1] & valid[t2]
+        self.box[0] = np.where(valid, self.box[0], np.iinfo(np.int64).max)
+        # the whole draw's box: most pixels of a scene of many small draws (the roll) lie
+        # outside most draws, and need no look at their triangles
+        self.extent = [f(b[valid]) if valid.any() else 0 for f, b in zip((np.min, np.max, np.min, np.max), self.box)]
         # clipping's verdict on the draw's own triangles, for "clipped away"
         all_tri = vertex.assemble_triangles(draw.mesh)
         inside, _ = clip.classify(geom.vs.pos_clip, all_tri, clip.clip_planes(scene.width, scene.height))
@@ -311,6 +315,9 @@ class _DrawAtPixels:
         """``(fragments, skipped)`` of this draw at pixel ``(x, y)``."""
         scene, geom = self.scene, self.geom
         cx, cy = x * setup.ONE + setup.HALF, y * setup.ONE + setup.HALF
+        ex0, ex1, ey0, ey1 = self.extent
+        if not (ex0 <= cx <= ex1 and ey0 <= cy <= ey1):
+            return [], self._clipped_away(x, y)
         x0, x1, y0, y1 = self.box
         # the triangles whose pixel box holds the pixel: the only ones that can cover its centre
         rows = np.flatnonzero((x0 <= cx) & (x1 >= cx) & (y0 <= cy) & (y1 >= cy))

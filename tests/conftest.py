@@ -5,6 +5,10 @@ tests pay for context creation once; tests that need GL take it and are marked
 ``@pytest.mark.gl``. Where no context can be had they skip, except in CI: with
 ``SOFTRASTER_REQUIRE_GL=1`` a skipped GL test is reported as a failure, because CI is where
 the independent check must actually run (a silently skipped oracle checks nothing).
+
+``browser``: a headless Chromium (``tests/_browser.py``) for the tests of the HTML report,
+marked ``@pytest.mark.browser``; they skip where none is installed, except under
+``SOFTRASTER_REQUIRE_BROWSER=1`` (CI), the same way.
 """
 
 from __future__ import annotations
@@ -14,6 +18,9 @@ import os
 import pytest
 
 REQUIRE_GL = "SOFTRASTER_REQUIRE_GL"
+REQUIRE_BROWSER = "SOFTRASTER_REQUIRE_BROWSER"
+#: marker -> the variable that, set to 1, makes a skip of a test so marked a failure
+REQUIRED_BY = {"gl": REQUIRE_GL, "browser": REQUIRE_BROWSER}
 
 
 def gl_required() -> bool:
@@ -35,16 +42,33 @@ def gl_ctx():
     ctx.release()
 
 
+@pytest.fixture(scope="session")
+def browser(tmp_path_factory):
+    """One headless Chromium page (``tests/_browser.Browser``) for the whole session."""
+    from _browser import Browser, find_chromium
+
+    executable = find_chromium()
+    if executable is None:
+        pytest.skip("no Chromium on PATH (Debian: apt-get install chromium)")
+    with Browser(executable, tmp_path_factory.mktemp("chromium-profile")) as b:
+        yield b
+
+
 @pytest.hookimpl(hookwrapper=True)
 def pytest_runtest_makereport(item, call):
-    """Under ``SOFTRASTER_REQUIRE_GL=1``, turn the skip of a ``gl``-marked test into a failure.
+    """Under ``SOFTRASTER_REQUIRE_GL=1`` (``..._BROWSER=1``), turn the skip of a ``gl``-
+    (``browser``-) marked test into a failure.
 
-    Covers every way a GL test can skip (the fixture, ``pytest.skip`` in the test, a missing
+    Covers every way such a test can skip (the fixture, ``pytest.skip`` in the test, a missing
     asset, ``skipif``), in whichever phase it happens; expected failures are left alone.
     """
     outcome = yield
     report = outcome.get_result()
-    if report.skipped and not hasattr(report, "wasxfail") and gl_required() and item.get_closest_marker("gl"):
-        reason = report.longrepr[2] if isinstance(report.longrepr, tuple) else str(report.longrepr)
-        report.outcome = "failed"
-        report.longrepr = f"{REQUIRE_GL}=1 but this GL test skipped: {reason}"
+    if not report.skipped or hasattr(report, "wasxfail"):
+        return
+    for marker, variable in REQUIRED_BY.items():
+        if os.environ.get(variable) == "1" and item.get_closest_marker(marker):
+            reason = report.longrepr[2] if isinstance(report.longrepr, tuple) else str(report.longrepr)
+            report.outcome = "failed"
+            report.longrepr = f"{variable}=1 but this {marker} test skipped: {reason}"
+            return

@@ -102,7 +102,7 @@ def _check_views(args, job, building) -> int:
     failed = 0
     for view, scene in job.views:
         other, name = _other_image(args, scene, view)
-        result = crosscheck(scene, other, other_name=name, subpixel_bits=args.subpixel_bits)
+        result = crosscheck(scene, other, other_name=name, subpixel_bits=args.subpixel_bits, scene_name=view)
         print(f"{view}: {result.summary()}", flush=True)
         if building is not None:
             write_report(result, building if len(job.views) == 1 else building / view)
