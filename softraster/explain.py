@@ -239,7 +239,7 @@ def explain_pixels(scene: Scene, pixels, against=None, against_name: str = "imag
         j, i = y - origin[1], x - origin[0]
         one = tol.Tolerance(*(a[j:j + 1, i:i + 1] for a in (tolerance.lower, tolerance.upper, tolerance.reason)),
                             subpixel_bits)
-        hist.bounds = _bounds(one, candidates.get((x, y), []))
+        hist.bounds = _bounds(one, candidates.get((x, y), []), clear)
         hist.skipped += _near_misses(hist)
         if against is not None:
             hist.against = _against(hist, one, against, against_name, x, y)
@@ -429,12 +429,16 @@ def _candidates(scene: Scene, subpixel_bits: int, window, pixels, offsets) -> di
     return out
 
 
-def _bounds(one: tol.Tolerance, cands: list) -> Bounds:
+def _bounds(one: tol.Tolerance, cands: list, clear: list) -> Bounds:
     """The pixel's bounds (``one``: (1, 1) arrays), and the fragments behind them, named."""
     flags = int(one.reason[0, 0])
     reasons = [name for bit, name in REASONS.items() if flags & bit]
-    return Bounds(_codes(one.lower[0, 0]), _codes(one.upper[0, 0]), one.subpixel_bits, reasons,
-                  _notes(reasons, cands), cands)
+    lower, upper = _codes(one.lower[0, 0]), _codes(one.upper[0, 0])
+    notes = _notes(reasons, cands)
+    if cands and not any(c.sure for c in cands) and all(lo <= c <= hi for lo, c, hi in zip(lower, clear, upper)):
+        notes.append(f"the cleared colour {_vec(clear)} is admitted: no fragment covers the centre "
+                     "for every correct implementation")
+    return Bounds(lower, upper, one.subpixel_bits, reasons, notes, cands)
 
 
 def _near_misses(hist: PixelHistory) -> list:
@@ -483,7 +487,8 @@ def _notes(reasons: list, cands: list) -> list:
         ties = [f"{name(c)} (depth {c.depth_lo:.7f} .. {c.depth_hi:.7f})" for c in sure if c.depth_lo <= front]
         notes.append("depth: surfaces within the depth resolution of each other: " + ", ".join(ties))
     if "interpolation" in reasons:
-        spread = [f"{name(c)} (codes {_range(c.code_lo, c.code_hi)}; unsnapped corners {_vec(c.code_unsnapped)})"
+        spread = [f"{name(c)} (codes {_range(c.code_lo, c.code_hi)}; on the unsnapped corners "
+                  f"{', '.join(f'{v:.1f}' for v in c.code_unsnapped)})"
                   for c in cands if max(h - lo for lo, h in zip(c.code_lo, c.code_hi)) > 0.5]
         notes.append("interpolation: the colour moves with the attribute set-up (snapped or unsnapped corners): "
                      + ", ".join(spread))
@@ -509,7 +514,7 @@ def _against(hist: PixelHistory, one: tol.Tolerance, other: np.ndarray, name: st
     elif cls == "rounding":
         why = "within one code of the reference: rounding"
     elif ok:
-        why = f"within the bounds, widened by {cls}: " + "; ".join(hist.bounds.notes)
+        why = f"within the bounds, which {' and '.join(hist.bounds.reasons)} widen (see above)"
     else:
         why = (f"outside the bounds {_vec(hist.bounds.lower)} .. {_vec(hist.bounds.upper)}: "
                "no correct implementation puts this value here")
