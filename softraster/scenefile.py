@@ -547,15 +547,31 @@ def load_scene_file(path, *, width: int | None = None, height: int | None = None
         The scene file itself cannot be read (``FileNotFoundError`` if it does not exist).
     """
     path = Path(path)
+    text = _read_toml_text(path, "scene file")
+    return parse_scene(text, path.parent, str(path), width=width, height=height, mode=mode)
+
+
+def _read_toml_text(path: Path, kind: str) -> str:
+    """The UTF-8 text of a TOML file; errors say it is a ``kind`` (a scene file, a manifest)."""
     try:
         raw = path.read_bytes()
     except FileNotFoundError:
-        raise FileNotFoundError(f"scene file not found: {path}") from None
+        raise FileNotFoundError(f"{kind} not found: {path}") from None
     try:
-        text = raw.decode("utf-8")
+        return raw.decode("utf-8")
     except UnicodeDecodeError as exc:
-        raise SceneError(f"{path}: not a UTF-8 text file (byte {exc.start}): a scene file is TOML") from None
-    return parse_scene(text, path.parent, str(path), width=width, height=height, mode=mode)
+        raise SceneError(f"{path}: not a UTF-8 text file (byte {exc.start}): a {kind} is TOML") from None
+
+
+def _parse_toml(text: str, name: str) -> dict:
+    """``tomllib.loads``, with a syntax error as ``SceneError`` at ``name:line:column``."""
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        m = re.search(r"\(at line (\d+), column (\d+)\)", str(exc))
+        msg = re.sub(r"\s*\(at line \d+, column \d+\)", "", str(exc))
+        at = f"{name}:{m.group(1)}:{m.group(2)}" if m else name
+        raise SceneError(f"{at}: invalid TOML: {msg}") from None
 
 
 def parse_scene(text: str, base_dir=".", name: str = "<scene>", *, width=None, height=None, mode=None) -> Scene:
@@ -563,13 +579,7 @@ def parse_scene(text: str, base_dir=".", name: str = "<scene>", *, width=None, h
     messages name the file ``name``."""
     if mode is not None and mode not in MODES:
         raise ValueError(f"mode: expected one of {', '.join(MODES)}, got {mode!r}")
-    try:
-        doc = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        m = re.search(r"\(at line (\d+), column (\d+)\)", str(exc))
-        msg = re.sub(r"\s*\(at line \d+, column \d+\)", "", str(exc))
-        at = f"{name}:{m.group(1)}:{m.group(2)}" if m else name
-        raise SceneError(f"{at}: invalid TOML: {msg}") from None
+    doc = _parse_toml(text, name)
     src = _Source(text)
     top = _Where(name, src, None)
     for key in doc:  # a misplaced key is more likely than a misspelt table

@@ -20,6 +20,7 @@ COMMANDS = {
     "compare": "compare",
     "crosscheck": "crosscheck",
     "bench": "bench",
+    "batch": "batch",
 }
 
 

@@ -1,0 +1,169 @@
+"""Two ways to run a batch's tasks: local worker processes, or a ``dask.distributed`` cluster.
+
+An executor runs ``fn(bases, *args)`` for every ``args`` of a list and yields
+``(index, value)`` as tasks finish, in any order; ``value`` is what ``fn`` returned or the
+exception it raised. ``bases`` goes to each worker once and stays there. Both call the
+same task functions (:mod:`softraster.batch.task`), so their outputs are byte-identical.
+
+A worker lost mid-run (killed, out of memory) costs only the tasks it held: they run
+again elsewhere (Dask's scheduler does it; the local executor starts a fresh pool and
+resubmits what had not come back), up to :data:`MAX_LOSSES` times per task.
+"""
+
+from __future__ import annotations
+
+import os
+import warnings
+
+#: A task whose worker dies this many times is reported as failed, not retried again.
+MAX_LOSSES = 3
+
+
+def usable_cores() -> int:
+    """CPU cores this process may run on (its affinity mask, not the machine's count)."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        return os.cpu_count() or 1
+
+
+class LostWorkerError(RuntimeError):
+    """A task's worker died :data:`MAX_LOSSES` times."""
+
+
+# ---- local processes ---------------------------------------------------------------------
+
+_WORKER_BASES = None  # set in each worker process by _init_worker: that process's bases
+
+
+def _init_worker(bases) -> None:
+    global _WORKER_BASES
+    _WORKER_BASES = bases
+
+
+def _call_local(fn, args):
+    return fn(_WORKER_BASES, *args)
+
+
+class LocalExecutor:
+    """``workers`` worker processes on this machine (default: :func:`usable_cores`).
+
+    Processes start with ``forkserver``: a fresh interpreter, safe whatever threads
+    (Numba's, OpenMP's) the client has started. Each Numba render uses ``cores // workers``
+    threads, so the workers together use the cores once.
+    """
+
+    def __init__(self, workers: int | None = None):
+        self.workers = workers or usable_cores()
+        self.threads = max(1, usable_cores() // self.workers)
+        self.description = f"{self.workers} local worker process{'es' if self.workers != 1 else ''}"
+
+    def run(self, fn, bases, tasks):
+        import multiprocessing
+        from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+        from concurrent.futures.process import BrokenProcessPool
+
+        pending = dict(enumerate(tasks))  # index -> args, not yet returned
+        losses = dict.fromkeys(pending, 0)
+        context = multiprocessing.get_context("forkserver")
+        while pending:
+            pool = ProcessPoolExecutor(min(self.workers, len(pending)), mp_context=context,
+                                       initializer=_init_worker, initargs=(bases,))
+            try:
+                futures = {pool.submit(_call_local, fn, args + (self.threads,)): i for i, args in pending.items()}
+                broken = False
+                while futures and not broken:
+                    done, _ = wait(futures, return_when=FIRST_COMPLETED)
+                    for f in done:
+                        i = futures.pop(f)
+                        try:
+                            value = f.result()
+                        except BrokenProcessPool:
+                            broken = True  # a worker died: every unfinished task of this pool is lost
+                            continue
+                        except Exception as exc:  # the task's own error: report it, go on
+                            value = exc
+                        del pending[i]
+                        yield i, value
+            finally:
+                pool.shutdown(wait=True, cancel_futures=True)
+            # a pool cannot say which task killed its worker: every unfinished one counts a loss
+            for i in list(pending):
+                losses[i] += 1
+                if losses[i] >= MAX_LOSSES:
+                    del pending[i]
+                    yield i, LostWorkerError(f"worker processes died {MAX_LOSSES} times while it was queued or running")
+
+
+# ---- dask.distributed ---------------------------------------------------------------------
+
+
+def _keep(bases):
+    return bases
+
+
+def _call_dask(fn, bases, args):
+    return fn(bases, *args)
+
+
+class DaskExecutor:
+    """Tasks on a ``dask.distributed`` cluster: ``address`` is a scheduler (``tcp://host:8786``)
+    or ``"local"`` (a ``LocalCluster`` of ``workers`` processes, one thread each, closed at
+    the end). Results come back to the client; the workers need softraster installed, no
+    shared files.
+    """
+
+    def __init__(self, address: str, workers: int | None = None):
+        try:
+            from distributed import Client, LocalCluster
+        except ImportError:
+            raise ValueError("--dask needs dask.distributed: pip install 'softraster[dask]'") from None
+        self._cluster = None
+        self.threads = None  # a remote worker's Numba uses its machine's cores
+        if address == "local":
+            n = workers or usable_cores()
+            self.threads = max(1, usable_cores() // n)
+            self._cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None)
+            self.client = Client(self._cluster)
+            self.description = f"a local Dask cluster of {n} worker process{'es' if n != 1 else ''}"
+        else:
+            try:
+                self.client = Client(address, timeout=30)
+            except OSError as exc:
+                raise ValueError(f"cannot reach the Dask scheduler at {address}: {exc}") from None
+            self.description = f"the Dask cluster at {address}"
+
+    def close(self) -> None:
+        self.client.close()
+        if self._cluster is not None:
+            self._cluster.close()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+    def run(self, fn, bases, tasks):
+        from distributed import as_completed
+
+        with warnings.catch_warnings():
+            # a scene file's meshes make a large graph; they are sent once and kept
+            warnings.filterwarnings("ignore", message=".*Large object.*")
+            # bases as a task (not scatter): if every worker holding it dies it is rebuilt
+            shared = self.client.submit(_keep, bases, pure=False)
+            futures = {self.client.submit(_call_dask, fn, shared, args + (self.threads,), pure=False): i
+                       for i, args in enumerate(tasks)}
+        try:
+            for future in as_completed(futures):
+                i = futures[future]
+                try:
+                    value = future.result()
+                except Exception as exc:  # the task's error, or distributed.KilledWorker
+                    value = exc
+                future.release()
+                yield i, value
+        finally:
+            for future in futures:
+                future.cancel()
+            shared.cancel()

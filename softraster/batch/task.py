@@ -1,0 +1,192 @@
+"""The one task function of a batch, run on a worker: an entry's scene -> its files' bytes.
+
+Both executors (local processes, ``dask.distributed``) call :func:`render_entry` or
+:func:`check_entry` with the same arguments; what they return travels back to the client,
+which alone writes files. So workers need no shared file system, and a local run and a
+cluster run give the same bytes.
+
+A worker receives the **bases** once: a dict ``Entry.source -> Base``, the scene of each
+(scene, size, mode) before the entry's orbit and shading overrides. A figure's base is
+its recipe and is built on the worker (the Armadillo is read from the installed package
+once per worker process); a scene file's base is the ``Scene`` the client loaded (its
+meshes travel with it once). The built scene stays in the worker's memory and every entry
+of that source reuses it, as every render reuses the worker's compiled Numba kernels.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import io
+import threading
+import time
+import zipfile
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import SceneError
+from ..scene import Draw, OrbitCamera, Scene
+
+#: Renders in one worker process take turns: Numba's default threading layer must not be
+#: entered from two threads at once, and a Dask worker may run several task threads.
+_RENDER_LOCK = threading.Lock()
+#: Fixed time stamp of the members of a bounds file, so that equal bounds give equal bytes.
+_ZIP_DATE = (1980, 1, 1, 0, 0, 0)
+
+
+class Base:
+    """The scene of one ``Entry.source``, built where it is used and then kept."""
+
+    def __init__(self, figure: tuple | None = None, scene: Scene | None = None):
+        self.figure, self._scene = figure, scene
+
+    def scene(self) -> Scene:
+        if self._scene is None:
+            from ..figures import figure_scene
+
+            name, width, height, mode = self.figure
+            size = {k: v for k, v in (("width", width), ("height", height)) if v is not None}
+            self._scene = figure_scene(name, mode=mode or "indexed", **size)
+        return self._scene
+
+    def __getstate__(self):  # a figure travels as its recipe, never as its meshes
+        return {"figure": self.figure, "_scene": None if self.figure else self._scene}
+
+
+def load_base(entry) -> Base:
+    """The client's ``Base`` of ``entry.source`` (a scene file is read and checked here)."""
+    name, width, height, mode = entry.source
+    if entry.path is None:
+        return Base(figure=entry.source)
+    from ..scenefile import load_scene_file
+
+    return Base(scene=load_scene_file(entry.path, width=width, height=height, mode=mode))
+
+
+def entry_scene(base: Scene, entry) -> Scene:
+    """``base`` with ``entry``'s orbit (``phi``, ``theta``, ``radius``) and shading applied."""
+    p = entry.parameters
+    orbit = {k: p[k] for k in ("phi", "theta", "radius") if k in p}
+    orbit.update({k.removesuffix("_degrees"): float(np.radians(p[k])) for k in ("phi_degrees", "theta_degrees") if k in p})
+    changes = {}
+    if orbit:
+        if not isinstance(base.camera, OrbitCamera):
+            raise SceneError(f"entry {entry.id}: {entry.scene} has a camera matrix, so "
+                             f"{', '.join(k for k in p if k.startswith(('phi', 'theta', 'radius')))} cannot orbit it")
+        cam = base.camera
+        changes["camera"] = OrbitCamera(orbit.get("phi", cam.phi), orbit.get("theta", cam.theta), orbit.get("radius", cam.radius))
+    if "shading" in p:
+        changes["draws"] = [Draw(d.mesh, d.model2world, p["shading"]) for d in base.draws]
+    return base.replace(**changes) if changes else base
+
+
+@dataclass
+class Options:
+    """How a batch renders: ``backend`` ("numba" or "numpy"), ``bounds`` (also the per-pixel
+    admissible bounds), ``subpixel_bits`` (of the implementation the bounds admit)."""
+
+    backend: str = "numba"
+    bounds: bool = False
+    subpixel_bits: int = 8
+
+
+@dataclass
+class Rendered:
+    """What a worker sends back for one entry: ``files`` kind -> bytes ("png", "bounds")."""
+
+    id: str
+    files: dict
+    renderer: str
+    seconds: float
+
+    def sha256(self) -> dict:
+        return {kind: hashlib.sha256(data).hexdigest() for kind, data in self.files.items()}
+
+
+def png_bytes(image: np.ndarray) -> bytes:
+    """``(H, W, 3) uint8`` -> PNG bytes (Pillow's defaults: equal images give equal bytes)."""
+    from PIL import Image
+
+    buf = io.BytesIO()
+    Image.fromarray(np.ascontiguousarray(image)).save(buf, format="PNG")
+    return buf.getvalue()
+
+
+def bounds_bytes(tolerance) -> bytes:
+    """A ``Tolerance`` as a compressed ``.npz`` (``lower``, ``upper``, ``reason``, ``subpixel_bits``).
+
+    Written member by member with a fixed time stamp, so equal bounds give equal bytes (and
+    equal hashes); ``numpy.load`` reads it.
+    """
+    arrays = {"lower": tolerance.lower, "upper": tolerance.upper, "reason": tolerance.reason,
+              "subpixel_bits": np.array(tolerance.subpixel_bits, np.int64)}
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w", compression=zipfile.ZIP_DEFLATED) as zf:
+        for name, a in arrays.items():
+            member = io.BytesIO()
+            np.lib.format.write_array(member, np.asarray(a, order="C"), allow_pickle=False)  # keeps 0-d
+            info = zipfile.ZipInfo(f"{name}.npy", date_time=_ZIP_DATE)
+            info.compress_type = zipfile.ZIP_DEFLATED
+            zf.writestr(info, member.getvalue())
+    return buf.getvalue()
+
+
+def _set_threads(threads: int | None) -> None:
+    if threads:
+        import numba
+
+        numba.set_num_threads(max(1, min(threads, numba.config.NUMBA_NUM_THREADS)))
+
+
+def render_entry(bases: dict, entry, options: Options, threads: int | None = None) -> Rendered:
+    """Render one entry on a worker; return its PNG (and bounds) as bytes."""
+    from ..render import render
+
+    with _RENDER_LOCK:
+        t0 = time.perf_counter()
+        scene = entry_scene(bases[entry.source].scene(), entry)
+        if options.backend == "numba":
+            _set_threads(threads)
+        frame = render(scene, options.backend, tolerance=options.subpixel_bits if options.bounds else False)
+        files = {"png": png_bytes(frame.color)}
+        if options.bounds:
+            files["bounds"] = bounds_bytes(frame.tolerance)
+        return Rendered(entry.id, files, frame.renderer, time.perf_counter() - t0)
+
+
+@dataclass
+class Checked:
+    """A worker's verdict on one entry's image: the counts, and the whole result if it failed."""
+
+    id: str
+    counts: dict
+    ok: bool
+    loose_fraction: float
+    summary: str
+    result: object = None  # CrosscheckResult of a failing entry (for its report), else None
+
+
+def decode_png(data: bytes, name: str) -> np.ndarray:
+    """PNG bytes -> ``(H, W, 3) uint8`` (alpha dropped), as ``compare.load_image`` reads a file."""
+    from PIL import Image
+
+    from ..compare import as_rgb8
+
+    with Image.open(io.BytesIO(data)) as im:
+        return np.ascontiguousarray(as_rgb8(np.asarray(im.convert("RGB"), dtype=np.uint8), name))
+
+
+def check_entry(bases: dict, entry, image_png: bytes, image_name: str, options: Options,
+                threads: int | None = None) -> Checked:
+    """Cross-check one entry's image (PNG bytes) against the reference, on a worker."""
+    from ..crosscheck import crosscheck
+    from ..render import render
+
+    with _RENDER_LOCK:
+        scene = entry_scene(bases[entry.source].scene(), entry)
+        if options.backend == "numba":
+            _set_threads(threads)
+        reference = render(scene, options.backend)
+        result = crosscheck(scene, decode_png(image_png, image_name), image_name, options.subpixel_bits, reference)
+        return Checked(entry.id, result.counts, result.ok, result.loose_fraction(), result.summary(),
+                       None if result.ok else result)
