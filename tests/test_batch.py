@@ -192,7 +192,7 @@ def test_a_folder_that_is_not_a_batch_folder_is_left_alone(tmp_path, capsys):
     path = write(tmp_path, '[[sweep]]\nscenes = ["fig1-top"]\nsize = "8x8"\n')
     (tmp_path / "out").mkdir()
     (tmp_path / "out" / "fig1-top_8x8.png").write_bytes(b"mine")
-    assert main(["batch", str(path), "-o", str(tmp_path / "out"), "--backend", "numpy"]) == 2
+    assert main(["batch", str(path), "-o", str(tmp_path / "out"), "--backend", "numpy"]) == 3
     assert "holds files but no index.json" in capsys.readouterr().err
     assert (tmp_path / "out" / "fig1-top_8x8.png").read_bytes() == b"mine"
 
@@ -319,10 +319,13 @@ def test_against_exit_codes(cylinders, tmp_path, capsys):
     assert main(args + ["--report", str(tmp_path / "r1")]) == 2  # an image is missing
     out = capsys.readouterr().out
     assert f"{IDS[0]}: FAIL: 15 of 5,184 pixels differ" in out and f"{IDS[3]}: missing: no image {IDS[3]}.png" in out
-    assert main(args + ["--report", str(tmp_path / "r1")]) == 2  # the report exists
-    assert "pass --force" in capsys.readouterr().err
+    assert (tmp_path / "r1" / "summary.html").is_file() and (tmp_path / "r1" / "entries" / IDS[0]).is_dir()
     (gpu / f"{IDS[3]}.png").write_bytes((first / f"{IDS[3]}.png").read_bytes())
-    assert main(args + ["--report", str(tmp_path / "r1"), "--force"]) == 1  # one unexplained
+    assert main(args + ["--report", str(tmp_path / "r1")]) == 1  # one unexplained; the report replaced
+    (tmp_path / "mine").mkdir()
+    (tmp_path / "mine" / "notes.txt").write_text("mine")
+    assert main(args + ["--report", str(tmp_path / "mine")]) == 3  # not a softraster report: left alone
+    assert (tmp_path / "mine" / "notes.txt").read_text() == "mine"
     (gpu / f"{IDS[0]}.png").write_bytes((first / f"{IDS[0]}.png").read_bytes())
     assert main(args + ["--report", str(tmp_path / "r2")]) == 0
     assert "4 entries: 4 ok" in capsys.readouterr().out

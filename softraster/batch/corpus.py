@@ -212,17 +212,22 @@ def _differing(counts: dict) -> int:
     return sum(v for k, v in counts.items() if k != "equal")
 
 
-def check_corpus(manifest, gpu_dir, report_dir, executor, options: Options | None = None, force: bool = False,
+def check_corpus(manifest, gpu_dir, report_dir, executor, options: Options | None = None,
                  progress=None) -> CheckOutcome:
-    """Cross-check ``gpu_dir/<id>.png`` for every entry; write the summary into ``report_dir``."""
+    """Cross-check ``gpu_dir/<id>.png`` for every entry; write the summary into ``report_dir``.
+
+    ``report_dir`` must not hold a summary yet (``FileExistsError``); the command line gives
+    it a new folder and swaps that in when all is written.
+    """
     from ..crosscheck import write_report
 
     options = options or Options()
     gpu_dir, report_dir = Path(gpu_dir), Path(report_dir)
     if not gpu_dir.is_dir():
         raise FileNotFoundError(f"--against {gpu_dir}: no such folder")
-    if report_dir.exists() and any(report_dir.iterdir()) and not force:
-        raise FileExistsError(f"{report_dir} exists and is not empty; pass --force to replace its summary and reports")
+    taken = [p for p in (report_dir / "summary.json", report_dir / "summary.html", report_dir / "entries") if p.exists()]
+    if taken:
+        raise FileExistsError(f"{taken[0]} exists: give check_corpus a new or empty folder")
     bases = load_bases(manifest)
     rows, tasks = {}, []
     for entry in manifest.entries:

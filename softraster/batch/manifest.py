@@ -48,7 +48,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from ..figures import FIGURES, MODES, SHEETS
-from ..scene import MAX_SIDE, SHADINGS
+from ..scene import MAX_SIDE, SHADINGS, degrees_hint
 # the scene files' error machinery: messages with file, line, table and key
 from ..scenefile import (_check_keys, _describe, _integer, _number, _parse_toml, _read_toml_text, _Source, _string,
                          _Where)
@@ -137,6 +137,15 @@ def _size(where: _Where, keys, v) -> tuple[int, int]:
     return (_integer(where, keys, w, 1, MAX_SIDE), _integer(where, keys, h, 1, MAX_SIDE))
 
 
+def _angle(where: _Where, keys, v, key: str) -> float:
+    """An orbit angle; in radians (``phi``, ``theta``) one beyond a full turn is surely degrees."""
+    x = _number(where, keys, v)
+    hint = None if key.endswith("_degrees") else degrees_hint(key, x)
+    if hint:
+        raise where.error(keys, f"{hint}; for {v} degrees write {key}_degrees")
+    return x
+
+
 def _scenes(where: _Where, t: dict, base: Path) -> list[tuple[str, Path | None]]:
     """``[(name, path or None)]``: figure views (sheets expanded) and scene files."""
     if "scenes" not in t:
@@ -176,7 +185,7 @@ def _sweep(where: _Where, t: dict, base: Path) -> list[Entry]:
                 raise where.error((f"{name}_degrees",), f"give '{name}' (radians) or '{name}_degrees', not both")
             key = name if name in t else f"{name}_degrees"
             if key in t:
-                axes.append((key, _values(where, t, key, lambda k, x: _number(where, k, x))))
+                axes.append((key, _values(where, t, key, lambda k, x, key=key: _angle(where, k, x, key))))
         elif name in t:
             parse = {
                 "radius": lambda k, x: _number(where, k, x, positive=True),

@@ -19,13 +19,14 @@ import hashlib
 import io
 import threading
 import time
+import warnings
 import zipfile
 from dataclasses import dataclass
 
 import numpy as np
 
 from ..errors import SceneError
-from ..scene import Draw, OrbitCamera, Scene
+from ..scene import AngleWarning, Draw, OrbitCamera, Scene
 
 #: Renders in one worker process take turns: Numba's default threading layer must not be
 #: entered from two threads at once, and a Dask worker may run several task threads.
@@ -74,7 +75,9 @@ def entry_scene(base: Scene, entry) -> Scene:
             raise SceneError(f"entry {entry.id}: {entry.scene} has a camera matrix, so "
                              f"{', '.join(k for k in p if k.startswith(('phi', 'theta', 'radius')))} cannot orbit it")
         cam = base.camera
-        changes["camera"] = OrbitCamera(orbit.get("phi", cam.phi), orbit.get("theta", cam.theta), orbit.get("radius", cam.radius))
+        with warnings.catch_warnings():  # radians were checked in the manifest; degrees beyond a turn are as written
+            warnings.simplefilter("ignore", AngleWarning)
+            changes["camera"] = OrbitCamera(orbit.get("phi", cam.phi), orbit.get("theta", cam.theta), orbit.get("radius", cam.radius))
     if "shading" in p:
         changes["draws"] = [Draw(d.mesh, d.model2world, p["shading"]) for d in base.draws]
     return base.replace(**changes) if changes else base
