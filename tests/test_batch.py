@@ -14,6 +14,7 @@ import multiprocessing
 import os
 import signal
 import textwrap
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -114,6 +115,7 @@ def test_a_sheet_stands_for_its_views_and_scene_files_go_by_their_stem(tmp_path)
 @pytest.mark.parametrize("text, message", [
     ('[[sweep]]\nscenes = ["fig2-top"]\nphi_degree = [0]\n', "<manifest>:3: [[sweep]] #1: unknown key 'phi_degree' (did you mean 'phi_degrees'?)"),
     ('[[sweep]]\nscenes = ["fig2-top"]\nphi = 1\nphi_degrees = [0]\n', "<manifest>:4: [[sweep]] #1: phi_degrees: give 'phi' (radians) or 'phi_degrees', not both"),
+    ('[[sweep]]\nscenes = ["fig2-top"]\nphi = [0, 30]\n', "<manifest>:3: [[sweep]] #1: phi[1]: phi = 30 is in radians, and 30 rad is 1,718.9 degrees, more than a full turn; for 30 degrees write phi_degrees"),
     ('[[sweep]]\nscenes = ["fig2-top"]\n\nradius = []\n', "<manifest>:4: [[sweep]] #1: radius: an empty list gives no entries"),
     ('[[sweep]]\nscenes = ["fig2-top"]\nradius = [1, -2]\n', "<manifest>:3: [[sweep]] #1: radius[1]: expected a number > 0, got -2 (an integer)"),
     ('[[sweep]]\nscenes = ["fig2-top"]\nsize = "96 by 54"\n', "<manifest>:3: [[sweep]] #1: size: expected \"WxH\" such as \"1280x720\" or [W, H]"),
@@ -132,6 +134,16 @@ def test_manifest_errors_name_the_line_table_and_key(text, message):
     with pytest.raises(SceneError) as info:
         parse_manifest(text)
     assert message in str(info.value)
+
+
+def test_degrees_beyond_a_turn_are_as_written():
+    from softraster.batch.task import entry_scene, load_base
+
+    entry = parse_manifest('[[sweep]]\nscenes = ["fig2-top"]\nphi_degrees = 400\ntheta_degrees = -450\n').entries[0]
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # no AngleWarning: degrees were meant
+        camera = entry_scene(load_base(entry).scene(), entry).camera
+    assert (camera.phi, camera.theta, camera.radius) == (np.radians(400.0), np.radians(-450.0), 20.0)
 
 
 def test_a_bad_manifest_exits_2_before_touching_the_folder(tmp_path, capsys):
