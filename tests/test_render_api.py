@@ -94,3 +94,20 @@ def test_a_scene_file_angle_beyond_a_full_turn_is_an_error_saying_degrees(tmp_pa
     with warnings.catch_warnings():
         warnings.simplefilter("error")  # degrees are as written, whatever their size
         assert parse_scene("[camera]\nphi_degrees = 720\n").camera.phi == pytest.approx(4 * np.pi)
+
+
+def test_a_deferred_frame_array_is_made_once_when_first_read():
+    import dataclasses
+
+    from softraster.frame import Deferred
+
+    made = []
+    depth = np.ones((2, 3), np.float32)
+    frame = Frame(color=np.zeros((2, 3, 3), np.uint8), linear=np.zeros((2, 3, 3), np.float32),
+                  depth=Deferred(lambda: made.append("depth") or depth), primitive=Deferred(lambda: None),
+                  draw_offsets=np.zeros(1, np.int64))
+    assert made == []
+    assert frame.depth is depth and frame.depth is depth and made == ["depth"]
+    with pytest.raises(NoPrimitiveIdsError):  # a deferred None is None
+        frame.covered
+    assert [f.name for f in dataclasses.fields(Frame)][:5] == ["color", "linear", "depth", "primitive", "draw_offsets"]
