@@ -42,6 +42,7 @@ class CrosscheckResult:
     tolerance : Tolerance
     classes : (H, W) uint8 -- index into :data:`CLASSES` for every pixel
     other_name : str -- where the other image came from (renderer string or file)
+    diagnosis : softraster.diagnose.Diagnosis or None -- the likely mistakes, once diagnosed
     """
 
     reference: Frame
@@ -49,6 +50,7 @@ class CrosscheckResult:
     tolerance: Tolerance
     classes: np.ndarray
     other_name: str
+    diagnosis: object = None
 
     @property
     def counts(self) -> dict:
@@ -97,6 +99,7 @@ class CrosscheckResult:
                  "upper": self.tolerance.upper[y, x].tolist()}
                 for y, x in list(zip(ys, xs))[:100]
             ],
+            "diagnosis": None if self.diagnosis is None else self.diagnosis.to_dict(),
         }
 
 
@@ -123,9 +126,13 @@ def crosscheck(scene: Scene, other: np.ndarray, other_name: str = "image", subpi
     """Sort every pixel of ``other`` ((H, W, 3) uint8, row 0 at the top) against ``scene``'s reference."""
     from .render import render
 
+    from .diagnose import size_mismatch
+
     other = np.asarray(other)
     if other.dtype != np.uint8 or other.ndim != 3 or other.shape[2] != 3:
         raise ValueError(f"crosscheck: expected an (H, W, 3) uint8 image, got {other.dtype} {other.shape}")
+    if size_mismatch(scene, other.shape):  # before rendering anything
+        raise ValueError(f"crosscheck: {size_mismatch(scene, other.shape)}")
     if reference is None:
         reference = render(scene, "numpy")
     tolerance = compute_tolerance(scene, subpixel_bits)
@@ -183,7 +190,7 @@ def write_report(result: CrosscheckResult, folder, overwrite: bool = False) -> P
 img{{max-width:46vw;image-rendering:pixelated;border:1px solid #ccc}} .sw{{display:inline-block;width:1em;height:1em;
 margin-right:.4em;vertical-align:middle;border:1px solid #888}} td{{padding:.2em .8em}} .ok{{color:#080}} .fail{{color:#c00}}</style>
 </head><body><h1>softraster crosscheck: <span class={'ok' if result.ok else 'fail'}>{'OK' if result.ok else 'FAIL'}</span></h1>
-<p>{html.escape(result.summary())}</p><table>{rows}</table>{figures}
+<p>{html.escape(result.summary())}</p>{'' if result.diagnosis is None else result.diagnosis.html()}<table>{rows}</table>{figures}
 {'<h2>First unexplained pixels</h2><table><tr><th>x</th><th>y</th><th>reference</th><th>other</th><th>admissible</th></tr>' + bad + '</table>' if bad else ''}
 <p>Classes: <b>rounding</b> = off by one code; <b>edge</b> = the pixel centre lies within a sub-pixel step of an edge;
 <b>depth</b> = surfaces within the depth buffer's resolution; <b>interpolation</b> = attributes set up on slightly different corners; <b>unexplained</b> = no correct implementation produces it.</p>

@@ -55,11 +55,19 @@ class Draw:
     A mesh with ``indices`` is drawn indexed (``glDrawElements``), otherwise as a soup
     (``glDrawArrays``). ``shading`` is ``"lit"`` (``default.frag``) or ``"normals"`` (the
     exercise's debug shader, section 1.2).
+
+    Two fields describe a program that differs from the seed's, for
+    :mod:`softraster.diagnose` to render a known mistake; their defaults are the seed's:
+    ``normal_matrix_override`` (3, 3) is uploaded as ``uNormalMatrix`` instead of the inverse
+    transpose of ``model2world``'s upper 3x3; ``renormalize=False`` drops the fragment
+    shader's ``normalize(v2fNormal)``.
     """
 
     mesh: SimpleMeshData
     model2world: np.ndarray = field(default_factory=vmlib.identity)
     shading: str = "lit"
+    normal_matrix_override: np.ndarray | None = None
+    renormalize: bool = True
 
     def __post_init__(self):
         if not isinstance(self.mesh, SimpleMeshData):
@@ -67,9 +75,19 @@ class Draw:
         object.__setattr__(self, "model2world", _matrix44(self.model2world, "Draw.model2world"))
         if self.shading not in SHADINGS:
             raise SceneError(f"Draw.shading: expected one of {SHADINGS}, got {self.shading!r}")
+        if self.normal_matrix_override is not None:
+            m = _floats(self.normal_matrix_override, "Draw.normal_matrix_override")
+            if m.shape != (3, 3) or not np.all(np.isfinite(m)):
+                raise SceneError(f"Draw.normal_matrix_override: expected a finite (3, 3) matrix, got {m.shape}")
+            object.__setattr__(self, "normal_matrix_override", np.ascontiguousarray(m))
+        if not isinstance(self.renormalize, (bool, np.bool_)):
+            raise SceneError(f"Draw.renormalize: expected true or false, got {self.renormalize!r}")
 
     def normal_matrix(self) -> np.ndarray:
-        """``(3, 3) float32`` normal matrix of ``model2world`` (raises if it is singular)."""
+        """``(3, 3) float32`` ``uNormalMatrix``: the override if given, else the normal matrix
+        of ``model2world`` (raises if it is singular)."""
+        if self.normal_matrix_override is not None:
+            return self.normal_matrix_override
         try:
             return vmlib.normal_matrix(self.model2world)
         except SingularMatrixError as exc:
@@ -105,23 +123,33 @@ class DirectionalLight:
     """Ambient + diffuse directional light, in world space.
 
     ``direction`` points *towards* the light and is normalised on construction, as the
-    seed's caller does before ``glUniform3fv(2, ...)``.
+    seed's caller does before ``glUniform3fv(2, ...)``; ``given_direction`` keeps it as
+    given. ``normalize=False`` uploads it as given (a mistake :mod:`softraster.diagnose`
+    renders).
     """
 
     direction: np.ndarray = (-1.0, 1.0, 0.5)
     diffuse: np.ndarray = (0.9, 0.9, 0.6)
     ambient: np.ndarray = (0.05, 0.05, 0.05)
+    normalize: bool = True
+    given_direction: np.ndarray = field(init=False, repr=False)
 
     def __post_init__(self):
         d = _vec3(self.direction, "DirectionalLight.direction")
         if not np.any(d):
             raise SceneError("DirectionalLight.direction must not be the zero vector")
+        if not isinstance(self.normalize, (bool, np.bool_)):
+            raise SceneError(f"DirectionalLight.normalize: expected true or false, got {self.normalize!r}")
+        object.__setattr__(self, "given_direction", d)
+        object.__setattr__(self, "diffuse", _vec3(self.diffuse, "DirectionalLight.diffuse"))
+        object.__setattr__(self, "ambient", _vec3(self.ambient, "DirectionalLight.ambient"))
+        if not self.normalize:
+            object.__setattr__(self, "direction", d)
+            return
         # scale by a power of two first (exact, so ordinary directions keep their bits) so
         # that the float32 squared length neither overflows nor underflows
         scale = np.ldexp(F32(1.0), -int(np.frexp(np.abs(d).max())[1]))
         object.__setattr__(self, "direction", vmlib.normalize(d * scale))
-        object.__setattr__(self, "diffuse", _vec3(self.diffuse, "DirectionalLight.diffuse"))
-        object.__setattr__(self, "ambient", _vec3(self.ambient, "DirectionalLight.ambient"))
 
 
 @dataclass(frozen=True, eq=False)

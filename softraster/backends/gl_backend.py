@@ -232,6 +232,18 @@ def _program(ctx, fragment_source: str):
     return program
 
 
+def fragment_source(shading: str, renormalize: bool = True) -> str:
+    """The seed's fragment shader for ``shading``; ``renormalize=False`` drops its
+    ``normalize(v2fNormal)`` (the mistake a ``Draw`` may ask for, see :class:`~softraster.scene.Draw`)."""
+    source = asset(FRAGMENT_SHADERS[shading]).read_text()
+    if renormalize:
+        return source
+    call = "normalize(v2fNormal)"
+    if source.count(call) != 1:
+        raise GLCheckError(f"{FRAGMENT_SHADERS[shading]}: expected one {call} to drop, found {source.count(call)}")
+    return source.replace(call, "v2fNormal")
+
+
 def _vertex_array(ctx, program, mesh: GLMesh):
     """A VAO binding ``mesh``'s buffers to attributes 0, 1, 2 of ``program``.
 
@@ -308,7 +320,7 @@ def _draw_all(scene: Scene, programs: dict, vaos: dict, offsets, progress=None, 
     """One draw call per ``Draw``, in order, with the seed's uniforms."""
     light = scene.light
     for k, draw in enumerate(scene.draws):
-        program = programs["id" if id_pass else draw.shading]
+        program = programs["id" if id_pass else (draw.shading, draw.renormalize)]
         proj_camera_world, normal_matrix = scene.uniforms(draw)
         _set(program, "uProjCameraWorld", proj_camera_world.T)  # column-major bytes, see module doc
         _set(program, "uNormalMatrix", normal_matrix.T)
@@ -385,9 +397,9 @@ def _render(ctx, scene, offsets, progress, float_target, primitive_ids, preloade
     previous_fbo = ctx.fbo
     try:
         programs = {}
-        for shading in sorted({d.shading for d in scene.draws}):
-            programs[shading] = _program(ctx, asset(FRAGMENT_SHADERS[shading]).read_text())
-            created.append(programs[shading])
+        for shading, renormalize in sorted({(d.shading, d.renormalize) for d in scene.draws}):
+            programs[shading, renormalize] = _program(ctx, fragment_source(shading, renormalize))
+            created.append(programs[shading, renormalize])
         if primitive_ids:
             programs["id"] = _program(ctx, PRIMITIVE_ID_FRAG)
             created.append(programs["id"])
@@ -406,7 +418,8 @@ def _render(ctx, scene, offsets, progress, float_target, primitive_ids, preloade
                         draw.mesh.is_indexed):
                     raise ValueError("gl_meshes: a GLMesh's counts differ from its SimpleMeshData's")
                 meshes[draw.mesh] = gm
-            for key in ((draw.shading, "id") if primitive_ids else (draw.shading,)):
+            colour_key = (draw.shading, draw.renormalize)
+            for key in ((colour_key, "id") if primitive_ids else (colour_key,)):
                 program = programs[key]
                 if (id(program), draw.mesh) not in vaos:
                     vao = _vertex_array(ctx, program, meshes[draw.mesh])

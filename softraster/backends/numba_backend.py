@@ -183,6 +183,10 @@ def render(scene: Scene, progress=None, timer=None, **_options) -> Frame:
     ``progress(i, n)`` is called after each draw; ``timer`` (a
     :class:`~softraster.pipeline.render.StageTimer`) collects seconds per stage.
     """
+    if not all(d.renormalize for d in scene.draws):  # a mistake's shader (diagnose): the kernels run the seed's
+        from ..pipeline.render import render_numpy
+
+        return render_numpy(scene, progress, timer)
     timer = NO_TIMER if timer is None else timer
     offsets = draw_offsets(scene)
     threads = numba.get_num_threads()

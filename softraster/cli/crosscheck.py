@@ -65,18 +65,31 @@ def _other_image(args, scene, view: str):
 
         frame = render(scene, "gl")
         return frame.color, frame.renderer
-    from ..compare import load_image
+    return args.image, str(args.against)
 
-    if len(args.views) > 1:
+
+def _load_against(args, views) -> None:
+    """Read --against IMAGE (and what its file says) and check its size, before anything renders."""
+    from ..compare import load_image
+    from ..diagnose import ImageFacts, image_facts, size_mismatch
+
+    args.image, args.facts = None, ImageFacts()
+    if args.against == "gl":
+        return
+    if len(views) > 1:
         raise ValueError("--against IMAGE checks one view: name a figure view, not a sheet")
-    return load_image(args.against), str(args.against)
+    args.image, args.facts = load_image(args.against), image_facts(args.against)
+    mismatch = size_mismatch(views[0][1], args.image.shape)
+    if mismatch:
+        raise ValueError(f"--against {args.against}: {mismatch}")
 
 
 def run(args) -> int:
     from ..crosscheck import crosscheck, write_report
+    from ..diagnose import diagnose
 
     job = resolve_scene(args)
-    args.views = job.views
+    _load_against(args, job.views)
     folder = args.report or Path(f"crosscheck-{Path(job.label).stem}")
     if not args.no_report and len(job.views) == 1 and (folder / "index.html").exists() and not args.force:
         raise FileExistsError(f"{folder / 'index.html'} exists; pass --force to replace the report")
@@ -84,7 +97,8 @@ def run(args) -> int:
     for view, scene in job.views:
         other, name = _other_image(args, scene, view)
         result = crosscheck(scene, other, other_name=name, subpixel_bits=args.subpixel_bits)
-        line = f"{view}: {result.summary()}"
+        result.diagnosis = diagnose(scene, result, args.facts)
+        line = f"{view}: {result.summary()}" + "".join(f"\n  {s}" for s in result.diagnosis.lines())
         if not args.no_report:
             target = folder if len(job.views) == 1 else folder / view
             line += f"\n  report: {write_report(result, target, overwrite=args.force)}"

@@ -186,9 +186,10 @@ def _clip_and_window(vs: vertex.VertexOut, all_tri: np.ndarray, all_seq: np.ndar
 
 def fragment_shader(scene: Scene, draw: Draw) -> Callable[[np.ndarray], np.ndarray]:
     """The draw's fragment shader as a function of ``(F, 6) float32`` interpolated varyings."""
+    renormalize = draw.renormalize
     if draw.shading == "lit":
-        return lambda v: shade.shade_lit(v[:, :3], v[:, 3:], scene.light)
-    return lambda v: shade.shade_normals(v[:, 3:])
+        return lambda v: shade.shade_lit(v[:, :3], v[:, 3:], scene.light, renormalize)
+    return lambda v: shade.shade_normals(v[:, 3:], renormalize)
 
 
 def mesh_bounds(mesh) -> tuple[np.ndarray, np.ndarray] | None:

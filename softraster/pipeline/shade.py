@@ -33,14 +33,17 @@ def interpolate(weights: np.ndarray, corner_values: np.ndarray) -> np.ndarray:
     return (p[:, 0] * corner_values[:, 0] + p[:, 1] * corner_values[:, 1]) + p[:, 2] * corner_values[:, 2]
 
 
-def shade_lit(color: np.ndarray, normal: np.ndarray, light) -> np.ndarray:
-    """``default.frag``: ``(F, 3) float32`` v2fColor and v2fNormal -> ``(F, 3) float32`` oColor."""
-    n = normalize_rows(normal)
+def shade_lit(color: np.ndarray, normal: np.ndarray, light, renormalize: bool = True) -> np.ndarray:
+    """``default.frag``: ``(F, 3) float32`` v2fColor and v2fNormal -> ``(F, 3) float32`` oColor.
+
+    ``renormalize=False`` uses ``v2fNormal`` as interpolated (a program's mistake)."""
+    n = normalize_rows(normal) if renormalize else normal
     ld = light.direction
     n_dot_l = np.maximum(F32(0.0), (n[:, 0] * ld[0] + n[:, 1] * ld[1]) + n[:, 2] * ld[2])
     return (light.ambient + n_dot_l[:, None] * light.diffuse) * color
 
 
-def shade_normals(normal: np.ndarray) -> np.ndarray:
-    """The debug shader: ``oColor = normalize(v2fNormal)``, ``(F, 3) float32``."""
-    return normalize_rows(normal)
+def shade_normals(normal: np.ndarray, renormalize: bool = True) -> np.ndarray:
+    """The debug shader: ``oColor = normalize(v2fNormal)``, ``(F, 3) float32`` (``renormalize=False``:
+    ``oColor = v2fNormal``)."""
+    return normalize_rows(normal) if renormalize else normal
