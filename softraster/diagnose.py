@@ -446,6 +446,12 @@ def diagnose(scene: Scene, result, facts: ImageFacts | None = None, backend: str
     result : CrosscheckResult -- :func:`softraster.crosscheck.crosscheck` of the image
     facts : ImageFacts, optional -- the file's format and alpha (:func:`image_facts`)
     backend : str -- renders the program mistakes (``"numba"`` is faster on large scenes)
+
+    Returns
+    -------
+    Diagnosis
+        Every mistake that applies and leaves a trace, re-checked; the likely ones first.
+        Nothing is re-checked when nothing is unexplained (only the file is looked at).
     """
     from .crosscheck import UNEXPLAINED
     from .render import render
@@ -471,8 +477,8 @@ def diagnose(scene: Scene, result, facts: ImageFacts | None = None, backend: str
                 tested.append(Finding(m, int((~ok).sum()), "full"))
         else:
             mistaken = m.apply(scene)
-            if mistaken is not None:
-                color = render(mistaken, backend).color
+            color = None if mistaken is None else render(mistaken, backend).color
+            if color is not None and not np.array_equal(color, result.reference.color):  # else: no trace here
                 screened.append((_screen(other, result.reference.color, admitted, color), m, mistaken))
     screened.sort(key=lambda s: s[0])
     for rank, (estimate, m, mistaken) in enumerate(screened):

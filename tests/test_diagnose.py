@@ -348,3 +348,12 @@ def test_unrenormalised_draws_render_alike_in_every_backend(gl_ctx):
         assert not np.array_equal(reference.color, sr.render(scene.replace(draws=[sr.Draw(coarse, shading=shading)])).color)
         assert np.array_equal(sr.render(scene, "numba").color, reference.color)
         assert crosscheck(scene, _gl(scene, gl_ctx), reference=reference).ok
+
+
+def test_assert_matches_reference_names_the_likely_mistake(tmp_path):
+    from softraster.testing import assert_matches_reference
+
+    scene = figure_scene("fig2-bottom", **SMALL)
+    linear = sr.render(scene.replace(srgb=False)).color
+    with pytest.raises(AssertionError, match=r"\nreport: .*index.html\nlikely cause: the sRGB encode is missing"):
+        assert_matches_reference(linear, scene, report_dir=tmp_path / "r")

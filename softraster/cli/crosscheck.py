@@ -26,12 +26,19 @@ or read IMAGE.png), and sort every pixel where the two differ:
                (e.g. unsnapped) corners: tiny triangles whose normals differ a lot
   unexplained  no correct implementation puts that value there: a real error
 
-Writes an HTML report (index.html: the reference, the other image, the difference and a
-map of the classes, with report.json) into --report DIR, one folder per view.
+When pixels are unexplained, the known mistakes are tested one by one (rows flipped, BGR,
+sRGB missing or doubled, a one-pixel shift, a JPEG, alpha; the normal matrix, normals not
+renormalised, the light, untransposed matrices, culling, winding, depth test, aspect ratio,
+the clear colour's encoding) and those that explain (nearly) every unexplained pixel are
+named, best first, with what to change.
+
+Writes an HTML report (index.html: the reference, the other image, the difference, a map
+of the classes and the diagnosis, with report.json) into --report DIR, one folder per view.
 
 SCENE is a figure view (fig2-top), a figure sheet (fig3: every view of it) or a .toml
-scene file, as for 'softraster render'. IMAGE must be the same size, row 0 at the top
-(flip glReadPixels output), sRGB as the framebuffer stores it.
+scene file, as for 'softraster render'. IMAGE must be the scene's size (checked before
+anything renders; --width/--height set the scene's), row 0 at the top (flip glReadPixels
+output), sRGB as the framebuffer stores it.
 
 examples:
   softraster crosscheck fig2-top                       # against OpenGL on this machine

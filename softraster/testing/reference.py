@@ -29,7 +29,8 @@ def assert_matches_reference(image, scene: Scene, subpixel_bits: int = 8, report
         Unexplained pixels to tolerate (0: every difference must be explainable).
 
     Returns the :class:`~softraster.crosscheck.CrosscheckResult` when it passes; raises
-    ``AssertionError`` with the counts and the report's path when it does not.
+    ``AssertionError`` with the counts, the report's path and the likely mistakes
+    (:mod:`softraster.diagnose`) when it does not.
     """
     if isinstance(image, (str, Path)):
         from ..compare import load_image
@@ -39,7 +40,11 @@ def assert_matches_reference(image, scene: Scene, subpixel_bits: int = 8, report
         name, image = "image", np.asarray(image)
     result = crosscheck(scene, image, other_name=name, subpixel_bits=subpixel_bits)
     if result.unexplained > max_unexplained:
+        from ..diagnose import diagnose
+
+        result.diagnosis = diagnose(scene, result)
         folder = Path(report_dir) if report_dir is not None else Path(tempfile.mkdtemp(prefix="softraster-crosscheck-"))
         index = write_report(result, folder, overwrite=True)
-        raise AssertionError(f"{result.summary()}\nreport: {index}")
+        lines = "".join(f"\n{line}" for line in result.diagnosis.lines())
+        raise AssertionError(f"{result.summary()}\nreport: {index}{lines}")
     return result

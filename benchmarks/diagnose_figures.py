@@ -1,0 +1,59 @@
+"""What a diagnosis costs: plant a mistake in the GL render of each figure-3 view, cross-check
+it and diagnose it, and print a Markdown table.
+
+    python benchmarks/diagnose_figures.py [--views fig3-lit-front,...] [--width 1280 --height 720]
+
+Planted mistakes: the rows flipped (an image mistake: no render) and the light negated (a
+program mistake, rendered by GL with the negated light). Times are wall-clock seconds of
+``crosscheck`` and of ``diagnose`` alone. Needs OpenGL. Prints; asserts nothing.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+import softraster as sr
+from softraster.crosscheck import crosscheck
+from softraster.diagnose import diagnose
+from softraster.figures import SHEETS, figure_scene
+
+
+def _plants(scene, ctx):
+    gl = sr.render(scene, "gl", ctx=ctx).color
+    negated = sr.DirectionalLight(-scene.light.direction, scene.light.diffuse, scene.light.ambient, normalize=False)
+    yield "rows flipped", np.ascontiguousarray(gl[::-1])
+    yield "light negated", sr.render(scene.replace(light=negated), "gl", ctx=ctx).color
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--views", default=",".join(v for row in SHEETS["fig3"] for v in row))
+    parser.add_argument("--width", type=int, default=1280)
+    parser.add_argument("--height", type=int, default=720)
+    parser.add_argument("--backend", default="numpy", help="renders the program mistakes (numpy or numba)")
+    args = parser.parse_args()
+    from softraster.gl_context import create_context
+
+    ctx = create_context()
+    print(f"{args.width} x {args.height}, program mistakes rendered by {args.backend}\n")
+    print("| view | planted | unexplained | crosscheck s | diagnose s | full checks | top line |")
+    print("|---|---|---|---|---|---|---|")
+    for view in args.views.split(","):
+        scene = figure_scene(view, width=args.width, height=args.height)
+        for planted, image in _plants(scene, ctx):
+            t0 = time.perf_counter()
+            result = crosscheck(scene, image)
+            t1 = time.perf_counter()
+            d = diagnose(scene, result, backend=args.backend)
+            t2 = time.perf_counter()
+            full = sum(f.checked == "full" and f.mistake.kind == "program" for f in d.tested)
+            print(f"| {view} | {planted} | {result.unexplained:,} | {t1 - t0:.2f} | {t2 - t1:.2f} | {full} | "
+                  f"{d.lines()[0]} |", flush=True)
+    ctx.release()
+
+
+if __name__ == "__main__":
+    main()
