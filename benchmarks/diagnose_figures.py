@@ -3,8 +3,8 @@ it and diagnose it, and print a Markdown table.
 
     python benchmarks/diagnose_figures.py [--views fig3-lit-front,...] [--width 1280 --height 720]
 
-Planted mistakes: the rows flipped (an image mistake: no render) and the light negated (a
-program mistake, rendered by GL with the negated light). Times are wall-clock seconds of
+Planted mistakes, each in a GL render: the rows flipped (an image mistake: no render), the
+winding reversed and (lit views) the light negated (program mistakes: a render each). Times are wall-clock seconds of
 ``crosscheck`` and of ``diagnose`` alone. Needs OpenGL. Prints; asserts nothing.
 """
 
@@ -19,13 +19,18 @@ import softraster as sr
 from softraster.crosscheck import crosscheck
 from softraster.diagnose import diagnose
 from softraster.figures import SHEETS, figure_scene
+from softraster.mesh import SimpleMeshData
 
 
 def _plants(scene, ctx):
     gl = sr.render(scene, "gl", ctx=ctx).color
-    negated = sr.DirectionalLight(-scene.light.direction, scene.light.diffuse, scene.light.ambient, normalize=False)
     yield "rows flipped", np.ascontiguousarray(gl[::-1])
-    yield "light negated", sr.render(scene.replace(light=negated), "gl", ctx=ctx).color
+    mesh = scene.draws[0].mesh
+    cw = SimpleMeshData(mesh.positions, mesh.colors, mesh.normals, mesh.indices.reshape(-1, 3)[:, ::-1].ravel())
+    yield "winding reversed", sr.render(scene.replace(draws=[sr.Draw(cw, shading=scene.draws[0].shading)]), "gl", ctx=ctx).color
+    if scene.draws[0].shading == "lit":
+        negated = sr.DirectionalLight(-scene.light.direction, scene.light.diffuse, scene.light.ambient, normalize=False)
+        yield "light negated", sr.render(scene.replace(light=negated), "gl", ctx=ctx).color
 
 
 def main() -> None:

@@ -6,13 +6,14 @@ Each known mistake is one small function in a registry (:data:`MISTAKES`):
   with that mistake (rows flipped, BGR, sRGB missing, ...): the re-check needs no render;
 * **program mistakes** edit the scene into the program with that mistake (normal matrix
   without the inverse, culling off, ...): the re-check renders the edited scene;
-* **file mistakes** look at the file alone (a JPEG, a non-opaque alpha channel).
+* **file mistakes** look at the file alone (a JPEG); a **warning** too (a non-opaque alpha).
 
 :func:`diagnose` re-checks the image under each mistake in turn. A mistake is reported when,
 assumed, it leaves at most :data:`REPORT_LEFTOVER` (1 %) of the unexplained pixels
 unexplained; its *share* is ``1 - leftover / unexplained`` (pixels that the mistake breaks
-count against it). Program mistakes are screened cheaply first, against the mistaken
-render's colour alone (:func:`_screen`); only the best :data:`FULL_CHECKS` get full bounds.
+count against it). Image mistakes come first; program mistakes, a render each, only when
+no image mistake explains the differences. They are screened against the mistaken render's
+colour alone (:func:`_screen`); only the best :data:`FULL_CHECKS` get full bounds.
 
 Adding a mistake is adding one decorated function (and its test in ``tests/test_diagnose.py``).
 A different image size is caught before anything is rendered (:func:`size_mismatch`).
@@ -431,10 +432,11 @@ class Diagnosis:
 def _screen(other, reference, admitted, mistaken) -> int:
     """Pixels a mistaken render's colour leaves unexplained, estimated from above: where it
     equals the reference, the reference's verdict stands; elsewhere it must be within one
-    code of ``other``."""
-    same = np.all(mistaken == reference, axis=2)
-    near = np.abs(mistaken.astype(np.int16) - other).max(axis=2) <= 1
-    return int((~np.where(same, admitted, near)).sum())
+    code of ``other`` ((H, W, 3) int16; the rest (H, W, 3) uint8, ``admitted`` (H, W) bool)."""
+    differs = np.any(mistaken != reference, axis=2)
+    where = np.nonzero(differs)  # usually a small part of the frame: only there is colour compared
+    far = np.abs(mistaken[where].astype(np.int16) - other[where]).max(axis=1) > 1
+    return int((~admitted & ~differs).sum()) + int(far.sum())
 
 
 def diagnose(scene: Scene, result, facts: ImageFacts | None = None, backend: str = "numpy") -> Diagnosis:
@@ -468,8 +470,9 @@ def diagnose(scene: Scene, result, facts: ImageFacts | None = None, backend: str
             detail = m.apply(evidence)
             if detail is not None:
                 tested.append(Finding(m, None, m.kind, detail))
-        elif unexplained == 0:
-            continue
+        elif unexplained == 0 or (m.kind == "program" and any(
+                f.checked == "full" and f.leftover <= REPORT_LEFTOVER * unexplained for f in tested)):
+            continue  # nothing to explain, or an image mistake explains it: no renders needed
         elif m.kind == "image":
             bounds = m.apply(result.tolerance.lower, result.tolerance.upper, evidence)
             if bounds is not None:
