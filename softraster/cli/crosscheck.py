@@ -122,7 +122,7 @@ def _check_views(args, job, building) -> int:
     failed = 0
     for view, scene in job.views:
         other, name = _other_image(args, scene, view)
-        result = crosscheck(scene, other, other_name=name, subpixel_bits=args.subpixel_bits)
+        result = crosscheck(scene, other, other_name=name, subpixel_bits=args.subpixel_bits, scene_name=view)
         result.diagnosis = diagnose(scene, result, args.facts)
         print(f"{view}: {result.summary()}" + "".join(f"\n  {s}" for s in result.diagnosis.lines()), flush=True)
         if building is not None:
