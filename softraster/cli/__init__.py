@@ -26,6 +26,7 @@ COMMANDS = {
     "explain": "explain",
     "bench": "bench",
     "refimages": "refimages",
+    "batch": "batch",
 }
 
 
