@@ -61,8 +61,10 @@ class Fragment:
     color, normal : the interpolated (perspective-correct) v2fColor and v2fNormal
     shader_output : the fragment shader's oColor (float32, before the colour buffer clamps)
     code : the 8-bit value it would store (clamped, sRGB-encoded when sRGB is on)
-    depth_test : "passed" or "failed"; ``held`` what the buffer held when it was tested:
-        ``[draw, triangle]`` or ``None`` for the cleared buffer
+    depth_test : "passed", "failed", or "off" (GL_DEPTH_TEST off: every fragment is
+        written); ``held`` what the pixel held when the fragment arrived: ``[draw,
+        triangle]`` or ``None`` for the clear; ``held_depth24`` the depth buffer's value
+        then (``2**24 - 1`` cleared; ``None`` with the test off)
     """
 
     draw: int
@@ -78,6 +80,7 @@ class Fragment:
     code: list
     depth_test: str
     held: list | None
+    held_depth24: int | None
 
 
 @dataclass
@@ -233,7 +236,7 @@ def explain_pixels(scene: Scene, pixels, against=None, against_name: str = "imag
     for hist in out:
         x, y = hist.x, hist.y
         _depth_test(scene, hist.fragments)
-        winners = [f for f in hist.fragments if f.depth_test == "passed"]
+        winners = [f for f in hist.fragments if f.depth_test != "failed"]
         hist.final_code = winners[-1].code if winners else hist.clear_code
         hist.final_from = [winners[-1].draw, winners[-1].triangle] if winners else None
         j, i = y - origin[1], x - origin[0]
@@ -360,7 +363,7 @@ class _DrawAtPixels:
             seq = int(geom.seq[r])
             out.append(Fragment(self.d, seq - self.first_seq, seq, bool(geom.clipped[r]), cs, float(z[i]),
                                 int(d24[i]), _floats(v[i, :3]), _floats(v[i, 3:]), _floats(shaded[i]),
-                                _codes(codes[i]), "", None))
+                                _codes(codes[i]), "", None, None))
         return out
 
     def _clipped_away(self, x: int, y: int) -> list:
@@ -396,8 +399,10 @@ def _depth_test(scene: Scene, fragments: list) -> None:
     for f in fragments:
         key = depth.fragment_keys(np.array([f.depth24]), np.array([f.seq]), scene.depth_test)
         f.held = held
+        if scene.depth_test:
+            f.held_depth24 = int(buffer[0] >> np.uint64(depth.SEQ_BITS))
         if depth.depth_test(buffer, at, key)[0]:
-            f.depth_test, held = "passed", [f.draw, f.triangle]
+            f.depth_test, held = ("passed" if scene.depth_test else "off"), [f.draw, f.triangle]
         else:
             f.depth_test = "failed"
 
@@ -539,8 +544,14 @@ def _text_lines(h: PixelHistory):
         yield "  no triangle covers the pixel centre"
     for f in h.fragments:
         piece = ", a piece left by clipping" if f.piece else ""
-        held = "the cleared buffer" if f.held is None else f"draw {f.held[0]} triangle {f.held[1]}"
-        yield f"  draw {f.draw} triangle {f.triangle}{piece}: depth test {f.depth_test} against {held}"
+        held = "the clear" if f.held is None else f"draw {f.held[0]} triangle {f.held[1]}"
+        if f.held == [f.draw, f.triangle]:
+            held += " (an earlier piece of it: equal depth, GL_LESS keeps the first)"
+        if f.depth_test == "off":
+            test = f"no depth test (GL_DEPTH_TEST off): written over {held}"
+        else:
+            test = f"depth test {f.depth_test} against {held} (buffer {f.held_depth24})"
+        yield f"  draw {f.draw} triangle {f.triangle}{piece}: {test}"
         yield "    corners (px, y down): " + "  ".join(f"v{c.vertex} ({c.x:.4f}, {c.y:.4f}) z {c.z:.7f}" for c in f.corners)
         yield "    barycentrics " + _vec([c.bary for c in f.corners]) + f"  depth {f.depth:.7f} = {f.depth24} / 2^24-1"
         yield f"    colour {_vec(f.color)}  normal {_vec(f.normal)}"

@@ -11,9 +11,13 @@ import json
 
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from test_crosscheck import wild_scenes
 
 import softraster as sr
 from softraster.cli import main
+from softraster.explain import explain_pixels
 from softraster.figures import figure_scene
 from softraster.testing import flat_scene, pixels_to_ndc, triangle_soup
 from softraster.tolerance import compute_tolerance
@@ -53,6 +57,7 @@ def test_two_overlapping_triangles_the_far_one_first():
     far, near = h.fragments
     assert (far.depth, far.depth24) == (0.75, round(0.75 * DEPTH_MAX))
     assert (near.depth, near.depth24) == (0.25, round(0.25 * DEPTH_MAX))
+    assert (far.held_depth24, near.held_depth24) == (DEPTH_MAX, far.depth24)
     # centre (4.5, 4.5) in the triangle with corners (2, 2), (2, 10), (10, 2)
     assert {(c.x, c.y): c.bary for c in near.corners} == {(2.0, 2.0): 0.375, (2.0, 10.0): 0.3125, (10.0, 2.0): 0.3125}
     assert (near.color, near.shader_output, near.code) == (list(GREEN), list(GREEN), [0, 255, 0])
@@ -73,8 +78,10 @@ def test_equal_depth_the_later_draw_fails_and_depth_off_the_later_wins():
     h = sr.explain(flat_scene(draws, 12, 12), 4, 4)
     assert [summary(f) for f in h.fragments] == [(0, 0, "passed", None), (1, 0, "failed", [0, 0])]
     assert "depth" in h.bounds.reasons  # two surfaces at one depth: either may show
+    assert [f.held_depth24 for f in h.fragments] == [DEPTH_MAX, round(0.625 * DEPTH_MAX)]
     h = sr.explain(flat_scene(draws, 12, 12, depth_test=False), 4, 4)
-    assert [summary(f) for f in h.fragments] == [(0, 0, "passed", None), (1, 0, "passed", [0, 0])]
+    assert [summary(f) for f in h.fragments] == [(0, 0, "off", None), (1, 0, "off", [0, 0])]
+    assert [f.held_depth24 for f in h.fragments] == [None, None]
     assert h.final_code == [0, 255, 0]
 
 
@@ -117,6 +124,24 @@ def test_clipped_at_the_near_plane():
     assert [(f.draw, f.triangle, f.piece, f.depth_test) for f in inside.fragments] == [(0, 0, True, "passed")]
     assert inside.fragments[0].depth24 == round(0.75 * DEPTH_MAX)
     assert inside.skipped == []
+
+
+def test_clipped_at_the_near_plane_in_perspective_every_pixel_is_drawn_or_clipped_away():
+    # the eye at the origin looking down -z (near plane 0.1): a wall receding from 0.05 on the
+    # left to 0.15 on the right, wider and taller than the view, crosses the near plane
+    a, b = -0.05, -0.15
+    pos = np.array([[-0.2, -1, a], [0.2, -1, b], [0.2, 1, b], [-0.2, -1, a], [0.2, 1, b], [-0.2, 1, a]], F32)
+    scene = sr.Scene([sr.Draw(triangle_soup(pos, RED))], width=32, height=18, camera=np.eye(4, dtype=F32),
+                     cull_back_faces=False)
+    covered = sr.render(scene).covered
+    assert 0 < covered.sum() < covered.size
+    for h in explain_pixels(scene, [(x, y) for y in (0, 9, 17) for x in range(32)]):
+        away = [s for s in h.skipped if s.why == "clipped away"]
+        if covered[h.y, h.x]:
+            assert away == [] and all(f.piece for f in h.fragments), (h.x, h.y)
+        else:
+            assert h.fragments == [] and [s.triangle for s in away] in ([0], [1], [0, 1]), (h.x, h.y)
+            assert all("in front of the near plane" in s.detail for s in away)
 
 
 def _check_every_pixel(scene, against=None):
@@ -187,7 +212,7 @@ def test_to_dict_is_json_and_the_text_names_every_event():
     d = json.loads(json.dumps(h.to_dict()))
     assert d["final_code"] == [0, 255, 0] and d["fragments"][1]["held"] == [0, h.fragments[0].triangle]
     text = h.format_text()
-    assert "draw 1 triangle 0: depth test passed against draw 0 triangle" in text
+    assert f"draw 1 triangle 0: depth test passed against draw 0 triangle {h.fragments[0].triangle} (buffer 12582911)" in text
     assert "final: (0, 255, 0) from draw 1 triangle 0" in text
 
 
@@ -231,8 +256,6 @@ def test_cli_explain_negative_pixel_is_an_argument_error(capsys):
 
 
 def test_explain_pixels_gives_the_histories_explain_gives_one_by_one():
-    from softraster.explain import explain_pixels
-
     scene = figure_scene("fig2-default", width=96, height=54)
     full = compute_tolerance(scene)
     pixels = [(48, 27), (10, 40), (47, 20), (95, 53), (0, 0)]
@@ -250,3 +273,25 @@ def test_a_window_of_the_tolerance_equals_the_whole_frame_there():
         np.testing.assert_array_equal(got, want[20:58, 61:99])
     with pytest.raises(ValueError, match=r"window \(5, 4, 0, 0\) .* is not a box inside the 160x90 frame"):
         compute_tolerance(scene, window=(5, 4, 0, 0))
+
+
+@settings(max_examples=15, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(scene=wild_scenes(), seed=st.integers(0, 2**32 - 1))
+def test_random_scenes_final_values_owners_and_bounds_equal_the_frame(scene, seed):
+    """Triangles inside, across and beyond the viewport and the near plane, every GL state:
+    at covered and uncovered pixels, the history ends in the frame's value and owner, and
+    its bounds (computed for the pixels' box only) are the whole frame's."""
+    frame = sr.render(scene)
+    full = compute_tolerance(scene)
+    rng = np.random.default_rng(seed)
+    covered = np.argwhere(frame.covered)
+    picks = [covered[i] for i in rng.choice(len(covered), min(len(covered), 24), replace=False)] if len(covered) else []
+    picks += [rng.integers(0, (scene.height, scene.width)) for _ in range(6)]
+    pixels = [(int(x), int(y)) for y, x in picks]
+    for h in explain_pixels(scene, pixels):
+        x, y = h.x, h.y
+        assert h.final_code == frame.color[y, x].tolist(), (x, y)
+        owner = None if frame.primitive[y, x] < 0 else [int(frame.draw_index()[y, x]), int(frame.triangle_index()[y, x])]
+        assert h.final_from == owner, (x, y)
+        assert (h.bounds.lower, h.bounds.upper) == (full.lower[y, x].tolist(), full.upper[y, x].tolist()), (x, y)
+        assert h.bounds.reasons == [n for b, n in ((1, "edge"), (2, "depth"), (4, "interpolation")) if full.reason[y, x] & b]
