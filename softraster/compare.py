@@ -42,7 +42,7 @@ def as_rgb8(img, name: str = "image") -> np.ndarray:
 
     Returns
     -------
-    (H, W, 3) uint8 ndarray
+    (H, W, 3) uint8 ndarray (``(H, W, 4)`` with ``alpha`` for a file with alpha)
         A view of ``img`` where possible, never a modified copy of the caller's data.
     """
     arr = np.asarray(img)
@@ -59,7 +59,7 @@ def as_rgb8(img, name: str = "image") -> np.ndarray:
     return arr[:, :, :3]
 
 
-def load_image(path) -> np.ndarray:
+def load_image(path, alpha: bool = False) -> np.ndarray:
     """Read an image file as ``(H, W, 3) uint8`` sRGB, row 0 at the top.
 
     Parameters
@@ -68,10 +68,13 @@ def load_image(path) -> np.ndarray:
         A ``.npy`` file holding a uint8 array of a shape :func:`as_rgb8` accepts (a
         softraster frame saved with ``np.save``), or any 8-bit image Pillow reads (PNG,
         with or without alpha, grayscale or palette). Alpha is dropped, not composited.
+    alpha : bool
+        Keep an alpha channel the file has (a transparent palette entry counts): the
+        result is then ``(H, W, 4)`` for such a file, ``(H, W, 3)`` for the others.
 
     Returns
     -------
-    (H, W, 3) uint8 ndarray
+    (H, W, 3) uint8 ndarray (``(H, W, 4)`` with ``alpha`` for a file with alpha)
 
     Raises
     ------
@@ -89,6 +92,8 @@ def load_image(path) -> np.ndarray:
             arr = np.load(path, allow_pickle=False)  # never run code from a data file
         except (OSError, ValueError, EOFError) as exc:
             raise ValueError(f"{path}: not a readable .npy file ({exc})") from None
+        if alpha and arr.ndim == 3 and arr.shape[2] == 4 and arr.dtype == np.uint8:
+            return np.ascontiguousarray(arr)
         return np.ascontiguousarray(as_rgb8(arr, name=str(path)))
 
     from PIL import Image, UnidentifiedImageError  # Pillow only when a picture is read
@@ -100,6 +105,9 @@ def load_image(path) -> np.ndarray:
                     f"{path}: image mode {im.mode!r} is not 8 bits per channel; "
                     "expected an 8-bit RGB, RGBA, grayscale or palette image"
                 )
+            has_alpha = "A" in im.getbands() or "transparency" in im.info
+            if alpha and has_alpha:
+                return np.asarray(im.convert("RGBA"), dtype=np.uint8)
             rgb = np.asarray(im.convert("RGB"), dtype=np.uint8)
     except UnidentifiedImageError:
         raise ValueError(f"{path}: not an image file Pillow can read") from None
@@ -354,7 +362,7 @@ def diff_heatmap(a, b) -> np.ndarray:
 
     Returns
     -------
-    (H, W, 3) uint8 ndarray
+    (H, W, 3) uint8 ndarray (``(H, W, 4)`` with ``alpha`` for a file with alpha)
         Row 0 at the top, like the inputs.
     """
     return _HEAT_LUT[max_channel_diff(a, b)]

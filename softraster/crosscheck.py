@@ -37,7 +37,7 @@ CLASS_COLOURS = np.array([[0, 0, 0], [40, 90, 220], [255, 200, 0], [0, 220, 220]
 class CrosscheckResult:
     """The verdict on one image.
 
-    reference : Frame -- the reference render
+    reference : Frame -- the reference render (or a stored one: ``color``, ``covered``, ``renderer``)
     other : (H, W, 3) uint8 -- the image under test
     tolerance : Tolerance
     classes : (H, W) uint8 -- index into :data:`CLASSES` for every pixel
@@ -119,8 +119,12 @@ def classify(reference: np.ndarray, other: np.ndarray, tolerance: Tolerance) -> 
 
 
 def crosscheck(scene: Scene, other: np.ndarray, other_name: str = "image", subpixel_bits: int = 8,
-               reference: Frame | None = None) -> CrosscheckResult:
-    """Sort every pixel of ``other`` ((H, W, 3) uint8, row 0 at the top) against ``scene``'s reference."""
+               reference: Frame | None = None, tolerance: Tolerance | None = None) -> CrosscheckResult:
+    """Sort every pixel of ``other`` ((H, W, 3) uint8, row 0 at the top) against ``scene``'s reference.
+
+    ``reference`` and ``tolerance``, when given (a stored reference), are used instead of
+    rendering them; ``reference`` needs only ``color``, ``covered`` and ``renderer``.
+    """
     from .render import render
 
     other = np.asarray(other)
@@ -128,7 +132,8 @@ def crosscheck(scene: Scene, other: np.ndarray, other_name: str = "image", subpi
         raise ValueError(f"crosscheck: expected an (H, W, 3) uint8 image, got {other.dtype} {other.shape}")
     if reference is None:
         reference = render(scene, "numpy")
-    tolerance = compute_tolerance(scene, subpixel_bits)
+    if tolerance is None:
+        tolerance = compute_tolerance(scene, subpixel_bits)
     return CrosscheckResult(reference, other, tolerance, classify(reference.color, other, tolerance), other_name)
 
 

@@ -60,6 +60,13 @@ class Frame:
         """``(H, W) bool``: pixels some triangle wrote."""
         return self.primitive >= 0
 
+    def __repr__(self) -> str:
+        """Size, renderer and counts, never the arrays."""
+        draws = len(self.draw_offsets) - 1
+        bounds = f", tolerance for {self.tolerance.subpixel_bits} sub-pixel bits" if self.tolerance is not None else ""
+        return (f"Frame({self.width}x{self.height}, renderer={self.renderer!r}, {draws:,} draw{'s' if draws != 1 else ''}, "
+                f"{int(self.covered.sum()):,} covered pixels{bounds})")
+
     def draw_index(self) -> np.ndarray:
         """``(H, W) int64``: which draw wrote each pixel, -1 for none."""
         d = np.searchsorted(self.draw_offsets, self.primitive, side="right") - 1

@@ -48,6 +48,26 @@ def _vec3(value, what: str) -> np.ndarray:
     return v
 
 
+def _short(v) -> str:
+    """Numbers for a repr: 4 significant digits, no array syntax."""
+    a = np.asarray(v, dtype=np.float64)
+    if a.ndim == 0:
+        return f"{float(a):.4g}"
+    if a.ndim == 1 and a.size == 3 and np.all(a == a[0]):  # a grey
+        return _short(a[0])
+    return "(" + ", ".join(_short(x) for x in a) + ")"
+
+
+def _short_matrix(m) -> str:
+    """``identity``, ``translate(x, y, z)`` or the rows, for a repr."""
+    m = np.asarray(m)
+    if np.array_equal(m, np.eye(4)):
+        return "identity"
+    if np.array_equal(m[:3, :3], np.eye(3)) and np.array_equal(m[3], [0, 0, 0, 1]):
+        return f"translate{_short(m[:3, 3])}"
+    return "[" + ", ".join(_short(row) for row in m) + "]"
+
+
 @dataclass(frozen=True, eq=False)
 class Draw:
     """One draw call: a mesh, its ``model2world`` (4, 4) float32, and its fragment shader.
@@ -67,6 +87,12 @@ class Draw:
         object.__setattr__(self, "model2world", _matrix44(self.model2world, "Draw.model2world"))
         if self.shading not in SHADINGS:
             raise SceneError(f"Draw.shading: expected one of {SHADINGS}, got {self.shading!r}")
+
+    def __repr__(self) -> str:
+        m = self.mesh
+        kind = "indexed" if m.is_indexed else "soup"
+        return (f"Draw({kind} mesh of {m.vertex_count:,} vertices, {m.triangle_count:,} triangles, "
+                f"model2world={_short_matrix(self.model2world)}, shading={self.shading!r})")
 
     def normal_matrix(self) -> np.ndarray:
         """``(3, 3) float32`` normal matrix of ``model2world`` (raises if it is singular)."""
@@ -90,6 +116,9 @@ class OrbitCamera:
             # finite as float32: the matrices are float32
             if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)) or not abs(v) < 3.4e38:
                 raise SceneError(f"OrbitCamera.{name} must be a finite number, got {v!r}")
+
+    def __repr__(self) -> str:
+        return f"OrbitCamera(phi={_short(self.phi)}, theta={_short(self.theta)}, radius={_short(self.radius)})"
 
     @property
     def world2camera(self) -> np.ndarray:
@@ -122,6 +151,9 @@ class DirectionalLight:
         object.__setattr__(self, "direction", vmlib.normalize(d * scale))
         object.__setattr__(self, "diffuse", _vec3(self.diffuse, "DirectionalLight.diffuse"))
         object.__setattr__(self, "ambient", _vec3(self.ambient, "DirectionalLight.ambient"))
+
+    def __repr__(self) -> str:
+        return f"DirectionalLight({_short(self.direction)}, diffuse={_short(self.diffuse)}, ambient={_short(self.ambient)})"
 
 
 @dataclass(frozen=True, eq=False)
@@ -201,6 +233,21 @@ class Scene:
         """``(uProjCameraWorld (4, 4), uNormalMatrix (3, 3))`` for one draw, float32, row-major."""
         proj_camera_world = self.projection_matrix @ self.world2camera @ draw.model2world
         return proj_camera_world.astype(F32), draw.normal_matrix()
+
+    def __repr__(self) -> str:
+        """Sizes and key values, never arrays: short enough to read in a test failure."""
+        meshes = len({id(d.mesh) for d in self.draws})
+        shadings = ", ".join(f"{sum(d.shading == s for d in self.draws)} {s}" for s in SHADINGS
+                             if any(d.shading == s for d in self.draws))
+        triangles = sum(d.mesh.triangle_count for d in self.draws)
+        draws = f"{len(self.draws):,} draw{'s' if len(self.draws) != 1 else ''}" + (f" ({shadings})" if shadings else "")
+        camera = repr(self.camera) if isinstance(self.camera, OrbitCamera) else f"matrix {_short_matrix(self.camera)}"
+        projection = "default" if self.projection is None else _short_matrix(self.projection)
+        state = ", ".join(("" if getattr(self, k) else "no ") + what for k, what in
+                          (("depth_test", "depth test"), ("cull_back_faces", "culling"), ("srgb", "sRGB")))
+        return (f"Scene({self.width}x{self.height}, {draws} of {meshes} mesh{'es' if meshes != 1 else ''}, "
+                f"{triangles:,} triangles, camera={camera}, projection={projection}, light={self.light!r}, "
+                f"clear={_short(self.clear_color)}, {state})")
 
     def replace(self, **changes) -> "Scene":
         """A copy with some fields changed (validated again)."""

@@ -107,10 +107,11 @@ def test_wrong_normal_matrix_is_unexplained(monkeypatch):
 def test_assert_matches_reference_reports(tmp_path):
     scene = _scene("fig2-bottom")
     good = sr.render(scene).color
-    assert assert_matches_reference(good, scene).ok
+    # (in a pytest session each check of one test needs its own name: it names the stored reference)
+    assert assert_matches_reference(good, scene, name="good").ok
     bad = sr.render(scene.replace(srgb=False)).color
     with pytest.raises(AssertionError, match=r"unexplained [1-9][\d,]*.*\nreport: .*index.html"):
-        assert_matches_reference(bad, scene, report_dir=tmp_path / "r")
+        assert_matches_reference(bad, scene, report_dir=tmp_path / "r", name="bad")
     report = json.loads((tmp_path / "r" / "report.json").read_text())
     assert report["ok"] is False and report["counts"]["unexplained"] > 0
     assert (tmp_path / "r" / "classes.png").exists()

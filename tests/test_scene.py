@@ -316,3 +316,26 @@ def test_meshes_are_valid_simple_mesh_data(mesh):
     np.testing.assert_allclose(np.linalg.norm(mesh.normals, axis=1), 1, atol=1e-6)
     if mesh.is_indexed:
         assert mesh.indices.max() < mesh.vertex_count
+
+
+# ---- reprs: short enough to read in a test failure -------------------------------------------
+
+
+def test_reprs_show_sizes_and_key_values_not_arrays():
+    from softraster.figures import figure_scene
+
+    roll = figure_scene("fig4-roll")
+    text = repr(roll)
+    assert len(text) < 300 and "array" not in text
+    for part in ("1280x720", "400 draws (400 lit) of 1 mesh", "69,188,800 triangles",
+                 "camera=OrbitCamera(phi=0, theta=0.75, radius=60)", "projection=default", "ambient=0.05",
+                 "clear=0.2", "depth test, culling, sRGB"):
+        assert part in text
+    assert repr(roll.draws[0]) == ("Draw(indexed mesh of 86,488 vertices, 172,972 triangles, "
+                                   "model2world=translate(-23.75, 0, -23.75), shading='lit')")
+    flat = sr.Scene([], camera=np.eye(4), projection=np.eye(4), depth_test=False, srgb=False)
+    assert "camera=matrix identity, projection=identity" in repr(flat) and "no depth test, culling, no sRGB" in repr(flat)
+    small = figure_scene("fig2-top", width=160, height=90)
+    frame = sr.render(small, tolerance=True)
+    assert repr(frame) == (f"Frame(160x90, renderer='softraster numpy', 1 draw, {int(frame.covered.sum()):,} covered pixels, "
+                           "tolerance for 8 sub-pixel bits)")

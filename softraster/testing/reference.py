@@ -1,45 +1,201 @@
-"""``assert_matches_reference``: one line in a user's test suite to check a GPU's picture."""
+"""``assert_matches_reference``: one line in a user's test suite to check a GPU's picture.
+
+The pieces are shared with the pytest plugin (:mod:`softraster.testing.plugin`): what the
+scene argument names (:func:`resolve_scene`), what the image argument holds
+(:func:`image_under_test`), the failure (:class:`ReferenceMismatch`, its message from
+:func:`failure_message`). Inside a pytest session with the plugin (installed with
+softraster), ``assert_matches_reference`` goes through the session: it uses the stored
+references, writes its report into the session's results folder and appears in the summary.
+"""
 
 from __future__ import annotations
 
-import tempfile
+import difflib
 from pathlib import Path
 
 import numpy as np
 
-from ..crosscheck import CrosscheckResult, crosscheck, write_report
+from ..crosscheck import UNEXPLAINED, CrosscheckResult
 from ..scene import Scene
 
+ORIGINS = ("upper", "lower")
 
-def assert_matches_reference(image, scene: Scene, subpixel_bits: int = 8, report_dir=None,
-                             max_unexplained: int = 0) -> CrosscheckResult:
+#: the sessions of the pytest plugin now running, innermost last (pytester nests them)
+_SESSIONS: list = []
+
+
+class ReferenceMismatch(AssertionError):
+    """The image is not a correct rendering of the scene; ``str()`` has the counts and the report."""
+
+    def __init__(self, message: str, result: CrosscheckResult, report: Path | None):
+        super().__init__(message)
+        self.result, self.report = result, report
+
+
+def resolve_scene(scene, width: int | None = None, height: int | None = None, mode: str | None = None) -> tuple[str, Scene]:
+    """``(label, Scene)`` for a ``Scene``, a figure view name (``"fig2-top"``) or a scene file path.
+
+    ``width``, ``height`` (the projection's aspect follows) and ``mode`` (``"indexed"`` or
+    ``"soup"``) apply to figure names and scene files, as the CLI's options do; a ``Scene``
+    is taken as it is. The label names the scene in messages: the figure name, the file
+    name, or ``"Scene"``.
+    """
+    from ..figures import FIGURES, SHEETS, figure_scene
+
+    if isinstance(scene, Scene):
+        if (width, height, mode) != (None, None, None):
+            raise TypeError("width, height and mode apply to a figure name or a scene file; "
+                            "for a Scene use scene.replace(width=..., height=...)")
+        return "Scene", scene
+    if not isinstance(scene, (str, Path)):
+        raise TypeError(f"scene: expected a Scene, a figure name or a scene file path, got {type(scene).__name__}")
+    name = str(scene)
+    size = {k: v for k, v in (("width", width), ("height", height)) if v is not None}
+    if name in FIGURES:
+        return name, figure_scene(name, mode=mode or "indexed", **size)
+    if name in SHEETS:
+        views = ", ".join(v for row in SHEETS[name] for v in row)
+        raise ValueError(f"{name!r} is a sheet of several views; check one view at a time: {views}")
+    path = Path(scene)
+    if path.suffix.lower() == ".toml" or path.is_file():
+        from ..scenefile import load_scene_file
+
+        return path.name, load_scene_file(path, width=width, height=height, mode=mode)
+    close = difflib.get_close_matches(name, list(FIGURES), n=1, cutoff=0.6)
+    hint = f" (did you mean {close[0]!r}?)" if close else ""
+    raise ValueError(f"unknown scene {name!r}{hint}: not a figure view ('softraster scenes' lists them) "
+                     "or a scene file")
+
+
+def image_under_test(image, origin: str = "upper") -> tuple[str, np.ndarray]:
+    """``(name, (H, W, 3) uint8)``: the picture to check, row 0 at the top.
+
+    Parameters
+    ----------
+    image : (H, W, 3) or (H, W, 4) uint8 array, or a path to a PNG (or ``.npy``)
+        An alpha channel must be opaque (255) everywhere and is then dropped: a GL readback
+        with ``GL_RGBA`` carries one. Where it is not, the error names the first such pixel.
+    origin : {"upper", "lower"}
+        Where row 0 of ``image`` is: ``"upper"`` (images, PNGs) or ``"lower"``
+        (``glReadPixels`` output, which starts at the bottom row): flipped here.
+    """
+    from ..compare import load_image
+
+    if origin not in ORIGINS:
+        raise ValueError(f"origin: expected 'upper' (row 0 at the top) or 'lower' (glReadPixels' bottom-up rows), got {origin!r}")
+    if isinstance(image, (str, Path)):
+        name, arr = str(image), load_image(image, alpha=True)
+    else:
+        name, arr = "image", np.asarray(image)
+        if arr.dtype != np.uint8:
+            raise ValueError(f"image: expected uint8 pixels, got dtype {arr.dtype} with shape {arr.shape} "
+                             "(convert a float readback with np.round(x * 255).astype(np.uint8))")
+        if arr.ndim != 3 or arr.shape[2] not in (3, 4) or 0 in arr.shape[:2]:
+            raise ValueError(f"image: expected shape (H, W, 3) or (H, W, 4), got {arr.shape}")
+    if origin == "lower":
+        arr = arr[::-1]
+    if arr.shape[2] == 4:
+        transparent = arr[:, :, 3] != 255
+        if transparent.any():
+            y, x = np.unravel_index(int(np.argmax(transparent)), transparent.shape)
+            where = f" (array row {arr.shape[0] - 1 - y} of the bottom-up input)" if origin == "lower" else ""
+            raise ValueError(
+                f"{name}: alpha is not opaque at pixel x={x}, y={y}{where}, alpha {int(arr[y, x, 3])} "
+                f"({int(transparent.sum()):,} such pixels, row 0 at the top); softraster checks the colour of an opaque "
+                "framebuffer: read back GL_RGB, or clear and draw with alpha 1"
+            )
+        arr = arr[:, :, :3]
+    return name, np.ascontiguousarray(arr)
+
+
+def check_size(image: np.ndarray, scene: Scene, label: str) -> None:
+    """Refuse, before any rendering, an image that is not the scene's size."""
+    h, w = image.shape[:2]
+    if (w, h) != (scene.width, scene.height):
+        fix = f"pass width={w}, height={h}" if label != "Scene" else f"use scene.replace(width={w}, height={h})"
+        raise ValueError(f"the image is {w}x{h} but {label} is {scene.width}x{scene.height} (width x height): {fix} "
+                         "to check it at the image's size")
+
+
+def likely_cause(result: CrosscheckResult, scene: Scene) -> str | None:
+    """The mistake the diagnosis names for ``result``'s unexplained pixels, as one line, or ``None``.
+
+    The hook for :mod:`softraster.diagnose` (whole-image and program mistakes): used where
+    that module is installed, silent where it is not.
+    """
+    try:
+        from .. import diagnose  # noqa: F401  (a later module; see the docstring)
+    except ImportError:
+        return None
+    return None
+
+
+def failure_message(label: str, result: CrosscheckResult, report: Path | None, cause: str | None) -> str:
+    """What a failed check says: one line of verdict, the counts, the likely cause, the report."""
+    ys, xs = np.nonzero(result.classes == UNEXPLAINED)
+    first = f"; first at x={int(xs[0])}, y={int(ys[0])}" if len(xs) else ""
+    lines = [f"{label} ({result.classes.shape[1]}x{result.classes.shape[0]}): "
+             f"{result.unexplained:,} pixels no correct implementation produces{first}",
+             result.summary()]
+    if cause:
+        lines.append(f"likely cause: {cause}")
+    if report is not None:
+        lines.append(f"report: {report}")
+    return "\n".join(lines)
+
+
+def render_reference(scene: Scene, subpixel_bits: int):
+    """The reference frame of ``scene`` with its bounds (``frame.tolerance``), by the NumPy definition."""
+    from ..render import render  # looked up at each call, so that a test can count the calls
+
+    return render(scene, "numpy", tolerance=subpixel_bits)
+
+
+def assert_matches_reference(image, scene, subpixel_bits: int = 8, report_dir=None, max_unexplained: int = 0, *,
+                             origin: str = "upper", name: str | None = None, width: int | None = None,
+                             height: int | None = None, mode: str | None = None) -> CrosscheckResult:
     """Fail unless ``image`` is a correct rendering of ``scene``.
 
     Parameters
     ----------
-    image : (H, W, 3) uint8 array, or a path to a PNG / ``.npy``
-        The picture under test, row 0 at the top (flip ``glReadPixels`` output first).
-    scene : Scene
-        What it should show; rendered by the reference.
+    image : (H, W, 3) or (H, W, 4) uint8 array, or a path to a PNG / ``.npy``
+        The picture under test; an alpha channel must be opaque (see :func:`image_under_test`).
+    scene : Scene, figure view name (``"fig2-top"``) or scene file path (``.toml``)
+        What it should show; rendered by the reference (or read from a stored reference
+        in a pytest session, see :mod:`softraster.testing.plugin`).
     subpixel_bits : int
         Sub-pixel precision of the implementation under test (8 on most GPUs, 4 on some).
     report_dir : path, optional
-        Where to write the HTML report when the check fails (default: a new temporary folder).
+        Where to write the HTML report when the check fails. Default: in a pytest session,
+        a subfolder of its results folder; otherwise ``./crosscheck-LABEL`` (as the CLI).
     max_unexplained : int
         Unexplained pixels to tolerate (0: every difference must be explainable).
+    origin : {"upper", "lower"}
+        ``"lower"`` for ``glReadPixels`` output (row 0 at the bottom).
+    name : str, optional
+        In a pytest session, tells several checks in one test apart (their stored references).
+    width, height, mode
+        For a figure name or scene file: the size and ``"indexed"`` / ``"soup"``.
 
     Returns the :class:`~softraster.crosscheck.CrosscheckResult` when it passes; raises
-    ``AssertionError`` with the counts and the report's path when it does not.
+    :class:`ReferenceMismatch` (an ``AssertionError``) with the counts, the likely cause and
+    the report's path when it does not; ``ValueError`` for an unusable image or scene.
     """
-    if isinstance(image, (str, Path)):
-        from ..compare import load_image
+    __tracebackhide__ = True
+    if _SESSIONS and _SESSIONS[-1].current is not None:
+        return _SESSIONS[-1].check(image, scene, name=name, origin=origin, subpixel_bits=subpixel_bits,
+                                   max_unexplained=max_unexplained, report_dir=report_dir, width=width,
+                                   height=height, mode=mode)
+    from ..crosscheck import crosscheck, write_report
 
-        name, image = str(image), load_image(image)
-    else:
-        name, image = "image", np.asarray(image)
-    result = crosscheck(scene, image, other_name=name, subpixel_bits=subpixel_bits)
+    label, scene = resolve_scene(scene, width, height, mode)
+    other_name, other = image_under_test(image, origin)
+    check_size(other, scene, label)
+    frame = render_reference(scene, subpixel_bits)
+    result = crosscheck(scene, other, other_name=other_name, subpixel_bits=subpixel_bits, reference=frame,
+                        tolerance=frame.tolerance)
     if result.unexplained > max_unexplained:
-        folder = Path(report_dir) if report_dir is not None else Path(tempfile.mkdtemp(prefix="softraster-crosscheck-"))
+        folder = Path(report_dir) if report_dir is not None else Path(f"crosscheck-{Path(label).stem}")
         index = write_report(result, folder, overwrite=True)
-        raise AssertionError(f"{result.summary()}\nreport: {index}")
+        raise ReferenceMismatch(failure_message(label, result, index, likely_cause(result, scene)), result, index)
     return result

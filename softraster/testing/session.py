@@ -1,0 +1,275 @@
+"""One pytest session's image checks: stored references, the results folder, the records.
+
+:class:`CheckSession` does the work of the pytest plugin (:mod:`softraster.testing.plugin`),
+which only wires it to pytest's options, hooks and fixture. Per check it
+
+1. resolves the scene and the image (:mod:`softraster.testing.reference`), refusing an image
+   of the wrong size before rendering anything;
+2. takes the reference from the check's stored baseline (:mod:`softraster.testing.baseline`)
+   while the scene's content hash, the softraster version and the sub-pixel bits match;
+   renders it where there is none or it is stale (and with ``generate``, stores it);
+3. cross-checks, writes the report of a failing check into its own subfolder of the results
+   folder, and records the outcome for the session's summary.
+
+Names. A check is named by its test's node id plus the optional ``name`` (several checks in
+one test). ``tests/gpu/test_fig.py::TestX::test_view[fig2-top]`` with ``name="lit"`` stores its
+baseline as ``tests/gpu/baseline/test_fig/TestX.test_view[fig2-top]-lit.{png,npz}`` (or, with a
+baseline folder given, ``DIR/tests/gpu/test_fig/TestX.test_view[fig2-top]-lit.{png,npz}``,
+the test file's path relative to the rootdir) and writes its report, if it fails, into
+``RESULTS/tests.gpu.test_fig.TestX.test_view[fig2-top]-lit/``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import re
+import shutil
+import time
+import warnings
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+from .reference import (ReferenceMismatch, check_size, failure_message, image_under_test, likely_cause,
+                        render_reference, resolve_scene)
+
+#: the file that marks a folder as a results folder this plugin may replace
+MARKER = ".softraster-results"
+THUMBNAIL_PX = 160
+#: how the reference of a check was had
+STORED, GENERATED, STALE, RENDERED = "stored", "generated", "stale", "rendered"
+
+
+class StaleReferenceWarning(UserWarning):
+    """A stored reference no longer matches its scene (or this softraster); it was rendered afresh."""
+
+
+@dataclass
+class CheckRecord:
+    """One check's outcome, as the summary shows it (paths relative to the results folder)."""
+
+    test: str
+    name: str | None
+    key: str
+    scene: str
+    width: int
+    height: int
+    status: str  # "passed" or "failed"
+    reference: str  # STORED, GENERATED, STALE or RENDERED
+    note: str  # why a stored reference was stale
+    counts: dict
+    summary: str
+    seconds: float
+    cause: str | None = None
+    report: str | None = None
+    thumbnail: str | None = None
+    classes_thumbnail: str | None = None
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+def safe_name(text: str, limit: int = 150) -> str:
+    """``text`` as one file name: characters other than letters, digits and ``._-[]=+,`` become
+    ``_``; a long one is cut and given a short hash of the whole, so it stays unique."""
+    s = re.sub(r"[^A-Za-z0-9._\-\[\]=+,]", "_", text).lstrip(".") or "_"
+    if len(s) > limit:
+        s = s[: limit - 13] + "-" + hashlib.sha256(text.encode()).hexdigest()[:12]
+    return s
+
+
+class CheckSession:
+    """The state of one session's checks.
+
+    Parameters
+    ----------
+    rootdir : Path
+        pytest's rootdir: test paths in names are relative to it.
+    results_dir : Path
+        Replaced at :meth:`start` (only if it is empty or a results folder of this plugin),
+        made when the first file is written into it.
+    baseline_dir : Path or None
+        Where stored references live; ``None``: a ``baseline`` folder beside each test file.
+    generate : bool
+        Render every reference and store it (replacing what is stored).
+    summary : sequence of {"html", "json"}
+        Summary files to write at :meth:`finish` (thumbnails are made only when asked).
+    """
+
+    def __init__(self, rootdir, results_dir, baseline_dir=None, generate: bool = False, summary=()):
+        self.rootdir = Path(rootdir)
+        self.results_dir = Path(results_dir)
+        self.baseline_dir = Path(baseline_dir) if baseline_dir is not None else None
+        self.generate = generate
+        self.summary = tuple(summary)
+        self.records: list[CheckRecord] = []
+        #: ``(node id, test file path)`` of the test now running, set by the plugin
+        self.current: tuple[str, Path] | None = None
+        self._names: dict[str, set] = {}
+
+    # ---- the folders ---------------------------------------------------------------------
+
+    def start(self) -> None:
+        """Remove the results of the previous session; refuse a folder that is not one."""
+        d = self.results_dir
+        if not d.exists():
+            return
+        if not d.is_dir():
+            raise ValueError(f"--softraster-results-dir {d} is a file, not a folder")
+        if not (d / MARKER).is_file() and any(d.iterdir()):
+            raise ValueError(f"--softraster-results-dir {d} holds files that softraster did not write (no {MARKER} "
+                             "file in it); name an empty or new folder, softraster replaces it at each session")
+        shutil.rmtree(d)
+
+    def _results(self) -> Path:
+        if not self.results_dir.is_dir():
+            self.results_dir.mkdir(parents=True)
+            (self.results_dir / MARKER).write_text("written by softraster's pytest plugin; replaced at each session\n")
+        return self.results_dir
+
+    def _relative(self, path: Path) -> Path:
+        try:
+            return path.resolve().relative_to(self.rootdir.resolve())
+        except ValueError:
+            return Path(path.name)
+
+    def baseline_stem(self, path: Path, nodeid: str, name: str | None) -> Path:
+        """Where the check's baseline files go, without their suffixes (see the module docstring)."""
+        test = nodeid.split("::", 1)[1] if "::" in nodeid else nodeid
+        leaf = safe_name(test.replace("::", ".") + (f"-{name}" if name else ""))
+        if self.baseline_dir is None:
+            return path.parent / "baseline" / safe_name(path.stem) / leaf
+        rel = self._relative(path).with_suffix("")
+        return self.baseline_dir.joinpath(*(safe_name(p) for p in rel.parts)) / leaf
+
+    def check_key(self, path: Path, nodeid: str, name: str | None) -> str:
+        """The check's file-safe id: its results subfolder and thumbnail names."""
+        test = nodeid.split("::", 1)[1] if "::" in nodeid else nodeid
+        rel = ".".join(self._relative(path).with_suffix("").parts)
+        return safe_name(f"{rel}.{test.replace('::', '.')}" + (f"-{name}" if name else ""))
+
+    # ---- one check -----------------------------------------------------------------------
+
+    def check(self, image, scene, *, name=None, origin="upper", subpixel_bits=8, max_unexplained=0, report_dir=None,
+              width=None, height=None, mode=None):
+        """Check ``image`` against ``scene`` in the current test; see :func:`assert_matches_reference`."""
+        __tracebackhide__ = True
+        from ..crosscheck import crosscheck, write_report
+        from ..scenehash import scene_hash
+
+        if self.current is None:
+            raise RuntimeError("softraster_check: call it inside a test")
+        t0 = time.perf_counter()
+        nodeid, path = self.current
+        if name is not None and (not isinstance(name, str) or not name):
+            raise ValueError(f"name: expected a non-empty string, got {name!r}")
+        used = self._names.setdefault(nodeid, set())
+        if name in used:
+            raise ValueError(f"this test already made a check named {name!r}: give each check in one test its own "
+                             "name=... (it names the stored reference)")
+        used.add(name)
+        label, scene = resolve_scene(scene, width, height, mode)
+        other_name, other = image_under_test(image, origin)
+        check_size(other, scene, label)
+
+        stem = self.baseline_stem(path, nodeid, name)
+        reference, how, note = self._reference(stem, scene, scene_hash(scene), subpixel_bits, label)
+        result = crosscheck(scene, other, other_name=other_name, subpixel_bits=subpixel_bits, reference=reference,
+                            tolerance=reference.tolerance)
+        ok = result.unexplained <= max_unexplained
+        key = self.check_key(path, nodeid, name)
+        record = CheckRecord(nodeid, name, key, label, scene.width, scene.height, "passed" if ok else "failed", how,
+                             note, result.counts, result.summary(), 0.0)
+        report = None
+        if not ok:
+            record.cause = likely_cause(result, scene)
+            report = write_report(result, Path(report_dir) if report_dir is not None else self._results() / key,
+                                  overwrite=True)
+            record.report = self._link(report)
+        if self.summary:
+            self._thumbnails(record, result)
+        record.seconds = time.perf_counter() - t0
+        self.records.append(record)
+        if how == STALE:
+            warnings.warn(StaleReferenceWarning(
+                f"the stored reference {stem}.png is stale: {note}; it was rendered afresh. Run pytest with "
+                "--softraster-generate to store it again"), stacklevel=3)  # the test's line: test -> fixture -> here
+        if not ok:
+            raise ReferenceMismatch(failure_message(label, result, report, record.cause), result, report)
+        return result
+
+    def _reference(self, stem: Path, scene, digest: str, subpixel_bits: int, label: str):
+        """``(reference, how, note)``: stored, or rendered (and stored when generating)."""
+        from .. import __version__
+        from .baseline import StaleBaseline, load_baseline, save_baseline
+
+        if self.generate:
+            frame = render_reference(scene, subpixel_bits)
+            save_baseline(stem, frame.color, frame.covered, frame.tolerance, scene_hash=digest, version=__version__,
+                          label=label, renderer=frame.renderer)
+            return frame, GENERATED, ""
+        try:
+            stored = load_baseline(stem, scene_hash=digest, version=__version__, subpixel_bits=subpixel_bits)
+        except StaleBaseline as exc:
+            return render_reference(scene, subpixel_bits), STALE, str(exc)
+        if stored is None:
+            return render_reference(scene, subpixel_bits), RENDERED, ""
+        return stored, STORED, ""
+
+    def _link(self, path: Path) -> str:
+        """``path`` relative to the results folder where it lies inside it, else absolute."""
+        try:
+            return path.resolve().relative_to(self.results_dir.resolve()).as_posix()
+        except ValueError:
+            return str(path.resolve())
+
+    def _absolute(self, link: str) -> Path:
+        return self.results_dir / link if not Path(link).is_absolute() else Path(link)
+
+    def _thumbnails(self, record: CheckRecord, result) -> None:
+        from PIL import Image
+
+        from ..crosscheck import class_map
+
+        folder = self._results() / "thumbnails"
+        folder.mkdir(exist_ok=True)
+        pictures = [("thumbnail", result.other)] + ([("classes_thumbnail", class_map(result))] if record.status == "failed" else [])
+        for field, img in pictures:
+            im = Image.fromarray(img)
+            im.thumbnail((THUMBNAIL_PX, THUMBNAIL_PX))
+            target = folder / f"{record.key}{'-classes' if field == 'classes_thumbnail' else ''}.png"
+            im.save(target, format="PNG")
+            setattr(record, field, self._link(target))
+
+    # ---- the session's end ---------------------------------------------------------------
+
+    def finish(self) -> list[Path]:
+        """Write the summary files asked for; return their paths (none without checks or formats)."""
+        if not self.summary:
+            return []
+        from .summary import write_summary
+
+        return write_summary(self.records, self._results(), self.summary)
+
+    def terminal_lines(self, written=()) -> list[str]:
+        """What the plugin prints at the end of the session."""
+        if not self.records:
+            return []
+        n = len(self.records)
+        failed = sum(r.status == "failed" for r in self.records)
+        by = {k: sum(r.reference == k for r in self.records) for k in (STORED, GENERATED, STALE, RENDERED)}
+        lines = [f"{n} image check{'s' if n != 1 else ''}: {n - failed} passed, {failed} failed; references: "
+                 f"{by[STORED]} stored, {by[GENERATED]} generated, {by[STALE]} stale, {by[RENDERED]} rendered (none stored)"]
+        stale = [r for r in self.records if r.reference == STALE]
+        if stale:
+            lines.append(f"{len(stale)} stored reference{'s are' if len(stale) != 1 else ' is'} stale (rendered afresh):")
+            lines += [f"  {r.test}{f' [{r.name}]' if r.name else ''}: {r.note}" for r in stale]
+            lines.append("  run pytest with --softraster-generate to store them again")
+        elif by[RENDERED]:
+            lines.append("run pytest with --softraster-generate to store the references, so that later runs need not render them")
+        reports = [r for r in self.records if r.report]
+        for r in reports[:10]:
+            lines.append(f"failed: {r.test}{f' [{r.name}]' if r.name else ''}: report {self._absolute(r.report)}")
+        if len(reports) > 10:
+            lines.append(f"... and {len(reports) - 10} more failed checks: see {self.results_dir}")
+        lines += [f"summary: {p}" for p in written]
+        return lines
