@@ -108,7 +108,7 @@ def load_image(path, alpha: bool = False) -> np.ndarray:
             has_alpha = "A" in im.getbands() or "transparency" in im.info
             if alpha and has_alpha:
                 return np.asarray(im.convert("RGBA"), dtype=np.uint8)
-            rgb = np.asarray(im.convert("RGB"), dtype=np.uint8)
+            rgb = np.asarray(im if im.mode == "RGB" else im.convert("RGB"), dtype=np.uint8)
     except UnidentifiedImageError:
         raise ValueError(f"{path}: not an image file Pillow can read") from None
     except (OSError, SyntaxError, Image.DecompressionBombError) as exc:

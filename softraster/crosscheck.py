@@ -19,6 +19,7 @@ from __future__ import annotations
 import html
 import json
 from dataclasses import dataclass
+from functools import cached_property
 from pathlib import Path
 
 import numpy as np
@@ -50,7 +51,7 @@ class CrosscheckResult:
     classes: np.ndarray
     other_name: str
 
-    @property
+    @cached_property  # read by unexplained, ok, summary and to_dict: count once
     def counts(self) -> dict:
         """Pixels per class, e.g. ``{"equal": 921000, "rounding": 500, ..., "unexplained": 0}``."""
         c = np.bincount(self.classes.ravel(), minlength=len(CLASSES))
