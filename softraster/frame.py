@@ -86,8 +86,9 @@ class Frame:
         """Size, renderer and counts, never the arrays."""
         draws = len(self.draw_offsets) - 1
         bounds = f", tolerance for {self.tolerance.subpixel_bits} sub-pixel bits" if self.tolerance is not None else ""
+        covered = "coverage unknown" if self.primitive is None else f"{int(self.covered.sum()):,} covered pixels"
         return (f"Frame({self.width}x{self.height}, renderer={self.renderer!r}, {draws:,} draw{'s' if draws != 1 else ''}, "
-                f"{int(self.covered.sum()):,} covered pixels{bounds})")
+                f"{covered}{bounds})")
 
     def draw_index(self) -> np.ndarray:
         """``(H, W) int64``: which draw wrote each pixel, -1 for none."""
