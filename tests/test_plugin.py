@@ -251,7 +251,7 @@ def test_not_flipped_fails(softraster_check):
         "test_scene_object_and_file-file.npz", "test_scene_object_and_file-object.npz"]
     scenes = {c["name"] or c["test"].split("::")[1]: c["scene"]
               for c in json.loads((suite.path / ".softraster-results" / "summary.json").read_text())["checks"]}
-    assert scenes == {"object": "Scene", "file": "cyl.toml", "test_rgba_readback": VIEW,
+    assert scenes == {"object": "Scene", "file": str(suite.path / "cyl.toml"), "test_rgba_readback": VIEW,
                       "test_function_in_a_session": VIEW, "test_not_flipped_fails": VIEW}
     renders = len(suite.renders)
     _run(suite).assert_outcomes(passed=3, failed=1)

@@ -38,7 +38,7 @@ def resolve_scene(scene, width: int | None = None, height: int | None = None, mo
     ``width``, ``height`` (the projection's aspect follows) and ``mode`` (``"indexed"`` or
     ``"soup"``) apply to figure names and scene files, as the CLI's options do; a ``Scene``
     is taken as it is. The label names the scene in messages: the figure name, the file
-    name, or ``"Scene"``.
+    as given, or ``"Scene"``.
     """
     from ..figures import FIGURES, SHEETS, figure_scene
 
@@ -60,7 +60,7 @@ def resolve_scene(scene, width: int | None = None, height: int | None = None, mo
     if path.suffix.lower() == ".toml" or path.is_file():
         from ..scenefile import load_scene_file
 
-        return path.name, load_scene_file(path, width=width, height=height, mode=mode)
+        return name, load_scene_file(path, width=width, height=height, mode=mode)
     close = difflib.get_close_matches(name, list(FIGURES), n=1, cutoff=0.6)
     hint = f" (did you mean {close[0]!r}?)" if close else ""
     raise ValueError(f"unknown scene {name!r}{hint}: not a figure view ('softraster scenes' lists them) "
@@ -106,6 +106,11 @@ def image_under_test(image, origin: str = "upper") -> tuple[str, np.ndarray]:
             )
         arr = arr[:, :, :3]
     return name, np.ascontiguousarray(arr)
+
+
+def scene_name(label: str) -> str:
+    """What ``softraster explain`` takes for the scene of ``label`` (the report's pixel histories)."""
+    return "SCENE" if label == "Scene" else label
 
 
 def check_size(image: np.ndarray, scene: Scene, label: str) -> None:
@@ -193,7 +198,7 @@ def assert_matches_reference(image, scene, subpixel_bits: int = 8, report_dir=No
     check_size(other, scene, label)
     frame = render_reference(scene, subpixel_bits)
     result = crosscheck(scene, other, other_name=other_name, subpixel_bits=subpixel_bits, reference=frame,
-                        tolerance=frame.tolerance)
+                        tolerance=frame.tolerance, scene_name=scene_name(label))
     if result.unexplained > max_unexplained:
         folder = Path(report_dir) if report_dir is not None else Path(f"crosscheck-{Path(label).stem}")
         index = write_report(result, folder, overwrite=True)

@@ -30,7 +30,7 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 
 from .reference import (ReferenceMismatch, check_size, failure_message, image_under_test, likely_cause,
-                        render_reference, resolve_scene)
+                        render_reference, resolve_scene, scene_name)
 
 #: the file that marks a folder as a results folder this plugin may replace
 MARKER = ".softraster-results"
@@ -174,7 +174,7 @@ class CheckSession:
         stem = self.baseline_stem(path, nodeid, name)
         reference, how, note = self._reference(stem, scene, scene_hash(scene), subpixel_bits, label)
         result = crosscheck(scene, other, other_name=other_name, subpixel_bits=subpixel_bits, reference=reference,
-                            tolerance=reference.tolerance)
+                            tolerance=reference.tolerance, scene_name=scene_name(label))
         ok = result.unexplained <= max_unexplained
         key = self.check_key(path, nodeid, name)
         record = CheckRecord(nodeid, name, key, label, scene.width, scene.height, "passed" if ok else "failed", how,
