@@ -42,7 +42,8 @@ def suite(pytester, images, monkeypatch):
     real = module.render
 
     def counting(scene, *args, **kwargs):
-        calls.append(scene)
+        if "tolerance" in kwargs:  # a reference with its bounds (the diagnosis' renders of mistaken programs are not)
+            calls.append(scene)
         return real(scene, *args, **kwargs)
 
     monkeypatch.setattr(module, "render", counting)
@@ -155,6 +156,7 @@ def test_good(softraster_check):
     result.stdout.fnmatch_lines([
         f"test_gpu.py:6: {VIEW} (160x90): * pixels no correct implementation produces; first at x=*, y=*",
         "FAIL: * pixels differ (*unexplained *",
+        "likely cause: the sRGB encode is missing *; explains 100.0 % of unexplained pixels",
         "report: *.softraster-results/test_gpu.test_view/index.html",
         "*1 passed, 1 failed*",
         "failed: test_gpu.py::test_view: report *.softraster-results/test_gpu.test_view/index.html",
@@ -198,12 +200,13 @@ def test_view(softraster_check, which):
     assert (bad["test"], bad["status"], good["status"]) == ("test_gpu.py::test_view[bad]", "failed", "passed")
     assert bad["counts"]["unexplained"] > 0 and good["counts"]["unexplained"] == 0
     assert good["report"] is None and (results / bad["report"]).is_file()
+    assert bad["diagnosis"][0].startswith("likely cause: the sRGB encode is missing") and good["diagnosis"] is None
     for check in (bad, good):
         assert (results / check["thumbnail"]).is_file()
     assert (results / bad["classes_thumbnail"]).is_file()
     page = (results / "summary.html").read_text()
     for s in ("test_gpu.py::test_view[bad]", "test_gpu.py::test_view[good]", f"href='{bad['report']}'",
-              f"src='{good['thumbnail']}'", "1 failed</span> of 2"):
+              f"src='{good['thumbnail']}'", "1 failed</span> of 2", "likely cause: the sRGB encode is missing"):
         assert s in page
 
 

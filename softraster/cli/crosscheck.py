@@ -27,16 +27,23 @@ or read IMAGE.png), and sort every pixel where the two differ:
                (e.g. unsnapped) corners: tiny triangles whose normals differ a lot
   unexplained  no correct implementation puts that value there: a real error
 
-Writes an HTML report (index.html: the reference, the other image, the difference and a
-map of the classes, with report.json) into --report DIR (default: ./crosscheck-SCENE);
+When pixels are unexplained, the known mistakes are tested one by one (rows flipped, BGR,
+sRGB missing or doubled, a one-pixel shift, a JPEG, alpha; the normal matrix, normals not
+renormalised, the light, untransposed matrices, culling, winding, depth test, aspect ratio,
+the clear colour's encoding) and those that explain (nearly) every unexplained pixel are
+named, best first, with what to change.
+
+Writes an HTML report (index.html: the reference, the other image, the difference, a map
+of the classes and the diagnosis, with report.json) into --report DIR (default: ./crosscheck-SCENE);
 for a sheet, one subfolder per view. --no-report writes nothing and only prints.
 
 {RULE_REPORT}
 So a second cross-check of the same SCENE in the same folder replaces the first's report.
 
 SCENE is a figure view (fig2-top), a figure sheet (fig3: every view of it) or a .toml
-scene file, as for 'softraster render'. IMAGE must be the same size, row 0 at the top
-(flip glReadPixels output), sRGB as the framebuffer stores it.
+scene file, as for 'softraster render'. IMAGE must be the scene's size (checked before
+anything renders; --width/--height set the scene's), row 0 at the top (flip glReadPixels
+output), sRGB as the framebuffer stores it.
 
 examples:
   softraster crosscheck fig2-top                       # against OpenGL on this machine
@@ -74,16 +81,28 @@ def _other_image(args, scene, view: str):
 
         frame = render(scene, "gl")
         return frame.color, frame.renderer
-    from ..compare import load_image
+    return args.image, str(args.against)
 
-    if len(args.views) > 1:
+
+def _load_against(args, views) -> None:
+    """Read --against IMAGE (and what its file says) and check its size, before anything renders."""
+    from ..compare import load_image
+    from ..diagnose import ImageFacts, image_facts, size_mismatch
+
+    args.image, args.facts = None, ImageFacts()
+    if args.against == "gl":
+        return
+    if len(views) > 1:
         raise ValueError("--against IMAGE checks one view: name a figure view, not a sheet")
-    return load_image(args.against), str(args.against)
+    args.image, args.facts = load_image(args.against), image_facts(args.against)
+    mismatch = size_mismatch(views[0][1], args.image.shape)
+    if mismatch:
+        raise ValueError(f"--against {args.against}: {mismatch}")
 
 
 def run(args) -> int:
     job = resolve_scene(args)
-    args.views = job.views
+    _load_against(args, job.views)
     if args.no_report:
         return _check_views(args, job, None)
     folder = args.report or Path(f"crosscheck-{Path(job.label).stem}")
@@ -98,12 +117,14 @@ def run(args) -> int:
 def _check_views(args, job, building) -> int:
     """Check every view of ``job``, print each verdict; write reports into ``building``, if given."""
     from ..crosscheck import crosscheck, write_report
+    from ..diagnose import diagnose
 
     failed = 0
     for view, scene in job.views:
         other, name = _other_image(args, scene, view)
         result = crosscheck(scene, other, other_name=name, subpixel_bits=args.subpixel_bits, scene_name=view)
-        print(f"{view}: {result.summary()}", flush=True)
+        result.diagnosis = diagnose(scene, result, args.facts)
+        print(f"{view}: {result.summary()}" + "".join(f"\n  {s}" for s in result.diagnosis.lines()), flush=True)
         if building is not None:
             write_report(result, building if len(job.views) == 1 else building / view)
         failed += not result.ok

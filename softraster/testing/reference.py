@@ -122,28 +122,26 @@ def check_size(image: np.ndarray, scene: Scene, label: str) -> None:
                          "to check it at the image's size")
 
 
-def likely_cause(result: CrosscheckResult, scene: Scene) -> str | None:
-    """The mistake the diagnosis names for ``result``'s unexplained pixels, as one line, or ``None``.
+def likely_causes(result: CrosscheckResult, scene: Scene, image=None) -> list[str]:
+    """Diagnose a failed check (:func:`softraster.diagnose.diagnose`): sets ``result.diagnosis``
+    (the report shows it) and returns its lines, the likely mistakes first (``likely cause:
+    the image is upside down ...``), or the line saying that no known mistake explains it.
+    ``image``, where it is a path, lets the diagnosis look at the file too (a JPEG)."""
+    from ..diagnose import diagnose, image_facts
 
-    The hook for :mod:`softraster.diagnose` (whole-image and program mistakes): used where
-    that module is installed, silent where it is not.
-    """
-    try:
-        from .. import diagnose  # noqa: F401  (a later module; see the docstring)
-    except ImportError:
-        return None
-    return None
+    facts = image_facts(image) if isinstance(image, (str, Path)) else None
+    result.diagnosis = diagnose(scene, result, facts)
+    return result.diagnosis.lines()
 
 
-def failure_message(label: str, result: CrosscheckResult, report: Path | None, cause: str | None) -> str:
-    """What a failed check says: one line of verdict, the counts, the likely cause, the report."""
+def failure_message(label: str, result: CrosscheckResult, report: Path | None, causes=()) -> str:
+    """What a failed check says: one line of verdict, the counts, the diagnosis' lines, the report."""
     ys, xs = np.nonzero(result.classes == UNEXPLAINED)
     first = f"; first at x={int(xs[0])}, y={int(ys[0])}" if len(xs) else ""
     lines = [f"{label} ({result.classes.shape[1]}x{result.classes.shape[0]}): "
              f"{result.unexplained:,} pixels no correct implementation produces{first}",
              result.summary()]
-    if cause:
-        lines.append(f"likely cause: {cause}")
+    lines += causes
     if report is not None:
         lines.append(f"report: {report}")
     return "\n".join(lines)
@@ -183,8 +181,9 @@ def assert_matches_reference(image, scene, subpixel_bits: int = 8, report_dir=No
         For a figure name or scene file: the size and ``"indexed"`` / ``"soup"``.
 
     Returns the :class:`~softraster.crosscheck.CrosscheckResult` when it passes; raises
-    :class:`ReferenceMismatch` (an ``AssertionError``) with the counts, the likely cause and
-    the report's path when it does not; ``ValueError`` for an unusable image or scene.
+    :class:`ReferenceMismatch` (an ``AssertionError``) with the counts, the likely mistakes
+    (:mod:`softraster.diagnose`) and the report's path when it does not; ``ValueError`` for an
+    unusable image or scene.
     """
     __tracebackhide__ = True
     if _SESSIONS and _SESSIONS[-1].current is not None:
@@ -201,6 +200,7 @@ def assert_matches_reference(image, scene, subpixel_bits: int = 8, report_dir=No
                         tolerance=frame.tolerance, scene_name=scene_name(label))
     if result.unexplained > max_unexplained:
         folder = Path(report_dir) if report_dir is not None else Path(f"crosscheck-{Path(label).stem}")
+        causes = likely_causes(result, scene, image)
         index = write_report(result, folder, overwrite=True)
-        raise ReferenceMismatch(failure_message(label, result, index, likely_cause(result, scene)), result, index)
+        raise ReferenceMismatch(failure_message(label, result, index, causes), result, index)
     return result

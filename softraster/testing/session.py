@@ -29,7 +29,7 @@ import warnings
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
-from .reference import (ReferenceMismatch, check_size, failure_message, image_under_test, likely_cause,
+from .reference import (ReferenceMismatch, check_size, failure_message, image_under_test, likely_causes,
                         render_reference, resolve_scene, scene_name)
 
 #: the file that marks a folder as a results folder this plugin may replace
@@ -59,7 +59,7 @@ class CheckRecord:
     counts: dict
     summary: str
     seconds: float
-    cause: str | None = None
+    diagnosis: list | None = None  # the diagnosis' lines, for a failed check
     report: str | None = None
     thumbnail: str | None = None
     classes_thumbnail: str | None = None
@@ -105,6 +105,7 @@ class CheckSession:
         #: ``(node id, test file path)`` of the test now running, set by the plugin
         self.current: tuple[str, Path] | None = None
         self._names: dict[str, set] = {}
+        self._meshes: dict = {}  # mesh hashes by identity (scene_sha256's memo): the Armadillo is hashed once
 
     # ---- the folders ---------------------------------------------------------------------
 
@@ -154,7 +155,7 @@ class CheckSession:
         """Check ``image`` against ``scene`` in the current test; see :func:`assert_matches_reference`."""
         __tracebackhide__ = True
         from ..crosscheck import crosscheck, write_report
-        from ..scenehash import scene_hash
+        from ..digest import scene_sha256
 
         if self.current is None:
             raise RuntimeError("softraster_check: call it inside a test")
@@ -172,7 +173,7 @@ class CheckSession:
         check_size(other, scene, label)
 
         stem = self.baseline_stem(path, nodeid, name)
-        reference, how, note = self._reference(stem, scene, scene_hash(scene), subpixel_bits, label)
+        reference, how, note = self._reference(stem, scene, scene_sha256(scene, self._meshes), subpixel_bits, label)
         result = crosscheck(scene, other, other_name=other_name, subpixel_bits=subpixel_bits, reference=reference,
                             tolerance=reference.tolerance, scene_name=scene_name(label))
         ok = result.unexplained <= max_unexplained
@@ -181,7 +182,7 @@ class CheckSession:
                              note, result.counts, result.summary(), 0.0)
         report = None
         if not ok:
-            record.cause = likely_cause(result, scene)
+            record.diagnosis = likely_causes(result, scene, image)
             report = write_report(result, Path(report_dir) if report_dir is not None else self._results() / key,
                                   overwrite=True)
             record.report = self._link(report)
@@ -194,7 +195,7 @@ class CheckSession:
                 f"the stored reference {stem}.png is stale: {note}; it was rendered afresh. Run pytest with "
                 "--softraster-generate to store it again"), stacklevel=3)  # the test's line: test -> fixture -> here
         if not ok:
-            raise ReferenceMismatch(failure_message(label, result, report, record.cause), result, report)
+            raise ReferenceMismatch(failure_message(label, result, report, record.diagnosis), result, report)
         return result
 
     def _reference(self, stem: Path, scene, digest: str, subpixel_bits: int, label: str):

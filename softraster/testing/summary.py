@@ -62,7 +62,7 @@ def _row(r) -> str:
     test = e(r.test) + (f" <b>[{e(r.name)}]</b>" if r.name else "")
     ref = e(r.reference) + (f"<div class=note>{e(r.note)}</div>" if r.note else "")
     report = f"<a href='{e(r.report)}'>report</a>" if r.report else ""
-    cause = f"<div class=note>likely cause: {e(r.cause)}</div>" if r.cause else ""
+    cause = "".join(f"<div class=note>{e(line)}</div>" for line in r.diagnosis or ())
     return (f"<tr class={r.status}><td>{test}{cause}</td><td>{e(r.scene)} ({r.width}x{r.height})</td>"
             f"<td class=status>{r.status}</td><td>{ref}</td>{counts}<td class=n>{r.seconds:.2f} s</td>"
             f"<td>{_img(r.thumbnail, 'image')}{_img(r.classes_thumbnail, 'classes')}</td><td>{report}</td></tr>")

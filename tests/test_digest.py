@@ -1,4 +1,4 @@
-"""The scene's content hash: the same for the same picture's inputs, different for any change."""
+"""``softraster.digest.scene_sha256``: the same for equal inputs, in any process; different for any change."""
 
 import subprocess
 import sys
@@ -9,7 +9,7 @@ import pytest
 import softraster as sr
 from softraster import vmlib
 from softraster.figures import figure_scene
-from softraster.scenehash import scene_hash
+from softraster.digest import scene_sha256 as scene_hash
 
 SMALL = dict(width=160, height=90)
 
@@ -24,13 +24,15 @@ def _mesh_copy(m, **change):
 def test_equal_inputs_hash_alike_whatever_their_objects():
     a = figure_scene("fig2-top", **SMALL)
     d = a.draws[0]
-    copy = sr.Scene([sr.Draw(_mesh_copy(d.mesh), d.model2world.copy(), d.shading)], camera=a.world2camera.copy(),
-                    projection=a.projection_matrix.copy(), **SMALL)
-    assert scene_hash(copy) == scene_hash(a)  # an orbit camera hashes as the matrix it makes, the default projection too
+    copy = sr.Scene([sr.Draw(_mesh_copy(d.mesh), d.model2world.copy(), d.shading)],
+                    camera=sr.OrbitCamera(a.camera.phi, a.camera.theta, a.camera.radius), **SMALL)
+    assert scene_hash(copy) == scene_hash(a)
+    memo = {}
+    assert scene_hash(copy, memo) == scene_hash(a, memo) == scene_hash(a)  # the memo only saves work
 
 
 def test_the_hash_is_stable_across_processes():
-    code = "from softraster.figures import figure_scene; from softraster.scenehash import scene_hash; " \
+    code = "from softraster.figures import figure_scene; from softraster.digest import scene_sha256 as scene_hash; " \
            "print(scene_hash(figure_scene('fig3-lit-front', width=160, height=90)))"
     out = subprocess.run([sys.executable, "-c", code], check=True, capture_output=True, text=True).stdout.strip()
     assert out == scene_hash(figure_scene("fig3-lit-front", **SMALL))
