@@ -110,7 +110,7 @@ def test_assert_matches_reference_reports(tmp_path):
     # (in a pytest session each check of one test needs its own name: it names the stored reference)
     assert assert_matches_reference(good, scene, name="good").ok
     bad = sr.render(scene.replace(srgb=False)).color
-    with pytest.raises(AssertionError, match=r"unexplained [1-9][\d,]*.*\nreport: .*index.html"):
+    with pytest.raises(AssertionError, match=r"unexplained [1-9][\d,]*.*\n(likely cause: .*\n)?report: .*index.html"):
         assert_matches_reference(bad, scene, report_dir=tmp_path / "r", name="bad")
     report = json.loads((tmp_path / "r" / "report.json").read_text())
     assert report["ok"] is False and report["counts"]["unexplained"] > 0

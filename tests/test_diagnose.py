@@ -355,5 +355,5 @@ def test_assert_matches_reference_names_the_likely_mistake(tmp_path):
 
     scene = figure_scene("fig2-bottom", **SMALL)
     linear = sr.render(scene.replace(srgb=False)).color
-    with pytest.raises(AssertionError, match=r"\nreport: .*index.html\nlikely cause: the sRGB encode is missing"):
+    with pytest.raises(AssertionError, match=r"\nlikely cause: the sRGB encode is missing.*\nreport: .*index.html$"):
         assert_matches_reference(linear, scene, report_dir=tmp_path / "r")
