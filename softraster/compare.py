@@ -19,10 +19,16 @@ from __future__ import annotations
 
 import math
 import operator
+import struct
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+
+from .errors import ImageFormatError, LimitError
+from .fileio import open_input
+from .scene import MAX_PIXELS
 
 # Pillow modes that convert to RGB without losing or rescaling anything. 16-bit and float
 # modes ("I;16", "I", "F") are refused: Pillow clips them to 8 bits rather than scaling.
@@ -47,13 +53,13 @@ def as_rgb8(img, name: str = "image") -> np.ndarray:
     """
     arr = np.asarray(img)
     if arr.dtype != np.uint8:
-        raise ValueError(f"{name}: expected uint8 pixels, got dtype {arr.dtype} with shape {arr.shape}")
+        raise ImageFormatError(f"{name}: expected uint8 pixels, got dtype {arr.dtype} with shape {arr.shape}")
     if arr.ndim == 2:
         arr = arr[:, :, None]
     if arr.ndim != 3 or arr.shape[2] not in (1, 3, 4):
-        raise ValueError(f"{name}: expected shape (H, W, 3), (H, W, 4) or (H, W), got {arr.shape} (dtype uint8)")
+        raise ImageFormatError(f"{name}: expected shape (H, W, 3), (H, W, 4) or (H, W), got {arr.shape} (dtype uint8)")
     if arr.shape[0] == 0 or arr.shape[1] == 0:
-        raise ValueError(f"{name}: empty image, shape {arr.shape}")
+        raise ImageFormatError(f"{name}: empty image, shape {arr.shape}")
     if arr.shape[2] == 1:
         return np.broadcast_to(arr, arr.shape[:2] + (3,))
     return arr[:, :, :3]
@@ -68,6 +74,8 @@ def load_image(path) -> np.ndarray:
         A ``.npy`` file holding a uint8 array of a shape :func:`as_rgb8` accepts (a
         softraster frame saved with ``np.save``), or any 8-bit image Pillow reads (PNG,
         with or without alpha, grayscale or palette). Alpha is dropped, not composited.
+        At most :data:`~softraster.scene.MAX_PIXELS` pixels (the largest frame softraster
+        renders), checked from the file's header before anything is decoded.
 
     Returns
     -------
@@ -77,35 +85,98 @@ def load_image(path) -> np.ndarray:
     ------
     FileNotFoundError
         ``path`` does not exist.
-    ValueError
-        The file is not a readable image, or holds the wrong dtype, shape or image mode;
-        the message names the file.
+    ImageFormatError
+        The file is not a readable image, holds the wrong dtype or shape, or is not 8 bits
+        per channel (a 16-bit PNG is refused, not read as its high bytes); the message
+        names the file and the mode.
+    LimitError
+        More than ``MAX_PIXELS`` pixels (a decompression bomb is refused before decoding).
+    PathError
+        Not a regular file (a FIFO, a folder), or a path no file can have.
     """
     path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"{path}: no such file")
-    if path.suffix.lower() == ".npy":
-        try:
-            arr = np.load(path, allow_pickle=False)  # never run code from a data file
-        except (OSError, ValueError, EOFError) as exc:
-            raise ValueError(f"{path}: not a readable .npy file ({exc})") from None
-        return np.ascontiguousarray(as_rgb8(arr, name=str(path)))
+    with open_input(path, "image") as f:
+        if path.suffix.lower() == ".npy":
+            return np.ascontiguousarray(as_rgb8(_read_npy(path, f), name=str(path)))
+        return _read_picture(path, f)
 
+
+def _check_pixels(path: Path, width: int, height: int) -> None:
+    if width * height > MAX_PIXELS:
+        raise LimitError(f"{path}: {width} x {height} is {width * height:,} pixels, more than the {MAX_PIXELS:,} softraster reads")
+
+
+def _read_npy(path: Path, f) -> np.ndarray:
+    """A ``.npy`` file's array, its header checked (dtype, size, length) before it is read."""
+    fmt = np.lib.format
+    try:
+        version = fmt.read_magic(f)
+        if version not in _NPY_HEADER_READERS:
+            raise ValueError(f"unsupported .npy format version {version[0]}.{version[1]}")
+        shape, fortran, dtype = _NPY_HEADER_READERS[version](f)  # headers of at most 10,000 bytes
+    except (ValueError, OSError, EOFError, SyntaxError, TypeError) as exc:
+        raise ImageFormatError(f"{path}: not a readable .npy file ({exc})") from None
+    if dtype != np.uint8:
+        raise ImageFormatError(f"{path}: expected uint8 pixels, got dtype {dtype} with shape {shape}")
+    if len(shape) in (2, 3):
+        _check_pixels(path, shape[1], shape[0])
+    count = math.prod(shape)
+    if count > 4 * MAX_PIXELS:
+        raise LimitError(f"{path}: shape {shape}: more than {4 * MAX_PIXELS:,} values")
+    data = f.read(count + 1)
+    if len(data) < count:
+        raise ImageFormatError(f"{path}: truncated: shape {shape} needs {count} bytes of data, the file has {len(data)}")
+    return np.frombuffer(data, np.uint8, count).reshape(shape, order="F" if fortran else "C")
+
+
+_NPY_HEADER_READERS = {(1, 0): np.lib.format.read_array_header_1_0, (2, 0): np.lib.format.read_array_header_2_0}
+
+
+# PNG colour types (IHDR byte 25) and their channel names, to name the mode of a refused file
+_PNG_COLOR_TYPES = {0: "grayscale", 2: "RGB", 3: "palette", 4: "grayscale + alpha", 6: "RGBA"}
+
+
+def _png_header(path: Path, head: bytes) -> None:
+    """Refuse a PNG whose IHDR says it is not 8 bits per channel, or has too many pixels."""
+    width, height = int.from_bytes(head[16:20], "big"), int.from_bytes(head[20:24], "big")
+    depth, color_type = head[24], head[25]
+    _check_pixels(path, width, height)
+    # palette entries are 8-bit RGB whatever the index depth; everything else must be 8 bits
+    if depth != 8 and color_type != 3:
+        kind = _PNG_COLOR_TYPES.get(color_type, f"colour type {color_type}")
+        raise ImageFormatError(
+            f"{path}: a {depth}-bit {kind} PNG is not 8 bits per channel; "
+            "save it as an 8-bit RGB, RGBA, grayscale or palette PNG"
+        )
+
+
+def _read_picture(path: Path, f) -> np.ndarray:
     from PIL import Image, UnidentifiedImageError  # Pillow only when a picture is read
 
+    head = f.read(26)
+    f.seek(0)
+    if head[:8] == b"\x89PNG\r\n\x1a\n" and head[12:16] == b"IHDR":
+        _png_header(path, head)
     try:
-        with Image.open(path) as im:
-            if im.mode not in _PIL_MODES_8BIT:
-                raise ValueError(
-                    f"{path}: image mode {im.mode!r} is not 8 bits per channel; "
-                    "expected an 8-bit RGB, RGBA, grayscale or palette image"
-                )
-            rgb = np.asarray(im.convert("RGB"), dtype=np.uint8)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # DecompressionBombWarning and friends: refused below
+            with Image.open(f) as im:
+                _check_pixels(path, *im.size)
+                if im.mode not in _PIL_MODES_8BIT:
+                    raise ImageFormatError(
+                        f"{path}: image mode {im.mode!r} is not 8 bits per channel; "
+                        "expected an 8-bit RGB, RGBA, grayscale or palette image"
+                    )
+                rgb = np.asarray(im.convert("RGB"), dtype=np.uint8)
     except UnidentifiedImageError:
-        raise ValueError(f"{path}: not an image file Pillow can read") from None
-    except (OSError, SyntaxError, Image.DecompressionBombError) as exc:
-        # Pillow reports a truncated or corrupt PNG as OSError or SyntaxError
-        raise ValueError(f"{path}: cannot decode image ({exc})") from None
+        raise ImageFormatError(f"{path}: not an image file Pillow can read") from None
+    except Image.DecompressionBombError as exc:
+        raise LimitError(f"{path}: {exc}") from None
+    except (OSError, SyntaxError, ValueError, EOFError, struct.error, IndexError, TypeError) as exc:
+        if isinstance(exc, (ImageFormatError, LimitError)):
+            raise
+        # Pillow reports a truncated or corrupt file as OSError, SyntaxError, ValueError...
+        raise ImageFormatError(f"{path}: cannot decode image ({type(exc).__name__}: {exc})") from None
     return as_rgb8(rgb, name=str(path))
 
 

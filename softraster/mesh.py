@@ -7,8 +7,29 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import vmlib
+from .errors import LimitError
 
 F32 = np.float32
+
+#: Largest mesh the loaders accept, checked from a file's header before anything is read:
+#: stored vertices, and triangles (indices / 3, or a PLY's faces). A soup of MAX_TRIANGLES
+#: triangles holds 3 x 2**25 vertices of 36 bytes, about 3.4 GiB: beyond that a render is
+#: out of memory on most machines, and the error should come before the allocation.
+MAX_VERTICES = 1 << 25
+MAX_TRIANGLES = 1 << 25
+#: Largest ``make_cylinder`` subdivision count: 786,432 vertices; a million would take 2 GiB.
+MAX_CYLINDER_SUBDIVS = 1 << 16
+
+
+def check_mesh_size(name: str, vertices: int, triangles: int, what: str = "triangles") -> None:
+    """Raise :class:`~softraster.errors.LimitError` if a mesh would exceed the limits.
+
+    ``name`` is the file (or function) to name in the message; ``what`` what the triangle
+    count counts (a PLY's ``"faces"``).
+    """
+    for count, limit, noun in ((vertices, MAX_VERTICES, "vertices"), (triangles, MAX_TRIANGLES, what)):
+        if count > limit:
+            raise LimitError(f"{name}: {count:,} {noun}, more than the {limit:,} softraster accepts in one mesh")
 
 
 @dataclass(frozen=True, eq=False)
@@ -142,6 +163,8 @@ def make_cylinder(capped: bool = True, subdivs: int = 16, color=(1.0, 1.0, 1.0),
     """
     if isinstance(subdivs, bool) or not isinstance(subdivs, (int, np.integer)) or subdivs < 3:
         raise ValueError(f"make_cylinder: subdivs must be an integer >= 3, got {subdivs!r}")
+    if subdivs > MAX_CYLINDER_SUBDIVS:
+        raise LimitError(f"make_cylinder: subdivs = {subdivs:,} is more than the {MAX_CYLINDER_SUBDIVS:,} allowed")
     col = np.asarray(color, dtype=F32)
     if col.shape != (3,):
         raise ValueError(f"make_cylinder: color must be 3 numbers, got {color!r}")

@@ -13,8 +13,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import vmlib
-from .errors import SceneError, SingularMatrixError
+from .errors import LimitError, SceneError, SingularMatrixError
 from .mesh import SimpleMeshData
+from .pipeline.depth import SEQ_LIMIT
 
 F32 = np.float32
 
@@ -116,10 +117,11 @@ class DirectionalLight:
         d = _vec3(self.direction, "DirectionalLight.direction")
         if not np.any(d):
             raise SceneError("DirectionalLight.direction must not be the zero vector")
-        # scale by a power of two first (exact, so ordinary directions keep their bits) so
-        # that the float32 squared length neither overflows nor underflows
-        scale = np.ldexp(F32(1.0), -int(np.frexp(np.abs(d).max())[1]))
-        object.__setattr__(self, "direction", vmlib.normalize(d * scale))
+        # scale by a power of two first, in float64 (exact, so ordinary directions keep their
+        # bits, and 2**149 for a subnormal float32 does not overflow), so that the float32
+        # squared length neither overflows nor underflows
+        scale = np.ldexp(1.0, -int(np.frexp(np.abs(d).max())[1]))
+        object.__setattr__(self, "direction", vmlib.normalize((d.astype(np.float64) * scale).astype(F32)))
         object.__setattr__(self, "diffuse", _vec3(self.diffuse, "DirectionalLight.diffuse"))
         object.__setattr__(self, "ambient", _vec3(self.ambient, "DirectionalLight.ambient"))
 
@@ -165,6 +167,9 @@ class Scene:
             if not isinstance(d, Draw):
                 raise SceneError(f"Scene.draws[{i}]: expected a Draw, got {type(d).__name__}")
         object.__setattr__(self, "draws", draws)
+        triangles = sum(d.mesh.triangle_count for d in draws)
+        if triangles >= SEQ_LIMIT:  # the depth buffer's key numbers every triangle in 40 bits
+            raise LimitError(f"Scene: {triangles:,} triangles in all draws, more than the {SEQ_LIMIT - 1:,} a frame can number")
         for name in ("width", "height"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or not 1 <= v <= MAX_SIDE:

@@ -113,6 +113,7 @@ import difflib
 import functools
 import math
 import operator
+import os
 import re
 import tomllib
 from pathlib import Path
@@ -120,8 +121,9 @@ from pathlib import Path
 import numpy as np
 
 from . import vmlib
-from .errors import MeshFormatError, SceneError
-from .mesh import SimpleMeshData, make_cylinder, to_indexed, to_soup
+from .errors import MeshFormatError, PathError, SceneError
+from .fileio import check_path, open_input
+from .mesh import MAX_CYLINDER_SUBDIVS, SimpleMeshData, make_cylinder, to_indexed, to_soup
 from .scene import MAX_SIDE, SHADINGS, DirectionalLight, Draw, OrbitCamera, Scene
 
 F32 = np.float32
@@ -150,7 +152,21 @@ _TABLE_KEYS = {"scene": _SCENE_KEYS, "camera": _CAMERA_KEYS, "projection": _PROJ
 
 # ---- where in the text is it? ------------------------------------------------------------
 
-_HEADER = re.compile(r"""^\s*(\[\[?)\s*([A-Za-z_"'][^\[\]]*?)\s*\]\]?\s*(?:#.*)?$""")
+# one pass, no nested repetition over the same characters (a line of 100,000 spaces after
+# "[a" must cost 100,000 steps, not their square); the name and what follows are checked below
+_HEADER = re.compile(r"""^\s*(\[\[?)([^\[\]]*)\]\]?(.*)$""")
+_NAME_START = re.compile(r"""\s*[A-Za-z_"']""")
+
+
+def _header(line: str) -> tuple[str, bool] | None:
+    """``(dotted name without quotes or spaces, is_array)`` if ``line`` is a table header."""
+    m = _HEADER.match(line)
+    if not m or not _NAME_START.match(m.group(2)):
+        return None
+    rest = m.group(3).lstrip()
+    if rest and not rest.startswith("#"):
+        return None
+    return re.sub(r"""["'\s]""", "", m.group(2)), m.group(1) == "[["
 
 
 class _Source:
@@ -160,10 +176,9 @@ class _Source:
         self.lines = text.splitlines()
         self.headers = []  # (line number, dotted name without quotes or spaces, is_array)
         for no, line in enumerate(self.lines, 1):
-            m = _HEADER.match(line)
-            if m:
-                name = re.sub(r"""["'\s]""", "", m.group(2))
-                self.headers.append((no, name, m.group(1) == "[["))
+            header = _header(line)
+            if header:
+                self.headers.append((no,) + header)
 
     def section(self, table: str, index: int | None) -> tuple[int, int, int] | None:
         """``(header line, first line, last line)`` of ``[table]`` / the ``index``-th ``[[table]]``."""
@@ -438,7 +453,7 @@ def _load_mesh(where, t: dict, base: Path, mode: str | None) -> SimpleMeshData:
         c = _table(where, ("cylinder",), t["cylinder"])
         _check_keys(where, c, _CYLINDER_KEYS, ("cylinder",))
         capped = _boolean(where, ("cylinder", "capped"), c["capped"]) if "capped" in c else True
-        subdivs = _integer(where, ("cylinder", "subdivs"), c["subdivs"], 3, 1 << 20) if "subdivs" in c else 16
+        subdivs = _integer(where, ("cylinder", "subdivs"), c["subdivs"], 3, MAX_CYLINDER_SUBDIVS) if "subdivs" in c else 16
         color = _vec3(where, ("cylinder", "color"), c["color"]) if "color" in c else (1.0, 1.0, 1.0)
         pre = _transform(where, ("cylinder", "pre_transform"), c["pre_transform"]) if "pre_transform" in c else None
         try:
@@ -456,13 +471,18 @@ def _load_mesh(where, t: dict, base: Path, mode: str | None) -> SimpleMeshData:
         except FileNotFoundError as exc:
             raise where.error((source,), str(exc)) from None
     else:
-        file = Path(name).expanduser()
+        try:
+            file = check_path(name, "path").expanduser()
+        except PathError as exc:
+            raise where.error((source,), str(exc).removeprefix("path: ")) from None
+        except RuntimeError:  # pathlib: "Could not determine home directory"
+            raise where.error((source,), f"{name!r}: cannot expand '~': no such user or no home folder") from None
         if not file.is_absolute():
             file = base / file
     suffix = file.suffix.lower()
     if suffix not in MESH_SUFFIXES:
         raise where.error((source,), f"unknown mesh format {file.suffix or '(no suffix)'!r} of {name!r}; expected {' or '.join(MESH_SUFFIXES)}")
-    if not file.is_file():
+    if not os.path.lexists(file):  # anything else (a FIFO, a folder) is the loader's to refuse
         raise where.error((source,), f"file not found: {file}")
     ply_keys = [k for k in _PLY_ONLY_KEYS if k in t]
     if ply_keys and suffix != ".ply":
@@ -543,12 +563,15 @@ def load_scene_file(path, *, width: int | None = None, height: int | None = None
     SceneError
         Invalid TOML, an unknown key, a value of the wrong type or range, a missing or
         malformed mesh file, an unknown mesh name; the message names file, line, table and key.
+    PathError
+        The scene file is not a regular file (a FIFO, a folder) or a path no file can have.
     OSError
         The scene file itself cannot be read (``FileNotFoundError`` if it does not exist).
     """
     path = Path(path)
     try:
-        raw = path.read_bytes()
+        with open_input(path, "scene file") as f:
+            raw = f.read()
     except FileNotFoundError:
         raise FileNotFoundError(f"scene file not found: {path}") from None
     try:
@@ -565,6 +588,8 @@ def parse_scene(text: str, base_dir=".", name: str = "<scene>", *, width=None, h
         raise ValueError(f"mode: expected one of {', '.join(MODES)}, got {mode!r}")
     try:
         doc = tomllib.loads(text)
+    except RecursionError:  # tomllib parses nested arrays and inline tables recursively
+        raise SceneError(f"{name}: invalid TOML: arrays or inline tables nested too deeply for the parser") from None
     except tomllib.TOMLDecodeError as exc:
         m = re.search(r"\(at line (\d+), column (\d+)\)", str(exc))
         msg = re.sub(r"\s*\(at line \d+, column \d+\)", "", str(exc))

@@ -109,8 +109,15 @@ def malformed_plys(tmp_path) -> dict[str, tuple[Path, str]]:
     cases = {
         "not a ply": (b"hello world\n", "not a readable PLY"),
         "empty": (b"", "not a readable PLY"),
-        "truncated": (ok[: len(ok) - 7], "not a readable PLY"),
-        "bad header": (ok.replace(b"element face", b"element fac3 x"), "not a readable PLY"),
+        # 7 bytes short: the face rows cannot all be triangles, so refused from the header
+        "truncated": (ok[: len(ok) - 7], "face': the header claims 8 rows, which need at least 104 bytes"),
+        "truncated in a vertex": (ok[: len(ok) - 8 * 13 - 5], "vertex': the header claims 6 rows, which need at least 72 bytes"),
+        "bad header": (ok.replace(b"element face", b"element fac3 x"), "header: 'element fac3 x 8': expected 'element NAME COUNT'"),
+        # counts plyfile would take (a negative one killed the interpreter with SIGFPE)
+        "negative count": (ok.replace(b"element face 8", b"element face -1"), "'element face -1': expected .* COUNT a whole number"),
+        "non-digit count": (ok.replace(b"element face 8", b"element face 8.0"), "'element face 8.0': expected"),
+        "unicode digit count": (ok.replace(b"element face 8", "element face \u0668".encode()), "expected 'element NAME COUNT'"),
+        "absurd count": (ok.replace(b"element face 8", b"element face " + b"9" * 40), r"face': the header claims 9{40} rows"),
         # plyfile would allocate 4e9 rows (tens of GB) before noticing: checked against the size
         "huge face count": (ok.replace(b"element face 8", b"element face 4000000000"), "face': the header claims 4000000000 rows"),
         "huge vertex count": (ok.replace(b"element vertex 6", b"element vertex 4000000000"), "vertex': the header claims"),
@@ -123,7 +130,13 @@ def malformed_plys(tmp_path) -> dict[str, tuple[Path, str]]:
         out[name] = (p, match)
     out["index out of range"] = (write_ply(tmp_path / "oor.ply", OCTA_DIRS, OCTA_FACES[:-1] + [[0, 3, 6]]), r"face 7: vertex_indices holds 6, outside \[0, 6\)")
     out["negative index"] = (write_ply(tmp_path / "neg.ply", OCTA_DIRS, [[0, -1, 2]] + OCTA_FACES), "face 0: vertex_indices holds -1")
-    out["two-vertex face"] = (write_ply(tmp_path / "two.ply", OCTA_DIRS, OCTA_FACES + [[0, 1]]), "face 8: vertex_indices has 2 vertices")
+    # a face too short for a polygon: named, where the file has the bytes of a triangle for it
+    two = tmp_path / "two.ply"
+    two.write_bytes(text_ok.replace(b"\n3 0 2 4", b"\n2 0 2   ", 1))
+    out["two-vertex face"] = (two, "face 0: vertex_indices has 2 vertices")
+    # ... and from the header, where it does not (binary: 13 bytes a triangle, 9 this face)
+    out["two-vertex face, short file"] = (write_ply(tmp_path / "two_bin.ply", OCTA_DIRS, OCTA_FACES + [[0, 1]]),
+                                          r"face': the header claims 9 rows, which need at least 117 bytes \(a face holds at least 3")
     out["nan vertex"] = (write_ply(tmp_path / "nan.ply", nan, OCTA_FACES), r"vertex 3: x, y, z not finite")
     no_face = plyfile.PlyData([plyfile.PlyElement.describe(np.zeros(3, [("x", "f4"), ("y", "f4"), ("z", "f4")]), "vertex")])
     no_face.write(str(tmp_path / "noface.ply"))

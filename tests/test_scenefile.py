@@ -287,7 +287,7 @@ ERRORS = [
     ('[projection]\nnear = 5\nfar = 1\n', 3, "[projection]: far: need 0 < near < far, got near = 5, far = 1"),
     ('[light]\ndirection = [0, 0, 0]\n', 2, "[light]: direction: the light direction must not be [0, 0, 0]"),
     ('[[mesh]]\nname = "c"\n\n[mesh.cylinder]\nsubdivs = 2\n', 5,
-     "[[mesh]] #1 'c': cylinder.subdivs: expected an integer in 3..1048576, got 2 (an integer)"),
+     "[[mesh]] #1 'c': cylinder.subdivs: expected an integer in 3..65536, got 2 (an integer)"),
     ('[[mesh]]\nname = "c"\ncylinder = { caped = true }\n', 3, "[[mesh]] #1 'c': cylinder: unknown key 'caped' (did you mean 'capped'?)"),
     ('[[mesh]]\nname = "c"\n', 1, "[[mesh]] #1 'c': a [[mesh]] needs one of 'path', 'asset' or 'cylinder'"),
     ('[[mesh]]\ncylinder = {}\n', 1, "[[mesh]] #1: missing key 'name'"),

@@ -2,15 +2,20 @@
 
 Each subcommand module defines ``HELP`` (one line), ``DESCRIPTION`` (the --help text),
 ``add_arguments(parser)`` and ``run(args) -> int``. Bad input of any kind (a
-``ValueError``, a missing file) is reported in one line on stderr with exit code 2;
-no traceback reaches the user.
+``ValueError``, a missing file, no OpenGL, a ``MemoryError`` or ``RecursionError`` on a
+hostile input) is reported in one line on stderr with exit code 2; no traceback and no
+library warning reaches the user. SIGTERM is raised as an exception, like SIGINT, so the
+cleanup of temporary files runs (exit 143; 130 for SIGINT).
 """
 
 from __future__ import annotations
 
 import argparse
 import importlib
+import signal
 import sys
+import threading
+import warnings
 
 # subcommand name -> module in softraster.cli
 COMMANDS = {
@@ -46,17 +51,58 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+class _Terminated(BaseException):
+    """SIGTERM, raised where the program is (like KeyboardInterrupt for SIGINT), so that every
+    ``finally`` and the temporary-file cleanup run before the exit. Not an ``Exception``: no
+    ``except Exception`` may swallow it."""
+
+
+def _raise_terminated(signum, frame):
+    raise _Terminated()
+
+
+def _gl_line(exc) -> str:
+    """A GLUnavailableError's message in one line: what failed, what is missing, what to install."""
+    lines = [line.strip() for line in str(exc).splitlines() if line.strip()]
+    missing = next((line.rstrip(".") for line in lines if line.startswith("Libraries missing")), None)
+    return (f"{lines[0] if lines else 'no OpenGL 4.3 context'}{'; ' + missing if missing else ''}; "
+            "the GL backend needs moderngl (pip install 'softraster[gl]') and an OpenGL 4.3 driver "
+            "such as Mesa (apt-get install libegl1 libgl1-mesa-dri libopengl0 libgl1)")  # fmt: skip
+
+
 def main(argv=None) -> int:
+    from ..errors import GLUnavailableError
+
     parser = build_parser()
     args = parser.parse_args(argv)
+    where = f"softraster {args.command}: error:"
+    in_main_thread = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGTERM, _raise_terminated) if in_main_thread else None
     try:
-        return int(args._run(args) or 0)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # NumPy's, Pillow's, plyfile's: never around the one-line error
+            return int(args._run(args) or 0)
     except KeyboardInterrupt:
         print("softraster: interrupted", file=sys.stderr)
         return 130
-    except (ValueError, TypeError, OSError) as exc:
-        print(f"softraster {args.command}: error: {exc}", file=sys.stderr)
+    except _Terminated:
+        print("softraster: terminated", file=sys.stderr)
+        return 128 + signal.SIGTERM
+    except GLUnavailableError as exc:
+        print(f"{where} {_gl_line(exc)}", file=sys.stderr)
         return 2
+    except MemoryError:
+        print(f"{where} out of memory; the input asks for more than this machine has", file=sys.stderr)
+        return 2
+    except RecursionError:
+        print(f"{where} the input is nested too deeply to read", file=sys.stderr)
+        return 2
+    except (ValueError, TypeError, OSError) as exc:
+        print(f"{where} {exc}", file=sys.stderr)
+        return 2
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
 
 
 if __name__ == "__main__":  # pragma: no cover

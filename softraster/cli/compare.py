@@ -7,7 +7,7 @@ import math
 from pathlib import Path
 
 from ..compare import ComparisonReport, compare_images, diff_heatmap, load_image
-from ..fileio import atomic_output
+from ..fileio import atomic_outputs
 from ._args import whole_number
 
 
@@ -106,15 +106,15 @@ def run(args) -> int:
     report = compare_images(a, b, threshold=args.threshold, deviation=args.deviation)
 
     written = []
-    for path, kind in outputs:
-        with atomic_output(path, overwrite=args.force) as tmp:
+    with atomic_outputs([path for path, _ in outputs], overwrite=args.force) as temps:  # all or none
+        for tmp, (path, kind) in zip(temps, outputs):
             if kind == "heatmap":
                 from PIL import Image
 
                 Image.fromarray(diff_heatmap(a, b)).save(tmp, format="PNG")
             else:
                 tmp.write_text(report.to_json(a=str(args.a), b=str(args.b)) + "\n", encoding="utf-8")
-        written.append(str(path))
+            written.append(str(path))
 
     print(format_summary(report, str(args.a), str(args.b)))
     if written:

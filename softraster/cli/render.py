@@ -6,7 +6,6 @@ import argparse
 import difflib
 import sys
 import time
-from contextlib import ExitStack
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -176,12 +175,11 @@ def covered_pixels(frame, scene: Scene):
 def write_outputs(outputs, image: np.ndarray, frame, covered, force: bool) -> None:
     """Write every output to a temporary file first; rename them all only if all succeeded."""
     from ..images import depth_to_png
-    from ..fileio import atomic_output
+    from ..fileio import atomic_outputs
     from PIL import Image
 
-    with ExitStack() as stack:
-        for path, kind in outputs:
-            tmp = stack.enter_context(atomic_output(path, overwrite=force))
+    with atomic_outputs([path for path, _ in outputs], overwrite=force) as temps:
+        for tmp, (path, kind) in zip(temps, outputs):
             if kind == "color":
                 Image.fromarray(image).save(tmp, format="PNG")
             elif kind == "depth_png":
@@ -245,8 +243,6 @@ def _check_backend(name: str) -> None:
 
 
 def run(args) -> int:
-    from ..errors import GLUnavailableError
-
     job = resolve_scene(args)
     outputs = planned_outputs(args, job)  # refuse before any work
     _check_backend(args.backend)
@@ -257,11 +253,7 @@ def run(args) -> int:
     for k, (view, scene) in enumerate(job.views):
         show = args.progress if args.progress is not None else (sys.stderr.isatty() and len(scene.draws) > 1)
         prefix = f"{view} ({k + 1}/{len(job.views)}) " if many else ""
-        try:
-            frames.append(_render_one(scene, args.backend, show, prefix))
-        except GLUnavailableError as exc:
-            print(f"softraster render: error: {exc}", file=sys.stderr)
-            return 2
+        frames.append(_render_one(scene, args.backend, show, prefix))  # no GL: main() says so in one line
     seconds = time.perf_counter() - t0
 
     if many:

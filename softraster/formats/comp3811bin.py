@@ -26,8 +26,8 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import MeshFormatError
-from ..fileio import atomic_output
-from ..mesh import SimpleMeshData
+from ..fileio import atomic_output, open_input
+from ..mesh import SimpleMeshData, check_mesh_size
 
 #: The 16 magic bytes: the C string ``"\0COMP3811mesh00"`` with its terminating NUL.
 MAGIC = b"\x00COMP3811mesh00\x00"
@@ -63,12 +63,17 @@ def load_comp3811bin(path, indexed: bool = False) -> SimpleMeshData:
     MeshFormatError
         Wrong magic, a file shorter than its counts imply, ``I % 3 != 0``, an index ``>= V``
         or a non-finite attribute; the message names the file, section and first bad value.
+    LimitError
+        More than :data:`~softraster.mesh.MAX_VERTICES` vertices or
+        :data:`~softraster.mesh.MAX_TRIANGLES` triangles (from the header, before reading).
+    PathError
+        Not a regular file (a FIFO, a folder), or a path no file can have.
     OSError
         The file cannot be opened or read.
     """
     path = Path(path)
-    size = os.stat(path).st_size
-    with open(path, "rb") as f:
+    with open_input(path, ".comp3811bin file") as f:
+        size = os.fstat(f.fileno()).st_size
         header = f.read(HEADER_SIZE)
         if len(header) < len(MAGIC):
             raise MeshFormatError(f"{path}: magic: file is {size} bytes, shorter than the 16-byte magic")
@@ -82,6 +87,7 @@ def load_comp3811bin(path, indexed: bool = False) -> SimpleMeshData:
         if i % 3:
             raise MeshFormatError(f"{path}: counts: index count I = {i} is not a multiple of 3")
         _check_size(path, size, v, i)  # before allocating: V and I may be up to 2**32 - 1
+        check_mesh_size(str(path), v, i // 3)  # a file as large as its counts, but too large
         body = bytearray(size_of(v, i) - HEADER_SIZE)  # writable, so the arrays are too
         got = f.readinto(body)
         if got != len(body):  # the file shrank since os.stat

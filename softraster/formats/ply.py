@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import os
 import re
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -21,6 +22,8 @@ import numpy as np
 import plyfile
 
 from ..errors import MeshFormatError
+from ..fileio import open_input
+from ..mesh import check_mesh_size
 
 _FACE_PROPERTIES = ("vertex_indices", "vertex_index")
 _MAX_HEADER = 1 << 20  # bytes; real headers are a few hundred
@@ -69,20 +72,22 @@ def read_ply(path) -> PlyMesh:
     ------
     MeshFormatError
         The file is not a readable PLY, lacks ``vertex`` x/y/z or a ``face`` index list, has
+        a header count that is not a whole number or needs more bytes than the file has, has
         a non-finite value, a face with fewer than 3 vertices or an index out of range. The
         message names the file, the element/property and the first bad value.
+    LimitError
+        More vertices or faces than :data:`~softraster.mesh.MAX_VERTICES` /
+        :data:`~softraster.mesh.MAX_TRIANGLES` (checked from the header, before reading).
+    PathError
+        Not a regular file (a FIFO, a folder), or a path no file can have.
     OSError
         The file cannot be opened.
     """
     path = Path(path)
-    _check_counts(path)  # plyfile allocates every element up front: no huge counts in a tiny file
-    try:
-        ply = plyfile.PlyData.read(str(path))
-    except OSError:
-        raise
-    except (plyfile.PlyParseError, ValueError, TypeError, IndexError, KeyError, EOFError, OverflowError) as exc:
-        # plyfile reports truncation and bad tokens with several exception types
-        raise MeshFormatError(f"{path}: not a readable PLY file: {type(exc).__name__}: {exc}") from None
+    with open_input(path, "PLY file") as f:
+        # plyfile allocates every element up front: no huge counts in a tiny file
+        known = _check_header(path, os.fstat(f.fileno()).st_size, f.read(_MAX_HEADER))
+        ply = _parse(path, f, known)
 
     vertex = _element(ply, path, "vertex")
     positions = _vec3(path, vertex, ("x", "y", "z"), required=True)
@@ -92,38 +97,81 @@ def read_ply(path) -> PlyMesh:
     return PlyMesh(positions, triangles, normals, colors)
 
 
-def _check_counts(path: Path) -> None:
-    """Raise if the header's element counts need more bytes than the file has.
+def _parse(path: Path, f, known: dict):
+    """plyfile's parse of the open file ``f``, its errors as :class:`MeshFormatError`.
 
-    Each binary row needs at least its scalar sizes plus its list-length sizes; each ASCII
-    row at least a one-character token and a separator per property. Files plyfile would
-    reject anyway (no ``ply`` line, no ``end_header``) are left to plyfile's message.
+    ``known`` (binary files with a face list) first asks plyfile to read every face as a
+    triangle, a memory map and one comparison instead of a Python loop over the rows; a file
+    with other polygons is read again row by row.
     """
-    size = os.stat(path).st_size
-    with open(path, "rb") as f:
-        head = f.read(min(size, _MAX_HEADER))
+    for attempt in ([known] if known else []) + [{}]:
+        f.seek(0)
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")  # loadtxt's "input contained no data", and the like
+                return plyfile.PlyData.read(f, known_list_len=attempt)
+        except plyfile.PlyElementParseError as exc:
+            if attempt and "unexpected list length" in str(exc):
+                continue  # not all triangles: the general reader
+            raise MeshFormatError(f"{path}: not a readable PLY file: {type(exc).__name__}: {exc}") from None
+        except (plyfile.PlyParseError, ValueError, TypeError, IndexError, KeyError, EOFError, OverflowError,
+                MemoryError, UnicodeDecodeError) as exc:  # fmt: skip
+            # plyfile reports truncation and bad tokens with several exception types
+            raise MeshFormatError(f"{path}: not a readable PLY file: {type(exc).__name__}: {exc}") from None
+
+
+def _check_header(path: Path, size: int, head: bytes) -> dict:
+    """Check the header's element counts against the limits and the file's ``size``.
+
+    Every ``element`` line needs a count of decimal digits. Each binary row needs at least
+    its scalar sizes plus its list-length sizes, each ASCII row a one-character token and a
+    separator per property; a face's index list holds at least 3 indices (fewer is an error
+    anyway), so a file cannot claim more faces than its bytes could hold as triangles.
+    Files plyfile would reject anyway (no ``ply`` line, no ``end_header``) are left to
+    plyfile's message.
+
+    Returns the ``known_list_len`` that reads a binary file's faces as triangles (``{}`` for
+    ASCII or no face list).
+    """
     end = re.search(rb"^end_header[ \t]*\r?\n", head, re.MULTILINE)
     if not head.startswith(b"ply") or end is None:
         if head.startswith(b"ply") and size > _MAX_HEADER:
             raise MeshFormatError(f"{path}: header: no end_header in the first {_MAX_HEADER} bytes")
-        return
+        return {}
     ascii_ = re.search(rb"^format[ \t]+ascii", head[: end.start()], re.MULTILINE) is not None
-    elements = []  # [name, count, least bytes per row]
+    elements = []  # [name, count, least bytes per row, face index list or None]
     for words in (line.split() for line in head[: end.start()].splitlines()):
-        if len(words) == 3 and words[0] == b"element" and words[2].isdigit():
-            elements.append([words[1].decode("ascii", "replace"), int(words[2]), 0])
+        if words[:1] == [b"element"]:
+            if len(words) != 3 or not words[2].isdigit() or not words[2].isascii():
+                shown = b" ".join(words).decode("ascii", "replace")[:80]
+                raise MeshFormatError(f"{path}: header: {shown!r}: expected 'element NAME COUNT' with COUNT a whole number")
+            elements.append([words[1].decode("ascii", "replace"), int(words[2]), 0, None])
         elif words[:1] == [b"property"] and len(words) >= 3 and elements:
-            type_name = words[2] if words[1] == b"list" else words[1]
-            elements[-1][2] += 2 if ascii_ else _TYPE_SIZES.get(type_name, 1)
+            row = elements[-1]
+            is_list = words[1] == b"list" and len(words) >= 5
+            least_items = 3 if is_list and row[0] == "face" and words[-1].decode("ascii", "replace") in _FACE_PROPERTIES else 0
+            if is_list and least_items:
+                row[3] = words[-1].decode("ascii")
+            if ascii_:
+                row[2] += 2 * (1 + least_items)
+            elif is_list:
+                row[2] += _TYPE_SIZES.get(words[2], 1) + least_items * _TYPE_SIZES.get(words[3], 1)
+            else:
+                row[2] += _TYPE_SIZES.get(words[1], 1)
     available = size - end.end()
     need = 0
-    for name, count, row in elements:
+    for name, count, row, prop in elements:
         need += count * max(row, 1)
         if need - 1 > available:  # ASCII: the last row may lack its newline
             raise MeshFormatError(
                 f"{path}: element '{name}': the header claims {count} rows, which need at least "
-                f"{count * max(row, 1)} bytes; the file has {available} after its header"
+                f"{count * max(row, 1)} bytes{' (a face holds at least 3 indices)' if prop else ''}; "
+                f"the file has {available} after its header"
             )
+    counts = {name: count for name, count, _, _ in elements}  # a file as large as its counts, but too large
+    check_mesh_size(str(path), counts.get("vertex", 0), counts.get("face", 0), what="faces")
+    face_list = next((prop for name, _, _, prop in elements if name == "face" and prop), None)
+    return {} if ascii_ or face_list is None else {"face": {face_list: 3}}
 
 
 def _element(ply, path: Path, name: str):
@@ -176,11 +224,15 @@ def _triangles(path: Path, face, vertex_count: int) -> np.ndarray:
         raise MeshFormatError(f"{path}: face: property {prop} is not a list")
     if len(lists) == 0:
         return np.zeros((0, 3), dtype=np.int64)
-    counts = np.fromiter((len(f) for f in lists), dtype=np.int64, count=len(lists))
-    if counts.min() < 3:
-        bad = int(np.argmax(counts < 3))
-        raise MeshFormatError(f"{path}: face {bad}: {prop} has {int(counts[bad])} vertices, a polygon needs >= 3")
-    flat = np.concatenate(lists)
+    if lists.ndim == 2:  # read as fixed-length lists (all triangles): no per-row work
+        counts = np.full(len(lists), lists.shape[1], dtype=np.int64)
+        flat = lists.reshape(-1)
+    else:
+        counts = np.fromiter((len(f) for f in lists), dtype=np.int64, count=len(lists))
+        if counts.min() < 3:
+            bad = int(np.argmax(counts < 3))
+            raise MeshFormatError(f"{path}: face {bad}: {prop} has {int(counts[bad])} vertices, a polygon needs >= 3")
+        flat = np.concatenate(lists)
     if flat.dtype.kind not in "iu":
         raise MeshFormatError(f"{path}: face: {prop} must hold integers, got {flat.dtype}")
     flat = flat.astype(np.int64)
