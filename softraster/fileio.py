@@ -11,7 +11,7 @@ a temporary, and nothing the user had is replaced unless they asked for it (``ov
 the CLI's ``--force``). Without ``overwrite`` the commit is a hard link of the temporary onto
 the target, which fails if the target exists, so of two runs racing for one name exactly one
 succeeds. SIGINT and SIGTERM are held off while a temporary is created and while it is
-committed, so an interrupt lands where the cleanup runs.
+committed (:func:`_signals_held`), so an interrupt lands where the cleanup runs.
 """
 
 from __future__ import annotations
@@ -21,6 +21,7 @@ import os
 import signal
 import stat
 import tempfile
+import threading
 from contextlib import contextmanager
 from pathlib import Path
 
@@ -90,15 +91,32 @@ def open_input(path, what: str = "file"):
 
 @contextmanager
 def _signals_held():
-    """Defer SIGINT and SIGTERM (delivered on exit) around a step that must not be cut."""
-    if not hasattr(signal, "pthread_sigmask"):  # pragma: no cover - not POSIX
-        yield
+    """Defer SIGINT and SIGTERM to the end of a step that must not be cut in two.
+
+    Python runs signal handlers in the main thread only, between bytecodes; here they are
+    swapped for one that notes the signal, and the noted signals are handed to the real
+    handlers on exit (``KeyboardInterrupt`` for SIGINT, the CLI's exception for SIGTERM).
+    A signal mask would not do: the kernel hands a process's signal to any thread that does
+    not block it (NumPy's BLAS threads), and the main thread then runs the handler anyway.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield  # no handler runs in this thread
         return
-    old = signal.pthread_sigmask(signal.SIG_BLOCK, _HELD_SIGNALS)
+    noted = []
+    previous = {}
     try:
+        for signum in _HELD_SIGNALS:
+            previous[signum] = signal.signal(signum, lambda signum, frame: noted.append(signum))
         yield
     finally:
-        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)
+        for signum in dict.fromkeys(noted):
+            handler = previous[signum]
+            if callable(handler):
+                handler(signum, None)
+            elif handler == signal.SIG_DFL:
+                os.kill(os.getpid(), signum)  # the default action, now that it is back
 
 
 def _commit(tmp: Path, path: Path, overwrite: bool) -> None:
@@ -109,7 +127,7 @@ def _commit(tmp: Path, path: Path, overwrite: bool) -> None:
     try:
         os.link(tmp, path)  # fails with EEXIST if path exists, whoever made it a moment ago
     except FileExistsError:
-        raise FileExistsError(f"{path} exists; pass --force (overwrite=True) to replace it") from None
+        raise FileExistsError(f"{path} exists; pass overwrite=True to replace it") from None
     except OSError as exc:
         if exc.errno not in _NO_LINKS:
             raise
@@ -117,7 +135,7 @@ def _commit(tmp: Path, path: Path, overwrite: bool) -> None:
         try:
             os.close(os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666))
         except FileExistsError:
-            raise FileExistsError(f"{path} exists; pass --force (overwrite=True) to replace it") from None
+            raise FileExistsError(f"{path} exists; pass overwrite=True to replace it") from None
         os.replace(tmp, path)
         return
     os.unlink(tmp)
@@ -138,7 +156,7 @@ def atomic_outputs(paths, overwrite: bool = True):
     targets = [check_path(p, "output") for p in paths]
     for path in targets:
         if not overwrite and os.path.lexists(path):
-            raise FileExistsError(f"{path} exists; pass --force (overwrite=True) to replace it")
+            raise FileExistsError(f"{path} exists; pass overwrite=True to replace it")
         if not path.parent.is_dir():
             raise FileNotFoundError(f"cannot write {path}: folder {path.parent} does not exist")
     temps: list[Path] = []

@@ -24,7 +24,6 @@ from numpy.testing import assert_array_equal
 from PIL import Image
 
 import softraster as sr
-from softraster import fileio
 from softraster.cli import main
 from softraster.compare import load_image
 from softraster.errors import ImageFormatError, LimitError, MeshFormatError, PathError, SceneError
@@ -333,7 +332,7 @@ def test_png_not_8_bits_per_channel_is_refused_naming_the_mode(tmp_path, capsys,
     path.write_bytes(png_bytes(3, 2, depth, color_type, row * 2))
     with pytest.raises(ImageFormatError, match=f"deep.png: a {mode} PNG is not 8 bits per channel"):
         load_image(path)
-    assert main(["compare", str(path), str(path), "--no-output"]) == 2
+    assert main(["compare", str(path), str(path)]) == 2
     assert f"a {mode} PNG is not 8 bits per channel" in capsys.readouterr().err
 
 
@@ -353,7 +352,7 @@ def test_decompression_bomb_is_refused_from_the_header_without_warnings(tmp_path
         with pytest.raises(LimitError, match=f"bomb.png: 10000 x 10000 is 100,000,000 pixels, more than the {MAX_PIXELS:,}"):
             load_image(path)
     assert caught == []
-    assert main(["compare", str(path), str(path), "--no-output"]) == 2
+    assert main(["compare", str(path), str(path)]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "100,000,000 pixels" in err and "Warning" not in err
 
@@ -393,12 +392,13 @@ def test_the_default_light_direction_keeps_its_bits():
 
 def test_no_opengl_is_one_line_and_exit_2(tmp_path, monkeypatch, capsys):
     from softraster import gl_context
+    from softraster.backends import gl_backend  # imported before patching: it binds the name
 
     def no_gl(*args, **kwargs):
         raise sr.GLUnavailableError("cannot create a headless OpenGL 4.3 context (moderngl, EGL): Exception: no display\n"
                                     "Libraries missing: libEGL.so.1 (libegl1).\n" + gl_context.INSTALL_HINT)  # fmt: skip
 
-    monkeypatch.setattr(gl_context, "create_context", no_gl)
+    monkeypatch.setattr(gl_backend, "create_context", no_gl)
     assert main(["render", "fig2-top", *SMALL, "--backend", "gl", "-o", str(tmp_path / "o.png")]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and err.startswith("softraster render: error: cannot create a headless OpenGL 4.3 context")
@@ -411,7 +411,6 @@ def test_memory_and_recursion_errors_are_one_line(tmp_path, monkeypatch, capsys,
     def fails(*args, **kwargs):
         raise exc()
 
-    monkeypatch.setattr(fileio, "open_input", fails)
     monkeypatch.setattr("softraster.formats.comp3811bin.open_input", fails)
     mesh = tmp_path / "m.comp3811bin"
     save_comp3811bin(mesh, make_cylinder(True, 3))

@@ -5,17 +5,21 @@ Each subcommand module defines ``HELP`` (one line), ``DESCRIPTION`` (the --help 
 ``ValueError``, a missing file, no OpenGL, a ``MemoryError`` or ``RecursionError`` on a
 hostile input) is reported in one line on stderr with exit code 2; no traceback and no
 library warning reaches the user. SIGTERM is raised as an exception, like SIGINT, so the
-cleanup of temporary files runs (exit 143; 130 for SIGINT).
+cleanup of temporary files runs (exit 143; 130 for SIGINT). The output rule and the exit
+statuses every subcommand shares are in :mod:`softraster.cli._output`.
 """
 
 from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import signal
 import sys
 import threading
 import warnings
+
+from . import _output
 
 # subcommand name -> module in softraster.cli
 COMMANDS = {
@@ -25,6 +29,7 @@ COMMANDS = {
     "compare": "compare",
     "crosscheck": "crosscheck",
     "bench": "bench",
+    "refimages": "refimages",
 }
 
 
@@ -33,8 +38,11 @@ def build_parser() -> argparse.ArgumentParser:
         prog="softraster",
         description="A CPU ground truth for OpenGL 4.3 rendering: the exercise G.5 pipeline "
         "(normal matrix, ambient + diffuse light, z-buffered rasterization, sRGB) in NumPy.",
-        epilog="Run 'softraster COMMAND --help' for a command's options.",
+        epilog="Run 'softraster COMMAND --help' for a command's options, its outputs and its exit statuses.",
     )
+    from .. import __version__
+
+    parser.add_argument("--version", action="version", version=f"softraster {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     for name, module_name in COMMANDS.items():
         try:
@@ -81,25 +89,35 @@ def main(argv=None) -> int:
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # NumPy's, Pillow's, plyfile's: never around the one-line error
-            return int(args._run(args) or 0)
+            status = int(args._run(args) or 0)
+        sys.stdout.flush()  # a closed pipe shows here, inside the handler, not at exit
+        return status
+    except BrokenPipeError:
+        # the reader went away (``softraster scenes | head -1``): stop quietly; point stdout at
+        # devnull so the interpreter's own flush at exit does not complain again
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return _output.CLOSED_PIPE
     except KeyboardInterrupt:
         print("softraster: interrupted", file=sys.stderr)
-        return 130
+        return _output.INTERRUPTED
     except _Terminated:
         print("softraster: terminated", file=sys.stderr)
         return 128 + signal.SIGTERM
+    except FileExistsError as exc:  # an output exists and --force was not given: not bad input
+        print(f"softraster {args.command}: not written: {exc}", file=sys.stderr)
+        return _output.OUTPUT_EXISTS
     except GLUnavailableError as exc:
         print(f"{where} {_gl_line(exc)}", file=sys.stderr)
-        return 2
+        return _output.BAD_INPUT
     except MemoryError:
         print(f"{where} out of memory; the input asks for more than this machine has", file=sys.stderr)
-        return 2
+        return _output.BAD_INPUT
     except RecursionError:
         print(f"{where} the input is nested too deeply to read", file=sys.stderr)
-        return 2
+        return _output.BAD_INPUT
     except (ValueError, TypeError, OSError) as exc:
         print(f"{where} {exc}", file=sys.stderr)
-        return 2
+        return _output.BAD_INPUT
     finally:
         if previous is not None:
             signal.signal(signal.SIGTERM, previous)
