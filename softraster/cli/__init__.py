@@ -28,6 +28,7 @@ COMMANDS = {
     "convert": "convert",
     "compare": "compare",
     "crosscheck": "crosscheck",
+    "explain": "explain",
     "bench": "bench",
     "refimages": "refimages",
 }
@@ -80,6 +81,7 @@ def _gl_line(exc) -> str:
 
 def main(argv=None) -> int:
     from ..errors import GLUnavailableError
+    from ..scene import AngleWarning
 
     parser = build_parser()
     args = parser.parse_args(argv)
@@ -89,6 +91,7 @@ def main(argv=None) -> int:
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # NumPy's, Pillow's, plyfile's: never around the one-line error
+            warnings.simplefilter("default", AngleWarning)  # softraster's own advice still shows
             status = int(args._run(args) or 0)
         sys.stdout.flush()  # a closed pipe shows here, inside the handler, not at exit
         return status
