@@ -68,12 +68,16 @@ def open_input(path, what: str = "file"):
     ------
     PathError
         Not a regular file, or a path no file can have (see :func:`check_path`).
-    FileNotFoundError, PermissionError
-        As ``open`` raises them.
+    FileNotFoundError
+        ``path`` does not exist (the message is ``PATH: no such file``).
+    PermissionError
+        As ``open`` raises it.
     """
     path = check_path(path, what)
     try:
         fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | getattr(os, "O_CLOEXEC", 0))
+    except FileNotFoundError:
+        raise FileNotFoundError(f"{path}: no such file") from None
     except OSError as exc:
         if exc.errno == errno.ENAMETOOLONG:
             raise PathError(f"{what}: {path}: the path is too long for the file system") from None

@@ -31,6 +31,7 @@ COMMANDS = {
     "explain": "explain",
     "bench": "bench",
     "refimages": "refimages",
+    "batch": "batch",
 }
 
 
