@@ -2,9 +2,11 @@
 
 Each subcommand module defines ``HELP`` (one line), ``DESCRIPTION`` (the --help text),
 ``add_arguments(parser)`` and ``run(args) -> int``. Bad input of any kind (a
-``ValueError``, a missing file) is reported in one line on stderr with exit code 2;
-no traceback reaches the user. The output rule and the exit statuses every subcommand
-shares are in :mod:`softraster.cli._output`.
+``ValueError``, a missing file, no OpenGL, a ``MemoryError`` or ``RecursionError`` on a
+hostile input) is reported in one line on stderr with exit code 2; no traceback and no
+library warning reaches the user. SIGTERM is raised as an exception, like SIGINT, so the
+cleanup of temporary files runs (exit 143; 130 for SIGINT). The output rule and the exit
+statuses every subcommand shares are in :mod:`softraster.cli._output`.
 """
 
 from __future__ import annotations
@@ -12,7 +14,10 @@ from __future__ import annotations
 import argparse
 import importlib
 import os
+import signal
 import sys
+import threading
+import warnings
 
 from . import _output
 
@@ -56,11 +61,39 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+class _Terminated(BaseException):
+    """SIGTERM, raised where the program is (like KeyboardInterrupt for SIGINT), so that every
+    ``finally`` and the temporary-file cleanup run before the exit. Not an ``Exception``: no
+    ``except Exception`` may swallow it."""
+
+
+def _raise_terminated(signum, frame):
+    raise _Terminated()
+
+
+def _gl_line(exc) -> str:
+    """A GLUnavailableError's message in one line: what failed, what is missing, what to install."""
+    lines = [line.strip() for line in str(exc).splitlines() if line.strip()]
+    missing = next((line.rstrip(".") for line in lines if line.startswith("Libraries missing")), None)
+    return (f"{lines[0] if lines else 'no OpenGL 4.3 context'}{'; ' + missing if missing else ''}; "
+            "the GL backend needs moderngl (pip install 'softraster[gl]') and an OpenGL 4.3 driver "
+            "such as Mesa (apt-get install libegl1 libgl1-mesa-dri libopengl0 libgl1)")  # fmt: skip
+
+
 def main(argv=None) -> int:
+    from ..errors import GLUnavailableError
+    from ..scene import AngleWarning
+
     parser = build_parser()
     args = parser.parse_args(argv)
+    where = f"softraster {args.command}: error:"
+    in_main_thread = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGTERM, _raise_terminated) if in_main_thread else None
     try:
-        status = int(args._run(args) or 0)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # NumPy's, Pillow's, plyfile's: never around the one-line error
+            warnings.simplefilter("default", AngleWarning)  # softraster's own advice still shows
+            status = int(args._run(args) or 0)
         sys.stdout.flush()  # a closed pipe shows here, inside the handler, not at exit
         return status
     except BrokenPipeError:
@@ -71,12 +104,27 @@ def main(argv=None) -> int:
     except KeyboardInterrupt:
         print("softraster: interrupted", file=sys.stderr)
         return _output.INTERRUPTED
+    except _Terminated:
+        print("softraster: terminated", file=sys.stderr)
+        return 128 + signal.SIGTERM
     except FileExistsError as exc:  # an output exists and --force was not given: not bad input
         print(f"softraster {args.command}: not written: {exc}", file=sys.stderr)
         return _output.OUTPUT_EXISTS
+    except GLUnavailableError as exc:
+        print(f"{where} {_gl_line(exc)}", file=sys.stderr)
+        return _output.BAD_INPUT
+    except MemoryError:
+        print(f"{where} out of memory; the input asks for more than this machine has", file=sys.stderr)
+        return _output.BAD_INPUT
+    except RecursionError:
+        print(f"{where} the input is nested too deeply to read", file=sys.stderr)
+        return _output.BAD_INPUT
     except (ValueError, TypeError, OSError) as exc:
-        print(f"softraster {args.command}: error: {exc}", file=sys.stderr)
-        return 2
+        print(f"{where} {exc}", file=sys.stderr)
+        return _output.BAD_INPUT
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
 
 
 if __name__ == "__main__":  # pragma: no cover
