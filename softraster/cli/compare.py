@@ -7,7 +7,7 @@ import math
 from pathlib import Path
 
 from ..compare import ComparisonReport, compare_images, diff_heatmap, load_image
-from ..fileio import atomic_output
+from ..fileio import atomic_outputs
 from ._args import whole_number
 from ._output import RULE_FILES, check_new_files, exit_status_help
 
@@ -99,16 +99,15 @@ def run(args) -> int:
     report = compare_images(a, b, threshold=args.threshold, deviation=args.deviation)
 
     written = []
-    if args.heatmap is not None:
-        from PIL import Image
+    with atomic_outputs([path for path, _ in outputs], overwrite=args.force) as temps:  # all or none
+        for tmp, (path, what) in zip(temps, outputs):
+            if path is args.heatmap:
+                from PIL import Image
 
-        with atomic_output(args.heatmap, overwrite=args.force) as tmp:
-            Image.fromarray(diff_heatmap(a, b)).save(tmp, format="PNG")
-        written.append(str(args.heatmap))
-    if args.json is not None:
-        with atomic_output(args.json, overwrite=args.force) as tmp:
-            tmp.write_text(report.to_json(a=str(args.a), b=str(args.b)) + "\n", encoding="utf-8")
-        written.append(str(args.json))
+                Image.fromarray(diff_heatmap(a, b)).save(tmp, format="PNG")
+            else:
+                tmp.write_text(report.to_json(a=str(args.a), b=str(args.b)) + "\n", encoding="utf-8")
+            written.append(str(path))
 
     print(format_summary(report, str(args.a), str(args.b)))
     if written:
