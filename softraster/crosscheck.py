@@ -19,6 +19,7 @@ from __future__ import annotations
 import html
 import json
 from dataclasses import dataclass
+from functools import cached_property
 from pathlib import Path
 
 import numpy as np
@@ -37,13 +38,14 @@ CLASS_COLOURS = np.array([[0, 0, 0], [40, 90, 220], [255, 200, 0], [0, 220, 220]
 class CrosscheckResult:
     """The verdict on one image.
 
-    reference : Frame -- the reference render
+    reference : Frame -- the reference render (or a stored one: ``color``, ``covered``, ``renderer``)
     other : (H, W, 3) uint8 -- the image under test
     tolerance : Tolerance
     classes : (H, W) uint8 -- index into :data:`CLASSES` for every pixel
     other_name : str -- where the other image came from (renderer string or file)
     scene, scene_name : the scene checked and what the CLI calls it, for the report's pixel
         histories (none without the scene)
+    diagnosis : softraster.diagnose.Diagnosis or None -- the likely mistakes, once diagnosed
     """
 
     reference: Frame
@@ -53,8 +55,9 @@ class CrosscheckResult:
     other_name: str
     scene: Scene | None = None
     scene_name: str = "SCENE"
+    diagnosis: object = None
 
-    @property
+    @cached_property  # read by unexplained, ok, summary and to_dict: count once
     def counts(self) -> dict:
         """Pixels per class, e.g. ``{"equal": 921000, "rounding": 500, ..., "unexplained": 0}``."""
         c = np.bincount(self.classes.ravel(), minlength=len(CLASSES))
@@ -101,6 +104,7 @@ class CrosscheckResult:
                  "upper": self.tolerance.upper[y, x].tolist()}
                 for y, x in list(zip(ys, xs))[:100]
             ],
+            "diagnosis": None if self.diagnosis is None else self.diagnosis.to_dict(),
         }
 
 
@@ -123,17 +127,26 @@ def classify(reference: np.ndarray, other: np.ndarray, tolerance: Tolerance) -> 
 
 
 def crosscheck(scene: Scene, other: np.ndarray, other_name: str = "image", subpixel_bits: int = 8,
-               reference: Frame | None = None, scene_name: str = "SCENE") -> CrosscheckResult:
+               reference: Frame | None = None, tolerance: Tolerance | None = None,
+               scene_name: str = "SCENE") -> CrosscheckResult:
     """Sort every pixel of ``other`` ((H, W, 3) uint8, row 0 at the top) against ``scene``'s reference
-    (``scene_name``: how ``softraster explain`` names the scene, for the report)."""
+    (``scene_name``: how ``softraster explain`` names the scene, for the report).
+
+    ``reference`` and ``tolerance``, when given (a stored reference), are used instead of
+    rendering them; ``reference`` needs only ``color``, ``covered`` and ``renderer``.
+    """
+    from .diagnose import size_mismatch
     from .render import render
 
     other = np.asarray(other)
     if other.dtype != np.uint8 or other.ndim != 3 or other.shape[2] != 3:
         raise ValueError(f"crosscheck: expected an (H, W, 3) uint8 image, got {other.dtype} {other.shape}")
+    if size_mismatch(scene, other.shape):  # before rendering anything
+        raise ValueError(f"crosscheck: {size_mismatch(scene, other.shape)}")
     if reference is None:
         reference = render(scene, "numpy")
-    tolerance = compute_tolerance(scene, subpixel_bits)
+    if tolerance is None:
+        tolerance = compute_tolerance(scene, subpixel_bits)
     return CrosscheckResult(reference, other, tolerance, classify(reference.color, other, tolerance), other_name,
                             scene, scene_name)
 
@@ -190,7 +203,7 @@ def write_report(result: CrosscheckResult, folder, overwrite: bool = False) -> P
 img{{max-width:46vw;image-rendering:pixelated;border:1px solid #ccc}} .sw{{display:inline-block;width:1em;height:1em;
 margin-right:.4em;vertical-align:middle;border:1px solid #888}} td{{padding:.2em .8em}} .ok{{color:#080}} .fail{{color:#c00}}</style>
 </head><body><h1>softraster crosscheck: <span class={'ok' if result.ok else 'fail'}>{'OK' if result.ok else 'FAIL'}</span></h1>
-<p>{html.escape(result.summary())}</p><table>{rows}</table>{figures}
+<p>{html.escape(result.summary())}</p>{'' if result.diagnosis is None else result.diagnosis.html()}<table>{rows}</table>{figures}
 {history_section(result)}
 {'<h2>First unexplained pixels</h2><table><tr><th>x</th><th>y</th><th>reference</th><th>other</th><th>admissible</th></tr>' + bad + '</table>' if bad else ''}
 <p>Classes: <b>rounding</b> = off by one code; <b>edge</b> = the pixel centre lies within a sub-pixel step of an edge;
