@@ -218,7 +218,8 @@ def test_grid_offsets_come_after_the_transform():
 
 def test_the_example_scene_files_load():
     for path in sorted((REPO / "scenes").glob("*.toml")):
-        assert len(load_scene_file(path).draws) >= 1, path
+        draws = len(load_scene_file(path).draws)
+        assert draws == 0 if path.name == "empty.toml" else draws >= 1, path  # empty.toml: a frame's fixed cost
 
 
 def test_ply_meshes(tmp_path):
