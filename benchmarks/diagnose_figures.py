@@ -5,7 +5,8 @@ it and diagnose it, and print a Markdown table.
 
 Planted mistakes, each in a GL render: the rows flipped (an image mistake: no render), the
 winding reversed and (lit views) the light negated (program mistakes: a render each). Times are wall-clock seconds of
-``crosscheck`` and of ``diagnose`` alone. Needs OpenGL. Prints; asserts nothing.
+``crosscheck`` and of ``diagnose`` alone, each with the process's CPU seconds in brackets
+(on a shared machine the steadier figure). Needs OpenGL. Prints; asserts nothing.
 """
 
 from __future__ import annotations
@@ -44,18 +45,18 @@ def main() -> None:
 
     ctx = create_context()
     print(f"{args.width} x {args.height}, program mistakes rendered by {args.backend}\n")
-    print("| view | planted | unexplained | crosscheck s | diagnose s | full checks | top line |")
+    print("| view | planted | unexplained | crosscheck s (CPU) | diagnose s (CPU) | full checks | top line |")
     print("|---|---|---|---|---|---|---|")
     for view in args.views.split(","):
         scene = figure_scene(view, width=args.width, height=args.height)
         for planted, image in _plants(scene, ctx):
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             result = crosscheck(scene, image)
-            t1 = time.perf_counter()
+            t1, c1 = time.perf_counter(), time.process_time()
             d = diagnose(scene, result, backend=args.backend)
-            t2 = time.perf_counter()
+            t2, c2 = time.perf_counter(), time.process_time()
             full = sum(f.checked == "full" and f.mistake.kind == "program" for f in d.tested)
-            print(f"| {view} | {planted} | {result.unexplained:,} | {t1 - t0:.2f} | {t2 - t1:.2f} | {full} | "
+            print(f"| {view} | {planted} | {result.unexplained:,} | {t1 - t0:.2f} ({c1 - c0:.2f}) | {t2 - t1:.2f} ({c2 - c1:.2f}) | {full} | "
                   f"{d.lines()[0]} |", flush=True)
     ctx.release()
 

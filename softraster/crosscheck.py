@@ -135,8 +135,9 @@ def crosscheck(scene: Scene, other: np.ndarray, other_name: str = "image", subpi
     other = np.asarray(other)
     if other.dtype != np.uint8 or other.ndim != 3 or other.shape[2] != 3:
         raise ValueError(f"crosscheck: expected an (H, W, 3) uint8 image, got {other.dtype} {other.shape}")
-    if size_mismatch(scene, other.shape):  # before rendering anything
-        raise ValueError(f"crosscheck: {size_mismatch(scene, other.shape)}")
+    mismatch = size_mismatch(scene, other.shape, how="scene.replace(width={w}, height={h})")
+    if mismatch:  # said before rendering anything
+        raise ValueError(f"crosscheck: {mismatch}")
     if reference is None:
         reference = render(scene, "numpy")
     tolerance = compute_tolerance(scene, subpixel_bits)

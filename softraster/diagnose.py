@@ -40,7 +40,9 @@ from .scene import DirectionalLight, Scene
 #: pixels unexplained (the rest: noise such as another encoder's rounding beyond +-1)
 REPORT_LEFTOVER = 0.01
 #: program mistakes whose screening leaves more than this share unexplained get no full check
-SCREEN_LEFTOVER = 0.5
+#: (the screening of the mistake actually made leaves about 0.1 % on the tests' plants: the
+#: full check only recovers edge pixels of the regions the mistake changes)
+SCREEN_LEFTOVER = 0.1
 #: how many screened program mistakes get full bounds (each costs a tolerance computation)
 FULL_CHECKS = 3
 #: Pillow formats whose compression changes pixel values
@@ -108,14 +110,16 @@ class _Evidence:
     facts: ImageFacts
 
 
-def size_mismatch(scene: Scene, image_shape) -> str | None:
-    """The message for an image of ``image_shape`` ((H, W, ...)) that is not ``scene``'s size, else None."""
+def size_mismatch(scene: Scene, image_shape, how: str = "--width {w} --height {h}") -> str | None:
+    """The message for an image of ``image_shape`` ((H, W, ...)) that is not ``scene``'s size, else None.
+
+    ``how`` says how to check it at its own size, with ``{w}`` and ``{h}`` (default: the CLI's flags).
+    """
     h, w = int(image_shape[0]), int(image_shape[1])
     if (w, h) == (scene.width, scene.height):
         return None
     return (f"the image is {w}x{h} but the scene renders at {scene.width}x{scene.height} (width x height): "
-            f"another window size; check it at its own size with --width {w} --height {h} "
-            f"(Scene(width={w}, height={h}))")
+            f"another window size; check it at its own size with {how.format(w=w, h=h)}")
 
 
 # ---- file mistakes ------------------------------------------------------------------------
@@ -397,24 +401,29 @@ class Diagnosis:
     likely : list of Finding -- the reported ones, file findings first, then best first
     tested : list of Finding -- every mistake that applied, as far as it was checked
     seconds : float -- what the diagnosis cost
+    programs_tested : bool -- False where an image mistake explained the differences first
+        (or nothing was unexplained): then no program mistake was rendered
     """
 
     unexplained: int
     likely: list
     tested: list = field(default_factory=list)
     seconds: float = 0.0
+    programs_tested: bool = False
 
     def lines(self) -> list[str]:
         out = [f.line(self.unexplained) for f in self.likely]
         if self.unexplained and not any(f.leftover is not None for f in self.likely):
             rechecked = [f for f in self.tested if f.leftover is not None]
-            out.append(f"no known mistake explains the differences ({len(rechecked)} that apply here tested, "
+            other = " other" if self.likely and self.likely[0].checked == "file" else ""
+            out.append(f"no{other} known mistake explains the differences ({len(rechecked)} that apply here tested, "
                        f"of {sum(m.kind in ('image', 'program') for m in MISTAKES.values())} known)")
         return out
 
     def to_dict(self) -> dict:
         return {"unexplained": self.unexplained, "likely": [f.to_dict(self.unexplained) for f in self.likely],
                 "tested": [f.to_dict(self.unexplained) for f in self.tested], "seconds": self.seconds,
+                "programs_tested": self.programs_tested,
                 "report_leftover": REPORT_LEFTOVER, "lines": self.lines()}
 
     def html(self) -> str:
@@ -423,10 +432,12 @@ class Diagnosis:
         rows = "".join(
             f"<tr><td>{html.escape(f.mistake.name)}</td><td>{f.checked}</td>"
             f"<td>{'' if f.leftover is None else f'{f.leftover:,}'}</td></tr>" for f in self.tested)
+        skipped = "" if self.programs_tested or not self.unexplained else (
+            "<p>Program mistakes were not rendered: an image mistake explains the differences.</p>")
         return (f"<h2>Diagnosis</h2><ul class=diagnosis>{items}</ul>"
                 f"<details><summary>every mistake tested ({self.seconds:.1f} s; reported where at most "
                 f"{100 * REPORT_LEFTOVER:g} % of the {self.unexplained:,} unexplained pixels stay unexplained)</summary>"
-                f"<table><tr><th>mistake</th><th>checked</th><th>still unexplained</th></tr>{rows}</table></details>")
+                f"<table><tr><th>mistake</th><th>checked</th><th>still unexplained</th></tr>{rows}</table>{skipped}</details>")
 
 
 def _screen(other, reference, admitted, mistaken) -> int:
@@ -464,7 +475,7 @@ def diagnose(scene: Scene, result, facts: ImageFacts | None = None, backend: str
     other = result.other.astype(np.int16)
     admitted = result.classes != UNEXPLAINED
     unexplained = int((~admitted).sum())
-    tested, screened = [], []
+    tested, screened, programs_tested = [], [], False
     for m in MISTAKES.values():
         if m.kind in ("file", "warning"):
             detail = m.apply(evidence)
@@ -479,6 +490,7 @@ def diagnose(scene: Scene, result, facts: ImageFacts | None = None, backend: str
                 ok = np.all((other >= bounds[0]) & (other <= bounds[1]), axis=2)
                 tested.append(Finding(m, int((~ok).sum()), "full"))
         else:
+            programs_tested = True
             mistaken = m.apply(scene)
             color = None if mistaken is None else render(mistaken, backend).color
             if color is not None and not np.array_equal(color, result.reference.color):  # else: no trace here
@@ -495,4 +507,4 @@ def diagnose(scene: Scene, result, facts: ImageFacts | None = None, backend: str
     likely += sorted((f for f in tested if f.checked == "full" and f.leftover <= REPORT_LEFTOVER * unexplained),
                      key=lambda f: (f.leftover, order.index(f.mistake.name)))
     likely += [f for f in tested if f.checked == "warning"]
-    return Diagnosis(unexplained, likely, tested, time.perf_counter() - t0)
+    return Diagnosis(unexplained, likely, tested, time.perf_counter() - t0, programs_tested)
