@@ -39,7 +39,7 @@ def main() -> None:
     parser.add_argument("--views", default=",".join(v for row in SHEETS["fig3"] for v in row))
     parser.add_argument("--width", type=int, default=1280)
     parser.add_argument("--height", type=int, default=720)
-    parser.add_argument("--backend", default="numpy", help="renders the program mistakes (numpy or numba)")
+    parser.add_argument("--backend", default="auto", help="renders the program mistakes (numpy, numba or auto)")
     args = parser.parse_args()
     from softraster.gl_context import create_context
 

@@ -45,6 +45,9 @@ REPORT_LEFTOVER = 0.01
 SCREEN_LEFTOVER = 0.1
 #: how many screened program mistakes get full bounds (each costs a tolerance computation)
 FULL_CHECKS = 3
+#: scenes with this many triangles render their mistakes with the Numba backend by default
+#: (the roll: 69 M triangles, 5-11 s a render in NumPy, under 1 s in Numba)
+NUMBA_TRIANGLES = 1_000_000
 #: Pillow formats whose compression changes pixel values
 LOSSY_FORMATS = ("JPEG", "MPO", "JPEG2000")
 
@@ -450,7 +453,7 @@ def _screen(other, reference, admitted, mistaken) -> int:
     return int((~admitted & ~differs).sum()) + int(far.sum())
 
 
-def diagnose(scene: Scene, result, facts: ImageFacts | None = None, backend: str = "numpy") -> Diagnosis:
+def diagnose(scene: Scene, result, facts: ImageFacts | None = None, backend: str = "auto") -> Diagnosis:
     """Test every known mistake against a failed cross-check.
 
     Parameters
@@ -458,7 +461,8 @@ def diagnose(scene: Scene, result, facts: ImageFacts | None = None, backend: str
     scene : Scene -- what the image should show
     result : CrosscheckResult -- :func:`softraster.crosscheck.crosscheck` of the image
     facts : ImageFacts, optional -- the file's format and alpha (:func:`image_facts`)
-    backend : str -- renders the program mistakes (``"numba"`` is faster on large scenes)
+    backend : str -- renders the program mistakes: ``"numpy"``, ``"numba"`` (the same bits,
+        faster, after a one-time compile) or ``"auto"``: numba from :data:`NUMBA_TRIANGLES` on
 
     Returns
     -------
@@ -471,6 +475,8 @@ def diagnose(scene: Scene, result, facts: ImageFacts | None = None, backend: str
     from .tolerance import compute_tolerance
 
     t0 = time.perf_counter()
+    if backend == "auto":
+        backend = "numba" if sum(d.mesh.triangle_count for d in scene.draws) >= NUMBA_TRIANGLES else "numpy"
     evidence = _Evidence(scene, facts or ImageFacts())
     other = result.other.astype(np.int16)
     admitted = result.classes != UNEXPLAINED

@@ -85,6 +85,18 @@ def test_no_known_mistake_is_said_when_none_fits():
     assert d.lines()[0].startswith("no known mistake explains the differences")
 
 
+@pytest.mark.parametrize("painted, reported", [(20, True), (80, False)])
+def test_a_mistake_is_reported_only_when_it_leaves_at_most_1_percent(painted, reported):
+    scene = figure_scene("fig2-top", **SMALL)
+    image = np.ascontiguousarray(sr.render(scene).color[::-1])
+    image[:4, :painted // 4] = (255, 0, 255)  # no admissible value anywhere: unexplained however flipped
+    d = _diagnosis(scene, image)
+    flipped = next(f for f in d.tested if f.mistake.name == "rows-flipped")
+    assert flipped.leftover == painted and d.unexplained > 4000
+    assert flipped.share(d.unexplained) == 1 - painted / d.unexplained
+    assert (d.likely[:1] == [flipped]) == reported == (painted <= REPORT_LEFTOVER * d.unexplained)
+
+
 # ---- whole-image mistakes -----------------------------------------------------------------
 
 
