@@ -15,8 +15,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import vmlib
-from .errors import SceneError, SingularMatrixError
+from .errors import LimitError, SceneError, SingularMatrixError
 from .mesh import SimpleMeshData
+from .pipeline.depth import SEQ_LIMIT
 
 F32 = np.float32
 
@@ -48,6 +49,26 @@ def _vec3(value, what: str) -> np.ndarray:
     if v.shape != (3,) or not np.all(np.isfinite(v)):
         raise SceneError(f"{what}: expected 3 finite numbers, got {value!r}")
     return v
+
+
+def _short(v) -> str:
+    """Numbers for a repr: 4 significant digits, no array syntax."""
+    a = np.asarray(v, dtype=np.float64)
+    if a.ndim == 0:
+        return f"{float(a):.4g}"
+    if a.ndim == 1 and a.size == 3 and np.all(a == a[0]):  # a grey
+        return _short(a[0])
+    return "(" + ", ".join(_short(x) for x in a) + ")"
+
+
+def _short_matrix(m) -> str:
+    """``identity``, ``translate(x, y, z)`` or the rows, for a repr."""
+    m = np.asarray(m)
+    if np.array_equal(m, np.eye(4)):
+        return "identity"
+    if np.array_equal(m[:3, :3], np.eye(3)) and np.array_equal(m[3], [0, 0, 0, 1]):
+        return f"translate{_short(m[:3, 3])}"
+    return "[" + ", ".join(_short(row) for row in m) + "]"
 
 
 @dataclass(frozen=True, eq=False)
@@ -84,6 +105,12 @@ class Draw:
             object.__setattr__(self, "normal_matrix_override", np.ascontiguousarray(m))
         if not isinstance(self.renormalize, (bool, np.bool_)):
             raise SceneError(f"Draw.renormalize: expected true or false, got {self.renormalize!r}")
+
+    def __repr__(self) -> str:
+        m = self.mesh
+        kind = "indexed" if m.is_indexed else "soup"
+        return (f"Draw({kind} mesh of {m.vertex_count:,} vertices, {m.triangle_count:,} triangles, "
+                f"model2world={_short_matrix(self.model2world)}, shading={self.shading!r})")
 
     def normal_matrix(self) -> np.ndarray:
         """``(3, 3) float32`` ``uNormalMatrix``: the override if given, else the normal matrix
@@ -136,6 +163,9 @@ class OrbitCamera:
                 warnings.warn(f"OrbitCamera: {hint}; for {v:g} degrees pass np.radians({v:g}) = {math.radians(v):.6g}",
                               AngleWarning, stacklevel=3)
 
+    def __repr__(self) -> str:
+        return f"OrbitCamera(phi={_short(self.phi)}, theta={_short(self.theta)}, radius={_short(self.radius)})"
+
     @property
     def world2camera(self) -> np.ndarray:
         return (
@@ -173,10 +203,14 @@ class DirectionalLight:
         if not self.normalize:
             object.__setattr__(self, "direction", d)
             return
-        # scale by a power of two first (exact, so ordinary directions keep their bits) so
-        # that the float32 squared length neither overflows nor underflows
-        scale = np.ldexp(F32(1.0), -int(np.frexp(np.abs(d).max())[1]))
-        object.__setattr__(self, "direction", vmlib.normalize(d * scale))
+        # scale by a power of two first, in float64 (exact, so ordinary directions keep their
+        # bits, and 2**149 for a subnormal float32 does not overflow), so that the float32
+        # squared length neither overflows nor underflows
+        scale = np.ldexp(1.0, -int(np.frexp(np.abs(d).max())[1]))
+        object.__setattr__(self, "direction", vmlib.normalize((d.astype(np.float64) * scale).astype(F32)))
+
+    def __repr__(self) -> str:
+        return f"DirectionalLight({_short(self.direction)}, diffuse={_short(self.diffuse)}, ambient={_short(self.ambient)})"
 
 
 @dataclass(frozen=True, eq=False)
@@ -220,6 +254,9 @@ class Scene:
             if not isinstance(d, Draw):
                 raise SceneError(f"Scene.draws[{i}]: expected a Draw, got {type(d).__name__}")
         object.__setattr__(self, "draws", draws)
+        triangles = sum(d.mesh.triangle_count for d in draws)
+        if triangles >= SEQ_LIMIT:  # the depth buffer's key numbers every triangle in 40 bits
+            raise LimitError(f"Scene: {triangles:,} triangles in all draws, more than the {SEQ_LIMIT - 1:,} a frame can number")
         for name in ("width", "height"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or not 1 <= v <= MAX_SIDE:
@@ -256,6 +293,21 @@ class Scene:
         """``(uProjCameraWorld (4, 4), uNormalMatrix (3, 3))`` for one draw, float32, row-major."""
         proj_camera_world = self.projection_matrix @ self.world2camera @ draw.model2world
         return proj_camera_world.astype(F32), draw.normal_matrix()
+
+    def __repr__(self) -> str:
+        """Sizes and key values, never arrays: short enough to read in a test failure."""
+        meshes = len({id(d.mesh) for d in self.draws})
+        shadings = ", ".join(f"{sum(d.shading == s for d in self.draws)} {s}" for s in SHADINGS
+                             if any(d.shading == s for d in self.draws))
+        triangles = sum(d.mesh.triangle_count for d in self.draws)
+        draws = f"{len(self.draws):,} draw{'s' if len(self.draws) != 1 else ''}" + (f" ({shadings})" if shadings else "")
+        camera = repr(self.camera) if isinstance(self.camera, OrbitCamera) else f"matrix {_short_matrix(self.camera)}"
+        projection = "default" if self.projection is None else _short_matrix(self.projection)
+        state = ", ".join(("" if getattr(self, k) else "no ") + what for k, what in
+                          (("depth_test", "depth test"), ("cull_back_faces", "culling"), ("srgb", "sRGB")))
+        return (f"Scene({self.width}x{self.height}, {draws} of {meshes} mesh{'es' if meshes != 1 else ''}, "
+                f"{triangles:,} triangles, camera={camera}, projection={projection}, light={self.light!r}, "
+                f"clear={_short(self.clear_color)}, {state})")
 
     def replace(self, **changes) -> "Scene":
         """A copy with some fields changed (validated again)."""
