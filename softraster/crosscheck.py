@@ -19,6 +19,7 @@ from __future__ import annotations
 import html
 import json
 from dataclasses import dataclass
+from functools import cached_property
 from pathlib import Path
 
 import numpy as np
@@ -37,7 +38,7 @@ CLASS_COLOURS = np.array([[0, 0, 0], [40, 90, 220], [255, 200, 0], [0, 220, 220]
 class CrosscheckResult:
     """The verdict on one image.
 
-    reference : Frame -- the reference render
+    reference : Frame -- the reference render (or a stored one: ``color``, ``covered``, ``renderer``)
     other : (H, W, 3) uint8 -- the image under test
     tolerance : Tolerance
     classes : (H, W) uint8 -- index into :data:`CLASSES` for every pixel
@@ -56,7 +57,7 @@ class CrosscheckResult:
     scene_name: str = "SCENE"
     diagnosis: object = None
 
-    @property
+    @cached_property  # read by unexplained, ok, summary and to_dict: count once
     def counts(self) -> dict:
         """Pixels per class, e.g. ``{"equal": 921000, "rounding": 500, ..., "unexplained": 0}``."""
         c = np.bincount(self.classes.ravel(), minlength=len(CLASSES))
@@ -126,9 +127,14 @@ def classify(reference: np.ndarray, other: np.ndarray, tolerance: Tolerance) -> 
 
 
 def crosscheck(scene: Scene, other: np.ndarray, other_name: str = "image", subpixel_bits: int = 8,
-               reference: Frame | None = None, scene_name: str = "SCENE") -> CrosscheckResult:
+               reference: Frame | None = None, tolerance: Tolerance | None = None,
+               scene_name: str = "SCENE") -> CrosscheckResult:
     """Sort every pixel of ``other`` ((H, W, 3) uint8, row 0 at the top) against ``scene``'s reference
-    (``scene_name``: how ``softraster explain`` names the scene, for the report)."""
+    (``scene_name``: how ``softraster explain`` names the scene, for the report).
+
+    ``reference`` and ``tolerance``, when given (a stored reference), are used instead of
+    rendering them; ``reference`` needs only ``color``, ``covered`` and ``renderer``.
+    """
     from .diagnose import size_mismatch
     from .render import render
 
@@ -139,7 +145,8 @@ def crosscheck(scene: Scene, other: np.ndarray, other_name: str = "image", subpi
         raise ValueError(f"crosscheck: {size_mismatch(scene, other.shape)}")
     if reference is None:
         reference = render(scene, "numpy")
-    tolerance = compute_tolerance(scene, subpixel_bits)
+    if tolerance is None:
+        tolerance = compute_tolerance(scene, subpixel_bits)
     return CrosscheckResult(reference, other, tolerance, classify(reference.color, other, tolerance), other_name,
                             scene, scene_name)
 
