@@ -60,7 +60,8 @@ def test_readme_python_example_runs():
 def test_readme_second_python_example_runs_in_a_checkout_layout(tmp_path, monkeypatch):
     """The figures / scene files / PLY block, run where its relative paths exist (a copy of the
     checkout's scenes/ and data/ beside it) and where its PNG may be written."""
-    block = re.findall(r"```python\n(.*?)\n```", (ROOT / "README.md").read_text(), flags=re.S)[1]
+    blocks = re.findall(r"```python\n(.*?)\n```", (ROOT / "README.md").read_text(), flags=re.S)
+    block = next(b for b in blocks if "load_scene_file" in b)
     for folder in ("scenes", "data"):
         (tmp_path / folder).symlink_to(ROOT / folder)
     monkeypatch.chdir(tmp_path)
