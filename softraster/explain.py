@@ -209,8 +209,7 @@ def explain_pixels(scene: Scene, pixels, against=None, against_name: str = "imag
     the box around the pixels. Returns one :class:`PixelHistory` per pixel, in order.
     """
     w, h = scene.width, scene.height
-    pixels = [_check_pixel(v, name, size) for x, y in pixels for v, name, size in ((x, "x", w), (y, "y", h))]
-    pixels = list(zip(pixels[0::2], pixels[1::2]))
+    pixels = [(_check_pixel(x, "x", w), _check_pixel(y, "y", h)) for x, y in pixels]
     if not pixels:
         return []
     if against is not None:
@@ -250,7 +249,9 @@ def explain_pixels(scene: Scene, pixels, against=None, against_name: str = "imag
 
 
 def _check_pixel(v, name: str, size: int) -> int:
-    if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or not 0 <= v < size:
+    if isinstance(v, bool) or not isinstance(v, (int, np.integer)):
+        raise TypeError(f"explain: {name} = {v!r}: a pixel index is a whole number")
+    if not 0 <= v < size:
         raise ValueError(f"explain: {name} = {v!r} is outside the image (0 <= {name} < {size})")
     return int(v)
 

@@ -199,11 +199,13 @@ def test_against_an_image_says_whether_the_value_is_admissible():
         sr.explain(scene, 4, 4, against=image[:, 1:])
 
 
-@pytest.mark.parametrize("x, y", [(12, 0), (0, 12), (-1, 3), (2.5, 3)])
+@pytest.mark.parametrize("x, y", [(12, 0), (0, 12), (-1, 3)])
 def test_a_pixel_outside_the_image_is_a_clear_error(x, y):
     scene = flat_scene(quad(0.5, RED), 12, 12)
-    with pytest.raises(ValueError, match=r"= .* is outside the image \(0 <= [xy] < 12\)"):
+    with pytest.raises(ValueError, match=r"= -?\d+ is outside the image \(0 <= [xy] < 12\)"):
         sr.explain(scene, x, y)
+    with pytest.raises(TypeError, match=r"x = 2.5: a pixel index is a whole number"):
+        sr.explain(scene, 2.5, y)
 
 
 def test_to_dict_is_json_and_the_text_names_every_event():
@@ -295,3 +297,14 @@ def test_random_scenes_final_values_owners_and_bounds_equal_the_frame(scene, see
         assert h.final_from == owner, (x, y)
         assert (h.bounds.lower, h.bounds.upper) == (full.lower[y, x].tolist(), full.upper[y, x].tolist()), (x, y)
         assert h.bounds.reasons == [n for b, n in ((1, "edge"), (2, "depth"), (4, "interpolation")) if full.reason[y, x] & b]
+
+
+@pytest.mark.gl
+def test_cli_explain_against_gl_judges_llvmpipes_pixel(gl_ctx, capsys):
+    # gl_ctx: OpenGL is here (the CLI makes its own context)
+    argv = ["explain", "fig2-top", "80", "45", "--width", "160", "--height", "90", "--against", "gl", "--json"]
+    assert main(argv) == 0
+    d = json.loads(capsys.readouterr().out)
+    gl = sr.render(figure_scene("fig2-top", width=160, height=90), "gl", ctx=gl_ctx)
+    assert d["against"]["name"] == gl.renderer and d["against"]["value"] == gl.color[45, 80].tolist()
+    assert d["against"]["admissible"] is True

@@ -29,6 +29,7 @@ history does (X counts columns from the left, Y rows from the top, both from 0):
   admissible   the bounds a correct implementation must stay within, with the reasons
                (edges within a snapping step, depth near-ties, attribute set-up)
   --against    another image's value at the pixel, and whether and why it is admissible
+               (--against gl renders that image with OpenGL here, as crosscheck does)
 
 Only the triangles that can reach the pixel are rasterized: one pixel of the Armadillo
 (172,972 triangles) takes a fraction of a second.
@@ -42,11 +43,13 @@ outputs: none; explain only prints (to stdout), text or --json.
 examples:
   softraster explain fig3-lit-front 640 360
   softraster explain fig3-lit-front 640 360 --against my-gpu.png
+  softraster explain fig3-lit-front 744 554 --against gl
   softraster explain scenes/cylinder-and-armadillo.toml 10 20 --json > pixel.json
 
 {exit_status_help(
     ok="explained (whatever the verdict on IMAGE)",
-    bad_input="unknown scene, a sheet, X or Y outside the image, an unreadable IMAGE or one of another size",
+    bad_input="unknown scene, a sheet, X or Y outside the image, an unreadable IMAGE or one of another "
+    "size, no OpenGL for --against gl",
 )}
 """
 
@@ -55,7 +58,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("scene", metavar="SCENE", help="figure view or scene.toml")
     parser.add_argument("x", metavar="X", type=whole_number(0), help="column, 0 at the left")
     parser.add_argument("y", metavar="Y", type=whole_number(0), help="row, 0 at the top")
-    parser.add_argument("--against", metavar="IMAGE", type=Path, help="another image of SCENE (PNG or .npy) to judge at the pixel")
+    parser.add_argument("--against", metavar="gl|IMAGE",
+                        help="another image of SCENE to judge at the pixel: a PNG or .npy, or 'gl' to render it "
+                        "with OpenGL here")  # fmt: skip
     parser.add_argument("--json", action="store_true", help="print the history as JSON instead of text")
     parser.add_argument("--subpixel-bits", type=int, default=8, choices=range(1, 17), metavar="BITS",
                         help="sub-pixel precision assumed for the bounds (default 8; 4 on some GPUs)")
@@ -76,8 +81,14 @@ def run(args) -> int:
     if not (args.x < scene.width and args.y < scene.height):
         raise ValueError(f"pixel ({args.x}, {args.y}) is outside the {scene.width}x{scene.height} image "
                          f"(X in 0..{scene.width - 1}, Y in 0..{scene.height - 1})")
-    other = None if args.against is None else load_image(args.against)
-    history = explain(scene, args.x, args.y, against=other, against_name=str(args.against),
-                      subpixel_bits=args.subpixel_bits)
+    other, name = None, args.against
+    if args.against == "gl":
+        from ..render import render
+
+        frame = render(scene, "gl")
+        other, name = frame.color, frame.renderer
+    elif args.against is not None:
+        other = load_image(Path(args.against))
+    history = explain(scene, args.x, args.y, against=other, against_name=name, subpixel_bits=args.subpixel_bits)
     print(history.to_json() if args.json else history.format_text())
     return 0
