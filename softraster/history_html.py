@@ -67,12 +67,13 @@ def history_section(result, cap: int = HISTORY_CAP) -> str:
     # "</" would end the script element early; JSON allows the escaped form
     payload = json.dumps(data).replace("</", "<\\/")
     return f"""
-<style>.history{{background:#fff;border:1px solid #ccc;padding:.6em;overflow:auto;max-height:40em}}</style>
+<style>.history{{background:#fff;border:1px solid #ccc;padding:.6em;overflow:auto;max-height:40em;white-space:pre-wrap}}
+#pixel-history{{position:sticky;bottom:0;max-height:40vh;box-shadow:0 -2px 6px #0002}}</style>
 <h2>Pixel history</h2>
 <p>Click a pixel of the class map to see what the reference did there: every triangle that reached
 the pixel centre, the depth test, the bounds and why this image's value is or is not admissible.
 The page holds the history of {len(pixels):,} pixels (unexplained first, then the other differing ones).</p>
-<pre id=pixel-history class=history>Click a pixel of the class map.</pre>
+<pre id=pixel-history class=history>Click a pixel of the class map (this panel stays in view at the bottom of the window).</pre>
 {'<h3>The first unexplained pixels</h3>' + shown if shown else ''}
 <script type=application/json id=history-data>{payload}</script>
 <script>{_SCRIPT}</script>"""

@@ -48,8 +48,10 @@ def _click_pixel(browser, x: int, y: int, scale: float) -> str:
     only from a scale of about 3 up (as a user clicks a magnified map)."""
     browser.evaluate("(() => { const m = document.querySelector(\"img[src='classes.png']\"); "
                      f"m.style.maxWidth = 'none'; m.style.width = '{W * scale}px'; }})()")
+    # scroll the pixel near the top of the window, clear of the history panel at the bottom
     box = browser.evaluate("(() => { const m = document.querySelector(\"img[src='classes.png']\"); "
-                           "m.scrollIntoView(); const r = m.getBoundingClientRect(); "
+                           f"window.scrollBy(0, m.getBoundingClientRect().top + {(y + 0.5) * scale} - 40); "
+                           "const r = m.getBoundingClientRect(); "
                            "return [r.left + m.clientLeft, r.top + m.clientTop]; })()")
     browser.click(box[0] + (x + 0.5) * scale, box[1] + (y + 0.5) * scale)
     return browser.evaluate("document.getElementById('pixel-history').textContent")
@@ -73,16 +75,17 @@ def test_clicking_a_pixel_of_the_class_map_shows_its_history(browser, report, sc
     assert browser.evaluate("location.hash") == "#71,41"
 
 
-def test_a_pixel_without_a_history_names_the_command_that_gives_it(browser, report, monkeypatch, capsys):
+@pytest.mark.parametrize("x, y", [(20, 10), (159, 89)])
+def test_a_pixel_without_a_history_names_the_command_that_gives_it(browser, report, monkeypatch, capsys, x, y):
     scene, result, folder = report
     browser.open(folder / "index.html")
-    text = _click_pixel(browser, 20, 10, 4)
-    assert text.startswith("pixel (20, 10): this page holds no history for it")
+    text = _click_pixel(browser, x, y, 4)
+    assert text.startswith(f"pixel ({x}, {y}): this page holds no history for it")
     command = text.splitlines()[-1].strip()
-    assert command == f"softraster explain {SCENE} 20 10 --width {W} --height {H} --against other.png"
+    assert command == f"softraster explain {SCENE} {x} {y} --width {W} --height {H} --against other.png"
     monkeypatch.chdir(folder)  # the command names the report's own other.png
     assert main(shlex.split(command)[1:]) == 0
-    assert capsys.readouterr().out.strip() == _history(scene, result, 20, 10)
+    assert capsys.readouterr().out.strip() == _history(scene, result, x, y)
 
 
 def test_a_link_to_a_pixel_opens_its_history(browser, report):
