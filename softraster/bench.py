@@ -300,7 +300,6 @@ class _GLDrawLoop:
     depth framebuffer, and the colour readback, timed frame by frame."""
 
     def __init__(self, ctx, scene: Scene, meshes: dict):
-        from .assets import asset
         from .backends import gl_backend as G
         from .pipeline.render import draw_offsets
 
@@ -308,12 +307,12 @@ class _GLDrawLoop:
         self.offsets = draw_offsets(scene)
         self.created = []
         self.programs = {}
-        for shading in sorted({d.shading for d in scene.draws}):
-            self.programs[shading] = G._program(ctx, asset(G.FRAGMENT_SHADERS[shading]).read_text())
-            self.created.append(self.programs[shading])
+        for shading, renormalize in sorted({(d.shading, d.renormalize) for d in scene.draws}):
+            program = self.programs[shading, renormalize] = G._program(ctx, G.fragment_source(shading, renormalize))
+            self.created.append(program)
         self.vaos = {}
         for d in scene.draws:
-            program = self.programs[d.shading]
+            program = self.programs[d.shading, d.renormalize]
             if (id(program), d.mesh) not in self.vaos:
                 vao = G._vertex_array(ctx, program, meshes[d.mesh])
                 self.created.append(vao)

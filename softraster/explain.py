@@ -61,8 +61,10 @@ class Fragment:
     color, normal : the interpolated (perspective-correct) v2fColor and v2fNormal
     shader_output : the fragment shader's oColor (float32, before the colour buffer clamps)
     code : the 8-bit value it would store (clamped, sRGB-encoded when sRGB is on)
-    depth_test : "passed" or "failed"; ``held`` what the buffer held when it was tested:
-        ``[draw, triangle]`` or ``None`` for the cleared buffer
+    depth_test : "passed", "failed", or "off" (GL_DEPTH_TEST off: every fragment is
+        written); ``held`` what the pixel held when the fragment arrived: ``[draw,
+        triangle]`` or ``None`` for the clear; ``held_depth24`` the depth buffer's value
+        then (``2**24 - 1`` cleared; ``None`` with the test off)
     """
 
     draw: int
@@ -78,6 +80,7 @@ class Fragment:
     code: list
     depth_test: str
     held: list | None
+    held_depth24: int | None
 
 
 @dataclass
@@ -206,8 +209,7 @@ def explain_pixels(scene: Scene, pixels, against=None, against_name: str = "imag
     the box around the pixels. Returns one :class:`PixelHistory` per pixel, in order.
     """
     w, h = scene.width, scene.height
-    pixels = [_check_pixel(v, name, size) for x, y in pixels for v, name, size in ((x, "x", w), (y, "y", h))]
-    pixels = list(zip(pixels[0::2], pixels[1::2]))
+    pixels = [(_check_pixel(x, "x", w), _check_pixel(y, "y", h)) for x, y in pixels]
     if not pixels:
         return []
     if against is not None:
@@ -221,33 +223,35 @@ def explain_pixels(scene: Scene, pixels, against=None, against_name: str = "imag
     else:
         origin = (0, 0)
     offsets = draw_offsets(scene)
-    draws = [_DrawAtPixels(scene, d, draw, int(offsets[d])) for d, draw in enumerate(scene.draws)]
-    candidates = _candidates(scene, subpixel_bits, window, pixels, offsets)
     clear = _codes(output.encode(output.clamp01(scene.clear_color), scene.srgb))
-    out = []
-    for x, y in pixels:
-        hist = PixelHistory(x, y, w, h, clear)
-        for dp in draws:
-            frags, skipped = dp.history(x, y)
+    out = [PixelHistory(x, y, w, h, clear) for x, y in pixels]
+    for d, draw in enumerate(scene.draws):  # one draw's geometry in memory at a time
+        at = _DrawAtPixels(scene, d, draw, int(offsets[d]))
+        for hist in out:
+            frags, skipped = at.history(hist.x, hist.y)
             hist.fragments += frags
             hist.skipped += skipped
+    candidates = _candidates(scene, subpixel_bits, window, pixels, offsets)
+    for hist in out:
+        x, y = hist.x, hist.y
         _depth_test(scene, hist.fragments)
-        winners = [f for f in hist.fragments if f.depth_test == "passed"]
+        winners = [f for f in hist.fragments if f.depth_test != "failed"]
         hist.final_code = winners[-1].code if winners else hist.clear_code
         hist.final_from = [winners[-1].draw, winners[-1].triangle] if winners else None
         j, i = y - origin[1], x - origin[0]
         one = tol.Tolerance(*(a[j:j + 1, i:i + 1] for a in (tolerance.lower, tolerance.upper, tolerance.reason)),
                             subpixel_bits)
-        hist.bounds = _bounds(one, candidates.get((x, y), []))
+        hist.bounds = _bounds(one, candidates.get((x, y), []), clear)
         hist.skipped += _near_misses(hist)
         if against is not None:
             hist.against = _against(hist, one, against, against_name, x, y)
-        out.append(hist)
     return out
 
 
 def _check_pixel(v, name: str, size: int) -> int:
-    if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or not 0 <= v < size:
+    if isinstance(v, bool) or not isinstance(v, (int, np.integer)):
+        raise TypeError(f"explain: {name} = {v!r}: a pixel index is a whole number")
+    if not 0 <= v < size:
         raise ValueError(f"explain: {name} = {v!r} is outside the image (0 <= {name} < {size})")
     return int(v)
 
@@ -300,7 +304,11 @@ class _DrawAtPixels:
             a, b, c = v[t0], v[t1], v[t2]
             self.box += [np.minimum(np.minimum(a, b), c), np.maximum(np.maximum(a, b), c)]
         valid = geom.win.valid
-        self.box[0] = np.where(valid[t0] & valid[t1] & valid[t2], self.box[0], np.iinfo(np.int64).max)
+        valid = valid[t0] & valid[t1] & valid[t2]
+        self.box[0] = np.where(valid, self.box[0], np.iinfo(np.int64).max)
+        # the whole draw's box: most pixels of a scene of many small draws (the roll) lie
+        # outside most draws, and need no look at their triangles
+        self.extent = [f(b[valid]) if valid.any() else 0 for f, b in zip((np.min, np.max, np.min, np.max), self.box)]
         # clipping's verdict on the draw's own triangles, for "clipped away"
         all_tri = vertex.assemble_triangles(draw.mesh)
         inside, _ = clip.classify(geom.vs.pos_clip, all_tri, clip.clip_planes(scene.width, scene.height))
@@ -311,6 +319,9 @@ class _DrawAtPixels:
         """``(fragments, skipped)`` of this draw at pixel ``(x, y)``."""
         scene, geom = self.scene, self.geom
         cx, cy = x * setup.ONE + setup.HALF, y * setup.ONE + setup.HALF
+        ex0, ex1, ey0, ey1 = self.extent
+        if not (ex0 <= cx <= ex1 and ey0 <= cy <= ey1):
+            return [], self._clipped_away(x, y)
         x0, x1, y0, y1 = self.box
         # the triangles whose pixel box holds the pixel: the only ones that can cover its centre
         rows = np.flatnonzero((x0 <= cx) & (x1 >= cx) & (y0 <= cy) & (y1 >= cy))
@@ -353,7 +364,7 @@ class _DrawAtPixels:
             seq = int(geom.seq[r])
             out.append(Fragment(self.d, seq - self.first_seq, seq, bool(geom.clipped[r]), cs, float(z[i]),
                                 int(d24[i]), _floats(v[i, :3]), _floats(v[i, 3:]), _floats(shaded[i]),
-                                _codes(codes[i]), "", None))
+                                _codes(codes[i]), "", None, None))
         return out
 
     def _clipped_away(self, x: int, y: int) -> list:
@@ -389,8 +400,10 @@ def _depth_test(scene: Scene, fragments: list) -> None:
     for f in fragments:
         key = depth.fragment_keys(np.array([f.depth24]), np.array([f.seq]), scene.depth_test)
         f.held = held
+        if scene.depth_test:
+            f.held_depth24 = int(buffer[0] >> np.uint64(depth.SEQ_BITS))
         if depth.depth_test(buffer, at, key)[0]:
-            f.depth_test, held = "passed", [f.draw, f.triangle]
+            f.depth_test, held = ("passed" if scene.depth_test else "off"), [f.draw, f.triangle]
         else:
             f.depth_test = "failed"
 
@@ -422,12 +435,16 @@ def _candidates(scene: Scene, subpixel_bits: int, window, pixels, offsets) -> di
     return out
 
 
-def _bounds(one: tol.Tolerance, cands: list) -> Bounds:
+def _bounds(one: tol.Tolerance, cands: list, clear: list) -> Bounds:
     """The pixel's bounds (``one``: (1, 1) arrays), and the fragments behind them, named."""
     flags = int(one.reason[0, 0])
     reasons = [name for bit, name in REASONS.items() if flags & bit]
-    return Bounds(_codes(one.lower[0, 0]), _codes(one.upper[0, 0]), one.subpixel_bits, reasons,
-                  _notes(reasons, cands), cands)
+    lower, upper = _codes(one.lower[0, 0]), _codes(one.upper[0, 0])
+    notes = _notes(reasons, cands)
+    if cands and not any(c.sure for c in cands) and all(lo <= c <= hi for lo, c, hi in zip(lower, clear, upper)):
+        notes.append(f"the cleared colour {_vec(clear)} is admitted: no fragment covers the centre "
+                     "for every correct implementation")
+    return Bounds(lower, upper, one.subpixel_bits, reasons, notes, cands)
 
 
 def _near_misses(hist: PixelHistory) -> list:
@@ -476,7 +493,8 @@ def _notes(reasons: list, cands: list) -> list:
         ties = [f"{name(c)} (depth {c.depth_lo:.7f} .. {c.depth_hi:.7f})" for c in sure if c.depth_lo <= front]
         notes.append("depth: surfaces within the depth resolution of each other: " + ", ".join(ties))
     if "interpolation" in reasons:
-        spread = [f"{name(c)} (codes {_range(c.code_lo, c.code_hi)}; unsnapped corners {_vec(c.code_unsnapped)})"
+        spread = [f"{name(c)} (codes {_range(c.code_lo, c.code_hi)}; on the unsnapped corners "
+                  f"{', '.join(f'{v:.1f}' for v in c.code_unsnapped)})"
                   for c in cands if max(h - lo for lo, h in zip(c.code_lo, c.code_hi)) > 0.5]
         notes.append("interpolation: the colour moves with the attribute set-up (snapped or unsnapped corners): "
                      + ", ".join(spread))
@@ -502,7 +520,7 @@ def _against(hist: PixelHistory, one: tol.Tolerance, other: np.ndarray, name: st
     elif cls == "rounding":
         why = "within one code of the reference: rounding"
     elif ok:
-        why = f"within the bounds, widened by {cls}: " + "; ".join(hist.bounds.notes)
+        why = f"within the bounds, which {' and '.join(hist.bounds.reasons)} widen (see above)"
     else:
         why = (f"outside the bounds {_vec(hist.bounds.lower)} .. {_vec(hist.bounds.upper)}: "
                "no correct implementation puts this value here")
@@ -527,8 +545,14 @@ def _text_lines(h: PixelHistory):
         yield "  no triangle covers the pixel centre"
     for f in h.fragments:
         piece = ", a piece left by clipping" if f.piece else ""
-        held = "the cleared buffer" if f.held is None else f"draw {f.held[0]} triangle {f.held[1]}"
-        yield f"  draw {f.draw} triangle {f.triangle}{piece}: depth test {f.depth_test} against {held}"
+        held = "the clear" if f.held is None else f"draw {f.held[0]} triangle {f.held[1]}"
+        if f.held == [f.draw, f.triangle]:
+            held += " (an earlier piece of it: equal depth, GL_LESS keeps the first)"
+        if f.depth_test == "off":
+            test = f"no depth test (GL_DEPTH_TEST off): written over {held}"
+        else:
+            test = f"depth test {f.depth_test} against {held} (buffer {f.held_depth24})"
+        yield f"  draw {f.draw} triangle {f.triangle}{piece}: {test}"
         yield "    corners (px, y down): " + "  ".join(f"v{c.vertex} ({c.x:.4f}, {c.y:.4f}) z {c.z:.7f}" for c in f.corners)
         yield "    barycentrics " + _vec([c.bary for c in f.corners]) + f"  depth {f.depth:.7f} = {f.depth24} / 2^24-1"
         yield f"    colour {_vec(f.color)}  normal {_vec(f.normal)}"

@@ -4,6 +4,7 @@ each runs twice in a row in one folder, and what it writes, refuses and exits wi
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 
@@ -228,11 +229,20 @@ def test_version_and_a_closed_pipe(tmp_path):
 
     done = subprocess.run([sys.executable, "-m", "softraster", "--version"], capture_output=True, text=True)
     assert done.returncode == 0 and done.stdout == f"softraster {softraster.__version__}\n"
-    # the reader of stdout goes away after one line: no traceback, no "Exception ignored"
+    # the reader of stdout went away before anything was written: exit 141, not a word on stderr
+    # (no traceback, no "Exception ignored"); with '| head -1' the same happens whenever head
+    # exits before the last write
+    read_end, write_end = os.pipe()
+    os.close(read_end)
+    try:
+        done = subprocess.run([sys.executable, "-m", "softraster", "scenes"], stdout=write_end, stderr=subprocess.PIPE,
+                              text=True, cwd=tmp_path)
+    finally:
+        os.close(write_end)
+    assert (done.returncode, done.stderr) == (141, "")
     shell = f"'{sys.executable}' -m softraster scenes | head -1"
-    done = subprocess.run(["bash", "-o", "pipefail", "-c", shell], capture_output=True, text=True, cwd=tmp_path)
+    done = subprocess.run(["bash", "-c", shell], capture_output=True, text=True, cwd=tmp_path)
     assert done.stdout.count("\n") == 1 and done.stderr == ""
-    assert done.returncode in (0, 141)
 
 
 # ---- scenes --show: a figure's exact setup as a scene file ----------------------------------
@@ -260,3 +270,12 @@ def test_the_roll_is_written_as_one_grid(capsys):
     assert main(["scenes", "--show", "fig4-roll"]) == 0
     text = capsys.readouterr().out
     assert text.count("[[draw]]") == 1 and "grid = { count = [20, 1, 20], spacing = [2.5, 0.0, 2.5] }" in text
+
+
+@pytest.mark.parametrize("command", ["render fig2-top -o a.png", "crosscheck fig2-top --no-report", "bench fig2-top"])
+def test_an_image_side_beyond_the_limit_is_refused_by_the_option(here, capsys, command):
+    with pytest.raises(SystemExit) as info:
+        main([*command.split(), "--width", "20000"])
+    assert info.value.code == 2
+    assert "argument --width: must be in 1..16384, got 20000" in capsys.readouterr().err  # not "Scene.width"
+    assert tree(here) == []

@@ -6,7 +6,6 @@ import argparse
 import difflib
 import sys
 import time
-from contextlib import ExitStack
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -15,7 +14,7 @@ import numpy as np
 from ..backends import BACKENDS
 from ..figures import FIGURES, MODES, SHEETS, figure_scene
 from ..scene import SHADINGS, Draw, Scene
-from ._args import plural, positive
+from ._args import plural, side
 from ._output import RULE_FILES, check_new_files, exit_status_help
 
 
@@ -66,8 +65,8 @@ examples:
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("scene", metavar="SCENE", help="figure view, figure sheet (fig1..fig4) or scene.toml")
     parser.add_argument("-o", "--output", metavar="OUT.png", type=Path, required=True, help="the PNG to write")
-    parser.add_argument("--width", type=positive, metavar="W", help="image width in pixels (default: the scene's, 1280 for figures)")
-    parser.add_argument("--height", type=positive, metavar="H", help="image height in pixels (default: the scene's, 720 for figures)")
+    parser.add_argument("--width", type=side, metavar="W", help="image width in pixels (default: the scene's, 1280 for figures)")
+    parser.add_argument("--height", type=side, metavar="H", help="image height in pixels (default: the scene's, 720 for figures)")
     parser.add_argument("--backend", choices=list(BACKENDS), default="numpy",
                         help="numpy: the reference (default); numba: the same pipeline compiled, bit-identical; "
                         "gl: a real OpenGL 4.3 context running the seed's shaders")  # fmt: skip
@@ -173,12 +172,11 @@ def covered_pixels(frame, scene: Scene):
 def write_outputs(outputs, image: np.ndarray, frame, covered, force: bool) -> None:
     """Write every output to a temporary file first; rename them all only if all succeeded."""
     from ..images import depth_to_png
-    from ..fileio import atomic_output
+    from ..fileio import atomic_outputs
     from PIL import Image
 
-    with ExitStack() as stack:
-        for path, kind in outputs:
-            tmp = stack.enter_context(atomic_output(path, overwrite=force))
+    with atomic_outputs([path for path, _ in outputs], overwrite=force) as temps:
+        for tmp, (path, kind) in zip(temps, outputs):
             if kind == "color":
                 Image.fromarray(image).save(tmp, format="PNG")
             elif kind == "depth_png":
@@ -242,8 +240,6 @@ def _check_backend(name: str) -> None:
 
 
 def run(args) -> int:
-    from ..errors import GLUnavailableError
-
     job = resolve_scene(args)
     outputs = planned_outputs(args, job)  # refuse before any work
     _check_backend(args.backend)
@@ -254,11 +250,7 @@ def run(args) -> int:
     for k, (view, scene) in enumerate(job.views):
         show = args.progress if args.progress is not None else (sys.stderr.isatty() and len(scene.draws) > 1)
         prefix = f"{view} ({k + 1}/{len(job.views)}) " if many else ""
-        try:
-            frames.append(_render_one(scene, args.backend, show, prefix))
-        except GLUnavailableError as exc:
-            print(f"softraster render: error: {exc}", file=sys.stderr)
-            return 2
+        frames.append(_render_one(scene, args.backend, show, prefix))  # no GL: main() says so in one line
     seconds = time.perf_counter() - t0
 
     if many:
