@@ -278,7 +278,26 @@ def test_depth_func_greater_is_named(gl_ctx, monkeypatch):
         m.setattr(gl_backend, "_set_state", greater)
         image = _gl(scene, gl_ctx)
     assert _top(scene, image) == "depth-hides-everything"
-    assert "the depth buffer not cleared" in MISTAKES["depth-hides-everything"].cause
+    assert "GL_GREATER" in MISTAKES["depth-hides-everything"].cause
+
+
+@pytest.mark.gl
+def test_depth_not_cleared_is_named(gl_ctx, monkeypatch):
+    scene = _two_cylinders()
+    real_draw_all = gl_backend._draw_all
+
+    def second_frame(s, *args, **kw):  # a frame, then the next one with only the colour cleared
+        real_draw_all(s, *args, **kw)
+        fbo = gl_ctx.fbo
+        fbo.depth_mask = False  # glClear honours the depth mask: GL_COLOR_BUFFER_BIT alone
+        fbo.clear(*(float(c) for c in s.clear_color), 1.0)
+        fbo.depth_mask = True
+        real_draw_all(s, *args, **kw)
+
+    with monkeypatch.context() as m:
+        m.setattr(gl_backend, "_draw_all", second_frame)
+        image = _gl(scene, gl_ctx)
+    assert _top(scene, image) == "depth-hides-everything"
 
 
 @pytest.mark.gl
@@ -369,3 +388,14 @@ def test_assert_matches_reference_names_the_likely_mistake(tmp_path):
     linear = sr.render(scene.replace(srgb=False)).color
     with pytest.raises(AssertionError, match=r"\nlikely cause: the sRGB encode is missing.*\nreport: .*index.html$"):
         assert_matches_reference(linear, scene, report_dir=tmp_path / "r")
+
+
+def test_numba_renders_the_program_mistakes_alike():
+    scene = _squashed()
+    wrong = scene.replace(draws=[sr.Draw(d.mesh, d.model2world, normal_matrix_override=vmlib.mat44_to_mat33(d.model2world))
+                                 for d in scene.draws])
+    result = crosscheck(scene, sr.render(wrong).color)
+    by_numpy, by_numba = diagnose(scene, result, backend="numpy"), diagnose(scene, result, backend="numba")
+    assert by_numpy.lines() == by_numba.lines()
+    assert by_numpy.likely[0].mistake.name == "normal-matrix-no-inverse"
+    assert [(f.mistake.name, f.leftover) for f in by_numpy.tested] == [(f.mistake.name, f.leftover) for f in by_numba.tested]
