@@ -11,9 +11,10 @@ Each known mistake is one small function in a registry (:data:`MISTAKES`):
 :func:`diagnose` re-checks the image under each mistake in turn. A mistake is reported when,
 assumed, it leaves at most :data:`REPORT_LEFTOVER` (1 %) of the unexplained pixels
 unexplained; its *share* is ``1 - leftover / unexplained`` (pixels that the mistake breaks
-count against it). Image mistakes come first; program mistakes, a render each, only when
-no image mistake explains the differences. They are screened against the mistaken render's
-colour alone (:func:`_screen`); only the best :data:`FULL_CHECKS` get full bounds.
+count against it). The cheapest come first, each stage only when the ones before explain
+nothing: image mistakes, then pairs of them (flipped *and* BGR), then program mistakes, a
+render each. Those are screened against the mistaken render's colour alone
+(:func:`_screen`); only the best :data:`FULL_CHECKS` get full bounds.
 
 Adding a mistake is adding one decorated function (and its test in ``tests/test_diagnose.py``).
 A different image size is caught before anything is rendered (:func:`size_mismatch`).
@@ -404,8 +405,8 @@ class Diagnosis:
     likely : list of Finding -- the reported ones, file findings first, then best first
     tested : list of Finding -- every mistake that applied, as far as it was checked
     seconds : float -- what the diagnosis cost
-    programs_tested : bool -- False where an image mistake explained the differences first
-        (or nothing was unexplained): then no program mistake was rendered
+    programs_tested : bool -- False where image mistakes (one or two) explained the
+        differences first, or nothing was unexplained: then no program mistake was rendered
     """
 
     unexplained: int
@@ -417,10 +418,11 @@ class Diagnosis:
     def lines(self) -> list[str]:
         out = [f.line(self.unexplained) for f in self.likely]
         if self.unexplained and not any(f.leftover is not None for f in self.likely):
-            rechecked = [f for f in self.tested if f.leftover is not None]
+            kinds = [("+" in f.mistake.name, f.mistake.kind) for f in self.tested if f.leftover is not None]
             other = " other" if self.likely and self.likely[0].checked == "file" else ""
-            out.append(f"no{other} known mistake explains the differences ({len(rechecked)} that apply here tested, "
-                       f"of {sum(m.kind in ('image', 'program') for m in MISTAKES.values())} known)")
+            out.append(f"no{other} known mistake explains the differences (tested: {kinds.count((False, 'image'))} image "
+                       f"mistakes, {kinds.count((True, 'image'))} pairs of them, {kinds.count((False, 'program'))} "
+                       "program mistakes that apply here)")
         return out
 
     def to_dict(self) -> dict:
@@ -436,7 +438,7 @@ class Diagnosis:
             f"<tr><td>{html.escape(f.mistake.name)}</td><td>{f.checked}</td>"
             f"<td>{'' if f.leftover is None else f'{f.leftover:,}'}</td></tr>" for f in self.tested)
         skipped = "" if self.programs_tested or not self.unexplained else (
-            "<p>Program mistakes were not rendered: an image mistake explains the differences.</p>")
+            "<p>Program mistakes were not rendered: image mistakes explain the differences.</p>")
         return (f"<h2>Diagnosis</h2><ul class=diagnosis>{items}</ul>"
                 f"<details><summary>every mistake tested ({self.seconds:.1f} s; reported where at most "
                 f"{100 * REPORT_LEFTOVER:g} % of the {self.unexplained:,} unexplained pixels stay unexplained)</summary>"
@@ -471,8 +473,6 @@ def diagnose(scene: Scene, result, facts: ImageFacts | None = None, backend: str
         Nothing is re-checked when nothing is unexplained (only the file is looked at).
     """
     from .crosscheck import UNEXPLAINED
-    from .render import render
-    from .tolerance import compute_tolerance
 
     t0 = time.perf_counter()
     if backend == "auto":
@@ -481,36 +481,81 @@ def diagnose(scene: Scene, result, facts: ImageFacts | None = None, backend: str
     other = result.other.astype(np.int16)
     admitted = result.classes != UNEXPLAINED
     unexplained = int((~admitted).sum())
-    tested, screened, programs_tested = [], [], False
+    tested, programs_tested = [], False
     for m in MISTAKES.values():
         if m.kind in ("file", "warning"):
             detail = m.apply(evidence)
             if detail is not None:
                 tested.append(Finding(m, None, m.kind, detail))
-        elif unexplained == 0 or (m.kind == "program" and any(
-                f.checked == "full" and f.leftover <= REPORT_LEFTOVER * unexplained for f in tested)):
-            continue  # nothing to explain, or an image mistake explains it: no renders needed
-        elif m.kind == "image":
-            bounds = m.apply(result.tolerance.lower, result.tolerance.upper, evidence)
-            if bounds is not None:
-                ok = np.all((other >= bounds[0]) & (other <= bounds[1]), axis=2)
-                tested.append(Finding(m, int((~ok).sum()), "full"))
-        else:
-            programs_tested = True
-            mistaken = m.apply(scene)
-            color = None if mistaken is None else render(mistaken, backend).color
-            if color is not None and not np.array_equal(color, result.reference.color):  # else: no trace here
-                screened.append((_screen(other, result.reference.color, admitted, color), m, mistaken))
+
+    def explained() -> bool:
+        return any(f.checked == "full" and f.leftover <= REPORT_LEFTOVER * unexplained for f in tested)
+
+    # cheapest first: each stage only where the ones before explain nothing
+    if unexplained:
+        tested += _image_findings(result, other, evidence, [m for m in MISTAKES.values() if m.kind == "image"])
+    if unexplained and not explained():
+        tested += _image_findings(result, other, evidence, _image_pairs())
+    if unexplained and not explained():
+        programs_tested = True
+        tested += _program_findings(scene, result, other, admitted, backend)
+    likely = [f for f in tested if f.checked == "file"]
+    likely += sorted((f for f in tested if f.checked == "full" and f.leftover <= REPORT_LEFTOVER * unexplained),
+                     key=lambda f: f.leftover)  # stable: ties in the order tested
+    likely += [f for f in tested if f.checked == "warning"]
+    return Diagnosis(unexplained, likely, tested, time.perf_counter() - t0, programs_tested)
+
+
+def _image_findings(result, other, evidence, mistakes) -> list:
+    """Re-check ``other`` ((H, W, 3) int16) against the bounds each image mistake makes of the reference's."""
+    found = []
+    for m in mistakes:
+        bounds = m.apply(result.tolerance.lower, result.tolerance.upper, evidence)
+        if bounds is not None:
+            ok = np.all((other >= bounds[0]) & (other <= bounds[1]), axis=2)
+            found.append(Finding(m, int((~ok).sum()), "full"))
+    return found
+
+
+#: image mistakes that exclude each other
+_EXCLUSIVE = ({"srgb-missing", "srgb-twice"}, {"shifted-right", "shifted-left"}, {"shifted-down", "shifted-up"})
+
+
+def _image_pairs():
+    """Two image mistakes at once (rows flipped and BGR: glReadPixels with GL_BGR, unflipped)."""
+    singles = [m for m in MISTAKES.values() if m.kind == "image"]
+    for i, a in enumerate(singles):
+        for b in singles[i + 1:]:
+            if not any({a.name, b.name} <= group for group in _EXCLUSIVE):
+                yield _both(a, b)
+
+
+def _both(a: Mistake, b: Mistake) -> Mistake:
+    def apply(lower, upper, evidence):  # (the image mistakes commute: their order does not matter)
+        first = a.apply(lower, upper, evidence)
+        return None if first is None else b.apply(*first, evidence)
+
+    return Mistake(f"{a.name}+{b.name}", "image", f"{a.cause}, and {b.cause}", f"{a.fix}; and {b.fix}", apply)
+
+
+def _program_findings(scene, result, other, admitted, backend) -> list:
+    """Render each program mistake, screen it, and re-check the best few with full bounds."""
+    from .render import render
+    from .tolerance import compute_tolerance
+
+    unexplained = int((~admitted).sum())
+    screened = []
+    for m in MISTAKES.values():
+        mistaken = m.apply(scene) if m.kind == "program" else None
+        color = None if mistaken is None else render(mistaken, backend).color
+        if color is not None and not np.array_equal(color, result.reference.color):  # else: no trace here
+            screened.append((_screen(other, result.reference.color, admitted, color), m, mistaken))
     screened.sort(key=lambda s: s[0])
+    found = []
     for rank, (estimate, m, mistaken) in enumerate(screened):
         if rank < FULL_CHECKS and estimate <= SCREEN_LEFTOVER * unexplained:
             tol = compute_tolerance(mistaken, result.tolerance.subpixel_bits)
-            tested.append(Finding(m, int((~tol.admits(result.other)).sum()), "full"))
+            found.append(Finding(m, int((~tol.admits(result.other)).sum()), "full"))
         else:
-            tested.append(Finding(m, estimate, "screened"))
-    order = list(MISTAKES)
-    likely = [f for f in tested if f.checked == "file"]
-    likely += sorted((f for f in tested if f.checked == "full" and f.leftover <= REPORT_LEFTOVER * unexplained),
-                     key=lambda f: (f.leftover, order.index(f.mistake.name)))
-    likely += [f for f in tested if f.checked == "warning"]
-    return Diagnosis(unexplained, likely, tested, time.perf_counter() - t0, programs_tested)
+            found.append(Finding(m, estimate, "screened"))
+    return found

@@ -82,7 +82,8 @@ def test_no_known_mistake_is_said_when_none_fits():
     image[40:60, 100:140] = (255, 0, 255)  # paint a patch: no registered mistake does that
     d = _diagnosis(scene, image)
     assert d.likely == []
-    assert d.lines()[0].startswith("no known mistake explains the differences")
+    assert d.lines() == ["no known mistake explains the differences (tested: 8 image mistakes, 25 pairs of them, "
+                         "10 program mistakes that apply here)"]
 
 
 @pytest.mark.parametrize("painted, reported", [(20, True), (80, False)])
@@ -98,6 +99,18 @@ def test_a_mistake_is_reported_only_when_it_leaves_at_most_1_percent(painted, re
 
 
 # ---- whole-image mistakes -----------------------------------------------------------------
+
+
+@pytest.mark.gl
+@pytest.mark.parametrize("mistakes, plant", [
+    ("rows-flipped+bgr", lambda im: im[::-1, :, ::-1]),  # glReadPixels(GL_BGR), not flipped
+    ("shifted-right+shifted-down", lambda im: np.pad(im, ((1, 0), (1, 0), (0, 0)), mode="edge")[:-1, :-1]),
+])
+def test_two_image_mistakes_at_once_are_named(fig2, mistakes, plant):
+    scene, image = fig2
+    d = _diagnosis(scene, np.ascontiguousarray(plant(image)))
+    assert d.likely[0].mistake.name == mistakes and not d.programs_tested
+    assert all(f.leftover > REPORT_LEFTOVER * d.unexplained for f in d.tested if "+" not in f.mistake.name)
 
 
 @pytest.mark.gl
