@@ -332,3 +332,11 @@ def test_cli_help_explains_exit_codes(capsys):
     assert "exit status" in text and "deviation" in text and "--force" in text
     for status in ("0", "1", "2", "3", "130", "141"):
         assert f"\n  {status} " in text
+
+
+def test_cli_json_dash_prints_the_report_instead_of_the_summary(images, capsys):
+    assert main(["compare", "ref.png", "shifted.npy", "--json", "-"]) == 1
+    out = capsys.readouterr().out
+    report = json.loads(out)
+    assert report["count_over_threshold"] == 3 and report["a"] == "ref.png" and report["b"] == "shifted.npy"
+    assert outputs(images) == []  # no file named '-'

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import sys
 from pathlib import Path
 
 from ..compare import ComparisonReport, compare_images, diff_heatmap, load_image
@@ -32,7 +33,7 @@ three equal channels.
 
 --heatmap OUT.png writes a diff heat-map (black = equal; a logarithmic purple ->
 red -> yellow ramp for differences 1..255, so 1 is visible); --json OUT.json writes
-the statistics as JSON. Without them nothing is written: compare only prints, so
+the statistics as JSON (--json - prints them to stdout instead of the summary). Without them nothing is written: compare only prints, so
 it can run again and again in one folder (as ImageMagick's compare and pixelmatch
 write a diff only where it is named).
 
@@ -59,7 +60,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--deviation", "-d", metavar="D", type=whole_number(0), default=0,
                         help="how many pixels away a matching pixel may be (default 0)")  # fmt: skip
     parser.add_argument("--heatmap", metavar="OUT.png", type=Path, help="write a diff heat-map PNG here (default: none)")
-    parser.add_argument("--json", metavar="OUT.json", type=Path, help="write the statistics as JSON here (default: none)")
+    parser.add_argument("--json", metavar="OUT.json", type=Path,
+                        help="write the statistics as JSON here; '-': print them instead of the summary (default: none)")
     parser.add_argument("--force", "-f", action="store_true", help="replace --heatmap / --json files that exist")
 
 
@@ -90,7 +92,9 @@ def format_summary(report: ComparisonReport, name_a: str, name_b: str) -> str:
 
 
 def run(args) -> int:
-    outputs = [(p, what) for p, what in ((args.heatmap, "heat-map (--heatmap)"), (args.json, "JSON report (--json)"))
+    to_stdout = args.json is not None and str(args.json) == "-"  # JSON instead of the summary, as explain --json
+    json_file = None if to_stdout else args.json
+    outputs = [(p, what) for p, what in ((args.heatmap, "heat-map (--heatmap)"), (json_file, "JSON report (--json)"))
                if p is not None]
     check_new_files(outputs, args.force)  # before any work: nothing is written when one is refused
 
@@ -109,7 +113,10 @@ def run(args) -> int:
                 tmp.write_text(report.to_json(a=str(args.a), b=str(args.b)) + "\n", encoding="utf-8")
             written.append(str(path))
 
-    print(format_summary(report, str(args.a), str(args.b)))
+    if to_stdout:
+        print(report.to_json(a=str(args.a), b=str(args.b)))
+    else:
+        print(format_summary(report, str(args.a), str(args.b)))
     if written:
-        print("wrote " + ", ".join(written))
+        print("wrote " + ", ".join(written), file=sys.stderr if to_stdout else sys.stdout)
     return 0 if report.ok else 1
