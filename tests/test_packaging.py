@@ -155,6 +155,12 @@ def test_a_wheel_installed_elsewhere_runs_every_documented_command(tmp_path):
     run(f"softraster convert {data / 'bunny.ply'} bunny.comp3811bin --center --scale-to 2")
     run("softraster bench fig2-top --backend numpy --mode indexed --repeat 1 --width 32 --height 18 -o bench.md")
     assert run("softraster scenes | head -1; exit 0").count("\n") == 1  # a closed pipe: quiet (no traceback)
+    # one pixel's history, and a small corpus rendered twice (the second run resumes)
+    assert "pixel (80, 45) of 160x90" in run("softraster explain fig2-top 80 45 --width 160 --height 90")
+    (work / "corpus.toml").write_text('[[sweep]]\nscenes = ["fig2-top"]\nsize = ["160x90"]\n')
+    for _ in range(2):
+        run("softraster batch corpus.toml -o corpus/ --backend numpy --workers 1")
+    assert (work / "corpus" / "index.json").is_file()
     from softraster.cli import COMMANDS
 
     for name in COMMANDS:
