@@ -247,7 +247,7 @@ def test_version_and_a_closed_pipe(tmp_path):
 
 # ---- scenes --show: a figure's exact setup as a scene file ----------------------------------
 
-@pytest.mark.parametrize("view", list(FIGURES))
+@pytest.mark.parametrize("view", [v for v in FIGURES if v != "fig4-roll"])  # the roll: the next test but one
 def test_scenes_show_prints_a_scene_file_that_renders_the_same_pixels(here, capsys, view):
     assert main(["scenes", "--show", view]) == 0
     text = capsys.readouterr().out
@@ -266,10 +266,26 @@ def test_scenes_show_of_a_sheet_or_unknown_name_is_bad_input(capsys):
     assert main(["scenes", "--show", "fig9"]) == 2
 
 
-def test_the_roll_is_written_as_one_grid(capsys):
+def test_the_roll_is_written_as_one_grid_that_reads_back_to_the_figure(here, capsys):
+    """Rendering 400 Armadillos twice would cost a minute here; equal scenes (every matrix,
+    every array of the mesh, every setting) render equal frames, which the other views show."""
+    from softraster.scenefile import load_scene_file
+
     assert main(["scenes", "--show", "fig4-roll"]) == 0
     text = capsys.readouterr().out
     assert text.count("[[draw]]") == 1 and "grid = { count = [20, 1, 20], spacing = [2.5, 0.0, 2.5] }" in text
+    (here / "roll.toml").write_text(text)
+    back, figure = load_scene_file(here / "roll.toml"), figure_scene("fig4-roll")
+    assert len(back.draws) == len(figure.draws) == 400
+    for a, b in zip(back.draws, figure.draws):
+        assert a.shading == b.shading and np.array_equal(a.model2world, b.model2world)
+    for field in ("positions", "colors", "normals", "indices"):
+        assert_array_equal(getattr(back.draws[0].mesh, field), getattr(figure.draws[0].mesh, field))
+    assert len({id(d.mesh) for d in back.draws}) == 1  # one mesh, loaded once
+    for attr in ("world2camera", "projection_matrix", "clear_color"):
+        assert_array_equal(getattr(back, attr), getattr(figure, attr))
+    assert_array_equal(back.light.direction, figure.light.direction)
+    assert (back.width, back.height, back.depth_test, back.cull_back_faces, back.srgb) == (1280, 720, True, True, True)
 
 
 @pytest.mark.parametrize("command", ["render fig2-top -o a.png", "crosscheck fig2-top --no-report", "bench fig2-top"])
@@ -279,3 +295,22 @@ def test_an_image_side_beyond_the_limit_is_refused_by_the_option(here, capsys, c
     assert info.value.code == 2
     assert "argument --width: must be in 1..16384, got 20000" in capsys.readouterr().err  # not "Scene.width"
     assert tree(here) == []
+
+
+@pytest.mark.parametrize("report", [".", "..", "./"])
+def test_crosscheck_refuses_the_current_folder_as_its_report(here, capsys, top_image, report):
+    save_png(here / "gpu.png", top_image)
+    (here / REPORT_MARKER).write_text("")  # even one marked as a report: replacing it would remove the cwd
+    assert main(["crosscheck", "fig2-top", *SMALL, "--against", "gpu.png", "--report", report]) == 2
+    assert "is the current folder" in capsys.readouterr().err
+    assert tree(here) == sorted(["gpu.png", REPORT_MARKER])
+
+
+def test_crosscheck_report_in_a_relative_parent_path(here, capsys, top_image, monkeypatch):
+    save_png(here / "gpu.png", top_image)
+    (here / "sub").mkdir()
+    args = ["crosscheck", "fig2-top", *SMALL, "--against", "../gpu.png", "--report", "../r"]
+    monkeypatch.chdir(here / "sub")
+    for _ in range(2):
+        assert main(args) == 0
+    assert (here / "r" / REPORT_MARKER).is_file() and (here / "r" / "index.html").is_file()

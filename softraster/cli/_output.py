@@ -100,6 +100,9 @@ def check_report_folder(folder: Path) -> None:
                          "go to stdout; name a folder, or pass --no-report to print only the verdict")
     if folder.exists() and not folder.is_dir():
         raise OutputExistsError(f"report folder {folder} is a file; name a folder")
+    if Path.cwd().resolve().is_relative_to(folder.resolve()):
+        raise ValueError(f"report folder {folder} is the current folder (or holds it): the next run replaces "
+                         "the whole folder, so name a folder of its own, e.g. --report crosscheck-report")
     if folder.is_dir() and any(folder.iterdir()) and not is_report_folder(folder):
         raise OutputExistsError(
             f"report folder {folder} is not empty and is not a softraster report (no {REPORT_MARKER} file): "
@@ -118,6 +121,7 @@ def report_folder(folder: Path, what: str):
     """
     folder = Path(folder)
     check_report_folder(folder)
+    folder = folder.resolve()  # '..' and the like have no name of their own to rename
     tmp = Path(tempfile.mkdtemp(prefix=f".{folder.name}.", suffix=".partial", dir=folder.parent))
     try:
         (tmp / REPORT_MARKER).write_text(f"softraster {what}: this folder is replaced by the next run\n",
