@@ -65,7 +65,7 @@ def _row(r) -> str:
     cause = "".join(f"<div class=note>{e(line)}</div>" for line in r.diagnosis or ())
     return (f"<tr class={r.status}><td>{test}{cause}</td><td>{e(r.scene)} ({r.width}x{r.height})</td>"
             f"<td class=status>{r.status}</td><td>{ref}</td>{counts}<td class=n>{r.seconds:.2f} s</td>"
-            f"<td>{_img(r.thumbnail, 'image')}{_img(r.classes_thumbnail, 'classes')}</td><td>{report}</td></tr>")
+            f"<td class=pics>{_img(r.thumbnail, 'image')}{_img(r.classes_thumbnail, 'classes')}</td><td>{report}</td></tr>")
 
 
 def _page(records, t: dict, version: str) -> str:
@@ -74,11 +74,11 @@ def _page(records, t: dict, version: str) -> str:
     verdict = "fail" if t["failed"] else "ok"
     return f"""<!doctype html><html><head><meta charset=utf-8><title>softraster image checks</title>
 <style>body{{font-family:sans-serif;margin:2em;background:#fafafa}} table{{border-collapse:collapse}}
-td,th{{padding:.3em .6em;border-bottom:1px solid #ddd;vertical-align:top;text-align:left}} td.n{{text-align:right}}
+td,th{{padding:.3em .6em;border-bottom:1px solid #ddd;vertical-align:top;text-align:left}} td.n{{text-align:right;white-space:nowrap}} td.pics{{white-space:nowrap}}
 tr.failed .status,.fail{{color:#c00;font-weight:bold}} tr.passed .status,.ok{{color:#080}} .note{{color:#666;font-size:90%}}
 img{{max-height:90px;image-rendering:pixelated;border:1px solid #ccc;margin-right:.3em}}</style></head><body>
 <h1>softraster image checks: <span class={verdict}>{t['failed']} failed</span> of {t['checks']}</h1>
 <p>{t['passed']} passed, {t['failed']} failed; references: {sources or 'none'}; softraster {html.escape(version)}.
 A check fails where a pixel lies outside every value a correct implementation could produce (<b>unexplained</b>).</p>
-<table><tr><th>test</th><th>scene</th><th>status</th><th>reference</th>{heads}<th>time</th><th>image</th><th></th></tr>
+<table><tr><th>test</th><th>scene</th><th>status</th><th>reference</th>{heads}<th>time</th><th>image, classes</th><th></th></tr>
 {''.join(_row(r) for r in records)}</table></body></html>"""
