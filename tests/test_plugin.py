@@ -361,3 +361,31 @@ def test_outside_pytest_the_function_reports_beside_the_caller(tmp_path, monkeyp
     with pytest.raises(reference.ReferenceMismatch, match=r"report: crosscheck-fig2-top/index.html$") as info:
         assert_matches_reference(bad, VIEW, **SIZE)
     assert info.value.result.unexplained == 160 * 90 and (tmp_path / "crosscheck-fig2-top" / "report.json").is_file()
+
+
+def test_a_hypothesis_test_keeps_one_report_of_its_last_failing_example(suite):
+    _test_file(suite, f"""
+from hypothesis import given, settings, strategies as st
+
+@settings(max_examples=20, deadline=None, database=None)
+@given(st.sampled_from(["good", "bad"]))
+def test_examples(softraster_check, which):
+    softraster_check(str(HERE / (which + ".png")), "{VIEW}", width=160, height=90)
+""")
+    result = suite.runpytest("-p", "no:cacheprovider", "--softraster-generate", "--softraster-summary=json")
+    result.assert_outcomes(failed=1)
+    out = result.stdout.str()
+    assert "FailedHealthCheck" not in out
+    result.stdout.fnmatch_lines(["report: *", "* test_examples(", "*which='bad',"])  # hypothesis' note kept
+    result.stdout.fnmatch_lines(["*1 hypothesis test (every example rendered)*",
+                                 "failed: test_gpu.py::test_examples: report *test_gpu.test_examples/index.html",
+                                 "  likely cause: the sRGB encode is missing *"])
+    results = suite.path / ".softraster-results"
+    assert sorted(p.name for p in results.iterdir() if p.is_dir()) == ["test_gpu.test_examples", "thumbnails"]
+    report = json.loads((results / "test_gpu.test_examples" / "report.json").read_text())
+    assert report["counts"]["unexplained"] == 160 * 90  # the bad image's report, written once at the end
+    (check,) = json.loads((results / "summary.json").read_text())["checks"]
+    assert check["status"] == "failed" and check["reference"] == "example" and check["examples"] >= 2
+    assert check["diagnosis"][0].startswith("likely cause: the sRGB encode is missing")
+    assert not (suite.path / "baseline").exists()  # generated scenes are not stored
+    assert list(suite.systemp.iterdir()) == []

@@ -74,11 +74,13 @@ def pytest_unconfigure(config):
 @pytest.hookimpl(hookwrapper=True)
 def pytest_runtest_protocol(item, nextitem):
     session = item.config.stash[_SESSION]
-    session.current = (item.nodeid, Path(item.path))
+    examples = bool(getattr(getattr(item, "obj", None), "is_hypothesis_test", False))  # hypothesis' @given marks it
+    session.current = (item.nodeid, Path(item.path), examples)
     try:
         yield
     finally:
         session.current = None
+        session.end_test()
 
 
 @pytest.hookimpl(hookwrapper=True)
@@ -92,7 +94,8 @@ def pytest_runtest_makereport(item, call):
         return
     here = [e for e in excinfo.traceback if Path(e.path) == Path(item.path)]
     where = f"{item.location[0]}:{here[-1].lineno + 1}" if here else item.location[0]
-    report.longrepr = f"{where}: {excinfo.value}"
+    notes = "".join(f"\n{note}" for note in getattr(excinfo.value, "__notes__", ()))  # hypothesis' falsifying example
+    report.longrepr = f"{where}: {excinfo.value}{notes}"
 
 
 def pytest_sessionfinish(session):
@@ -110,7 +113,7 @@ def pytest_terminal_summary(terminalreporter, config):
             terminalreporter.write_line(line)
 
 
-@pytest.fixture
+@pytest.fixture(scope="session")  # it holds no per-test state: hypothesis' @given may take it
 def softraster_check(request):
     """``softraster_check(image, scene, name=None, *, origin="upper", subpixel_bits=8, max_unexplained=0,
     width=None, height=None, mode=None) -> CrosscheckResult``.

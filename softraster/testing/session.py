@@ -11,6 +11,10 @@ which only wires it to pytest's options, hooks and fixture. Per check it
 3. cross-checks, writes the report of a failing check into its own subfolder of the results
    folder, and records the outcome for the session's summary.
 
+A hypothesis test (``@given``) checks a new scene in each example: there every reference is
+rendered and nothing is stored, the examples share one record, and only the last failing
+example (the one hypothesis reports) is diagnosed and reported, when the test is over.
+
 Names. A check is named by its test's node id plus the optional ``name`` (several checks in
 one test). ``tests/gpu/test_fig.py::TestX::test_view[fig2-top]`` with ``name="lit"`` stores its
 baseline as ``tests/gpu/baseline/test_fig/TestX.test_view[fig2-top]-lit.{png,npz}`` (or, with a
@@ -35,8 +39,8 @@ from .reference import (ReferenceMismatch, check_size, failure_message, image_un
 #: the file that marks a folder as a results folder this plugin may replace
 MARKER = ".softraster-results"
 THUMBNAIL_PX = 160
-#: how the reference of a check was had
-STORED, GENERATED, STALE, RENDERED = "stored", "generated", "stale", "rendered"
+#: how the reference of a check was had (EXAMPLE: rendered for an example of a hypothesis test)
+STORED, GENERATED, STALE, RENDERED, EXAMPLE = "stored", "generated", "stale", "rendered", "example"
 
 
 class StaleReferenceWarning(UserWarning):
@@ -63,6 +67,7 @@ class CheckRecord:
     report: str | None = None
     thumbnail: str | None = None
     classes_thumbnail: str | None = None
+    examples: int = 1  # checks made under this name: the examples of a hypothesis test
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -102,9 +107,11 @@ class CheckSession:
         self.generate = generate
         self.summary = tuple(summary)
         self.records: list[CheckRecord] = []
-        #: ``(node id, test file path)`` of the test now running, set by the plugin
-        self.current: tuple[str, Path] | None = None
+        #: ``(node id, test file path, driven by hypothesis)`` of the test now running, set by the plugin
+        self.current: tuple[str, Path, bool] | None = None
         self._names: dict[str, set] = {}
+        self._kept: dict[str, CheckRecord] = {}  # key -> the record a hypothesis test's examples share
+        self._pending: dict[str, tuple] = {}  # key -> the last failing example, reported at the test's end
         self._meshes: dict = {}  # mesh hashes by identity (scene_sha256's memo): the Armadillo is hashed once
 
     # ---- the folders ---------------------------------------------------------------------
@@ -160,11 +167,11 @@ class CheckSession:
         if self.current is None:
             raise RuntimeError("softraster_check: call it inside a test")
         t0 = time.perf_counter()
-        nodeid, path = self.current
+        nodeid, path, examples = self.current
         if name is not None and (not isinstance(name, str) or not name):
             raise ValueError(f"name: expected a non-empty string, got {name!r}")
         used = self._names.setdefault(nodeid, set())
-        if name in used:
+        if name in used and not examples:
             raise ValueError(f"this test already made a check named {name!r}: give each check in one test its own "
                              "name=... (it names the stored reference)")
         used.add(name)
@@ -173,7 +180,10 @@ class CheckSession:
         check_size(other, scene, label)
 
         stem = self.baseline_stem(path, nodeid, name)
-        reference, how, note = self._reference(stem, scene, scene_sha256(scene, self._meshes), subpixel_bits, label)
+        if examples:  # hypothesis draws a new scene each time: nothing to store
+            reference, how, note = render_reference(scene, subpixel_bits), EXAMPLE, ""
+        else:
+            reference, how, note = self._reference(stem, scene, scene_sha256(scene, self._meshes), subpixel_bits, label)
         result = crosscheck(scene, other, other_name=other_name, subpixel_bits=subpixel_bits, reference=reference,
                             tolerance=reference.tolerance, scene_name=scene_name(label))
         ok = result.unexplained <= max_unexplained
@@ -182,21 +192,52 @@ class CheckSession:
                              note, result.counts, result.summary(), 0.0)
         report = None
         if not ok:
-            record.diagnosis = likely_causes(result, scene, image)
-            report = write_report(result, Path(report_dir) if report_dir is not None else self._results() / key,
-                                  overwrite=True)
+            folder = Path(report_dir) if report_dir is not None else self._results() / key
+            if examples:
+                # hypothesis fails many examples while it shrinks; the last is the one it reports:
+                # diagnose and write that one only, when the test is over (end_test)
+                self._pending[key] = (result, scene, image, folder, record)
+                report = folder / "index.html"
+                record.diagnosis = []
+            else:
+                record.diagnosis = likely_causes(result, scene, image)
+                report = write_report(result, folder, overwrite=True)
             record.report = self._link(report)
         if self.summary:
             self._thumbnails(record, result)
         record.seconds = time.perf_counter() - t0
-        self.records.append(record)
+        self._record(record, examples)
         if how == STALE:
             warnings.warn(StaleReferenceWarning(
                 f"the stored reference {stem}.png is stale: {note}; it was rendered afresh. Run pytest with "
                 "--softraster-generate to store it again"), stacklevel=3)  # the test's line: test -> fixture -> here
         if not ok:
-            raise ReferenceMismatch(failure_message(label, result, report, record.diagnosis), result, report)
+            causes = record.diagnosis or ["diagnosis: in the report, written for hypothesis' last failing example"]
+            raise ReferenceMismatch(failure_message(label, result, report, causes), result, report)
         return result
+
+    def _record(self, record: CheckRecord, examples: bool) -> None:
+        """Keep ``record``; a hypothesis test's examples share one (the last failing, else the last)."""
+        kept = self._kept.get(record.key) if examples else None
+        if kept is None:
+            self.records.append(record)
+            if examples:
+                self._kept[record.key] = record
+            return
+        record.examples = kept.examples + 1
+        if kept.status == "failed" and record.status == "passed":
+            kept.examples = record.examples
+            return
+        self.records[self.records.index(kept)] = self._kept[record.key] = record
+
+    def end_test(self) -> None:
+        """After a test: diagnose and report the last failing example of each of its hypothesis checks."""
+        from ..crosscheck import write_report
+
+        pending, self._pending = self._pending, {}
+        for result, scene, image, folder, record in pending.values():
+            record.diagnosis = likely_causes(result, scene, image)
+            write_report(result, folder, overwrite=True)
 
     def _reference(self, stem: Path, scene, digest: str, subpixel_bits: int, label: str):
         """``(reference, how, note)``: stored, or rendered (and stored when generating)."""
@@ -257,9 +298,11 @@ class CheckSession:
             return []
         n = len(self.records)
         failed = sum(r.status == "failed" for r in self.records)
-        by = {k: sum(r.reference == k for r in self.records) for k in (STORED, GENERATED, STALE, RENDERED)}
+        by = {k: sum(r.reference == k for r in self.records) for k in (STORED, GENERATED, STALE, RENDERED, EXAMPLE)}
         lines = [f"{n} image check{'s' if n != 1 else ''}: {n - failed} passed, {failed} failed; references: "
-                 f"{by[STORED]} stored, {by[GENERATED]} generated, {by[STALE]} stale, {by[RENDERED]} rendered (none stored)"]
+                 f"{by[STORED]} stored, {by[GENERATED]} generated, {by[STALE]} stale, {by[RENDERED]} rendered (none stored)"
+                 + (f", {by[EXAMPLE]} hypothesis test{'s' if by[EXAMPLE] != 1 else ''} (every example rendered)"
+                    if by[EXAMPLE] else "")]
         stale = [r for r in self.records if r.reference == STALE]
         if stale:
             lines.append(f"{len(stale)} stored reference{'s are' if len(stale) != 1 else ' is'} stale (rendered afresh):")
@@ -270,6 +313,8 @@ class CheckSession:
         reports = [r for r in self.records if r.report]
         for r in reports[:10]:
             lines.append(f"failed: {r.test}{f' [{r.name}]' if r.name else ''}: report {self._absolute(r.report)}")
+            if r.reference == EXAMPLE:
+                lines += [f"  {line}" for line in r.diagnosis or ()]
         if len(reports) > 10:
             lines.append(f"... and {len(reports) - 10} more failed checks: see {self.results_dir}")
         lines += [f"summary: {p}" for p in written]
