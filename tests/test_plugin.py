@@ -277,7 +277,7 @@ def test_bad_input_is_named_before_rendering(suite):
 import pytest
 
 def test_size(softraster_check):
-    with pytest.raises(ValueError, match="the image is 160x90 but {VIEW} is 320x180 .*pass width=160, height=90"):
+    with pytest.raises(ValueError, match="{VIEW}: the image is 160x90 but the scene renders at 320x180 .*with width=160, height=90$"):
         softraster_check(str(HERE / "good.png"), "{VIEW}", width=320, height=180)
 
 def test_sheet(softraster_check):

@@ -114,12 +114,13 @@ def scene_name(label: str) -> str:
 
 
 def check_size(image: np.ndarray, scene: Scene, label: str) -> None:
-    """Refuse, before any rendering, an image that is not the scene's size."""
-    h, w = image.shape[:2]
-    if (w, h) != (scene.width, scene.height):
-        fix = f"pass width={w}, height={h}" if label != "Scene" else f"use scene.replace(width={w}, height={h})"
-        raise ValueError(f"the image is {w}x{h} but {label} is {scene.width}x{scene.height} (width x height): {fix} "
-                         "to check it at the image's size")
+    """Refuse, before any rendering, an image that is not the scene's size (saying what checks it)."""
+    from ..diagnose import size_mismatch
+
+    how = "scene.replace(width={w}, height={h})" if label == "Scene" else "width={w}, height={h}"
+    mismatch = size_mismatch(scene, image.shape, how=how)
+    if mismatch:
+        raise ValueError(f"{label}: {mismatch}")
 
 
 def likely_causes(result: CrosscheckResult, scene: Scene, image=None) -> list[str]:
