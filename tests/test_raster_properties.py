@@ -278,3 +278,36 @@ def test_a_non_finite_vertex_drops_its_triangle_and_nothing_else(args, corner, c
     np.testing.assert_array_equal(got.linear, want.linear)
     np.testing.assert_array_equal(got.depth, want.depth)
     np.testing.assert_array_equal(got.primitive, np.where(want.covered, good_seq, -1))
+
+
+@PROPS
+@given(sst.image_sizes.flatmap(lambda s: st.tuples(st.just(s), st.lists(sst.fixed_point_triangles(*s), min_size=1,
+                                                                          max_size=4))),
+       st.integers(-700, 700))
+def test_narrowing_wide_rows_tests_the_same_centres(args, slack):
+    """The rasterizer's narrowing of wide rows to the columns the edges admit (with the
+    tolerance model's slack too) yields the same fragments as testing every centre of the box."""
+    from softraster.pipeline import raster
+
+    (w, h), tris = args
+    x, y = (np.array([t[:, k] for t in tris], np.int64) for k in (0, 1))
+    area2 = setup.doubled_area(x, y)
+    tri = np.arange(3 * len(tris)).reshape(-1, 3)
+    setup.swap_corners(area2 < 0, tri, x, y)
+    box = setup.pixel_bbox(x, y, w, h)
+    keep = (area2 != 0) & (box[:, 0] <= box[:, 1]) & (box[:, 2] <= box[:, 3])  # (as setup_triangles keeps them)
+    t = setup.Triangles(tri[keep], np.arange(len(tris))[keep], x[keep], y[keep], np.abs(area2[keep]), box[keep])
+    slacks = np.full((len(t), 3), slack, np.int64)
+
+    def fragments(narrow_width, with_slack):
+        saved, raster.NARROW_WIDTH = raster.NARROW_WIDTH, narrow_width
+        try:
+            frags = list(raster.rasterize(t, w, slack=slacks if with_slack else None))
+        finally:
+            raster.NARROW_WIDTH = saved
+        return [np.concatenate([getattr(f, k) for f in frags] + [empty]) for k, empty in
+                (("tri", np.zeros(0, np.int64)), ("pix", np.zeros(0, np.int64)), ("edge", np.zeros((0, 3), np.int64)))]
+
+    for with_slack in (False, True):
+        for every, narrowed in zip(fragments(1 << 40, with_slack), fragments(0, with_slack)):
+            np.testing.assert_array_equal(narrowed, every)

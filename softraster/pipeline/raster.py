@@ -8,9 +8,10 @@ sharing an edge cover each centre exactly once. Depth is screen-linear,
 reference sits in the middle of what correct float32 hardware may produce) and quantised to
 the 24-bit depth buffer's steps.
 
-Candidates are generated per (triangle, pixel row) span of each bounding box and processed
-in chunks of about :data:`CHUNK_PIXELS` candidate pixels: memory stays bounded whatever the
-triangles' sizes, and no Python loop runs per triangle or per pixel.
+Candidates are generated per (triangle, pixel row) span of each bounding box, narrowed to
+the columns between the triangle's edges on wide boxes, and processed in chunks of about
+:data:`CHUNK_PIXELS` candidate pixels: memory stays bounded whatever the triangles' sizes,
+and no Python loop runs per triangle or per pixel.
 """
 
 from __future__ import annotations
@@ -23,6 +24,9 @@ import numpy as np
 from .setup import HALF, ONE, Triangles, edge_coefficients
 
 CHUNK_PIXELS = 1 << 20
+#: Rows of boxes wider than this many pixels are narrowed to the centres the edges admit
+#: (:func:`_row_columns`) before the centres are tested.
+NARROW_WIDTH = 4
 DEPTH_BITS = 24
 DEPTH_MAX = (1 << DEPTH_BITS) - 1
 
@@ -76,16 +80,36 @@ def rasterize(t: Triangles, width: int, chunk_pixels: int = CHUNK_PIXELS, slack=
         span_tri, row = _ranges(span_h[lo:hi])
         span_tri += lo
         span_y = y0[span_tri] + row
-        widths = span_w[span_tri]
+        span_x0, span_x1 = x0[span_tri], x1[span_tri]
+        wide = np.flatnonzero(span_w[span_tri] > NARROW_WIDTH)  # (narrowing a narrow row costs more than it saves)
+        if wide.size:
+            t_wide = span_tri[wide]
+            span_x0[wide], span_x1[wide] = _row_columns(a[t_wide], b[t_wide], c[t_wide], bias[t_wide], span_x0[wide],
+                                                        span_x1[wide], span_y[wide])
+        widths = np.maximum(span_x1 - span_x0 + 1, 0)
         for s_lo, s_hi in _chunks(widths, chunk_pixels):
             owner, col = _ranges(widths[s_lo:s_hi])
             owner += s_lo
             tri = span_tri[owner]
-            px, py = x0[tri] + col, span_y[owner]
+            px, py = span_x0[owner] + col, span_y[owner]
             cx, cy = (px * ONE + HALF)[:, None], (py * ONE + HALF)[:, None]
             edge = a[tri] * cx + b[tri] * cy + c[tri]
             covered = np.all(edge + bias[tri] >= 0, axis=1)
             yield Fragments(tri[covered], (py * width + px)[covered], edge[covered])
+
+
+def _row_columns(a, b, c, bias, x0, x1, y):
+    """The first and last column of row ``y`` (per span, ``(S,) int64``) whose pixel centre
+    every edge admits, within ``x0 .. x1``: the test ``E + bias >= 0`` solved for the column
+    in integers, so that only those centres are tested (a thin triangle's box holds many
+    more). ``a, b, c, bias``: ``(S, 3) int64``, the span's triangle's edges."""
+    # a (px ONE + HALF) + b cy + c + bias >= 0  <=>  (a ONE) px >= need
+    need = -(b * (y * ONE + HALF)[:, None] + c + bias + a * HALF)
+    q = a * ONE
+    safe_q = np.where(q == 0, 1, q)
+    first = np.where(q > 0, -(-need // safe_q), np.where((q == 0) & (need > 0), x1[:, None] + 1, x0[:, None]))
+    last = np.where(q < 0, need // safe_q, x1[:, None])  # (dividing by q < 0 turns >= into <=)
+    return np.maximum(first.max(axis=1), x0), np.minimum(last.min(axis=1), x1)
 
 
 def barycentrics(frags: Fragments, t: Triangles) -> np.ndarray:

@@ -90,14 +90,16 @@ class FrameBuffers:
 
     def to_frame(self, scene: Scene, draw_offsets: np.ndarray, renderer: str) -> Frame:
         h, w = scene.height, scene.width
+        # the pixels no fragment wrote hold the clear values: encode (and convert) the others
+        written = self.primitive >= 0
+        color = np.repeat(output.encode(output.clamp01(scene.clear_color), scene.srgb)[None], h * w, axis=0)
+        color[written] = output.encode(self.linear[written], scene.srgb)
+        depth_win = np.ones(h * w, F32)  # (the cleared key's depth; GL does not write depth while the test is off)
         if self.depth_test:
-            depth_win = depth.depth_from_keys(self.key)
-        else:  # GL does not write depth while the test is off
-            depth_win = np.ones(h * w, F32)
-        linear = self.linear.reshape(h, w, 3)
+            depth_win[written] = depth.depth_from_keys(self.key[written])
         return Frame(
-            color=output.encode(linear, scene.srgb),
-            linear=linear,
+            color=color.reshape(h, w, 3),
+            linear=self.linear.reshape(h, w, 3),
             depth=depth_win.reshape(h, w),
             primitive=self.primitive.reshape(h, w),
             draw_offsets=draw_offsets,
