@@ -200,3 +200,28 @@ def atomic_output(path, overwrite: bool = True):
 def write_bytes_atomic(path, data: bytes, overwrite: bool = True) -> None:
     with atomic_output(path, overwrite) as tmp:
         tmp.write_bytes(data)
+
+
+#: Time stamp of every member of an :func:`npz_bytes` archive: equal arrays give equal bytes.
+NPZ_DATE = (1980, 1, 1, 0, 0, 0)
+
+
+def npz_bytes(arrays: dict) -> bytes:
+    """A compressed ``.npz`` of ``arrays`` (name -> array), as ``numpy.savez_compressed`` writes
+    one but with a fixed time stamp, so that the bytes (and their hash) depend on the arrays
+    only; ``numpy.load`` reads it. 0-d arrays stay 0-d."""
+    import io
+    import zipfile
+
+    import numpy as np
+    from numpy.lib import format as npy
+
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w", compression=zipfile.ZIP_DEFLATED) as zf:
+        for name, a in arrays.items():
+            member = io.BytesIO()
+            npy.write_array(member, np.asarray(a, order="C"), allow_pickle=False)
+            info = zipfile.ZipInfo(f"{name}.npy", date_time=NPZ_DATE)
+            info.compress_type = zipfile.ZIP_DEFLATED
+            zf.writestr(info, member.getvalue())
+    return buf.getvalue()

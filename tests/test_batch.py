@@ -26,10 +26,12 @@ from softraster import __version__
 from softraster.batch import LocalExecutor, Options, check_corpus, load_manifest, parse_manifest, render_corpus
 from softraster.batch.progress import Progress
 from softraster.cli import main
+from softraster.digest import scene_sha256
 from softraster.errors import SceneError
 from softraster.figures import figure_scene
 from softraster.render import render
 from softraster.scene import OrbitCamera
+from softraster.testing.baseline import load_baseline
 
 REPO = Path(__file__).resolve().parents[1]
 NUMPY = Options(backend="numpy")
@@ -184,18 +186,21 @@ def test_the_corpus_holds_each_entrys_render_and_an_index_of_hashes(corpus):
     assert_array_equal(png_pixels(out / "fig3-lit-front_96x54_normals_soup.png"), render(soup).color)
 
 
-def test_bounds_are_written_compressed_and_reproducibly(tmp_path):
+def test_bounds_are_a_stored_reference_written_reproducibly(tmp_path):
     path = write(tmp_path, '[[sweep]]\nscenes = ["fig2-top"]\nsize = "64x36"\n')
     options = Options(backend="numpy", bounds=True, subpixel_bits=4)
     render_corpus(load_manifest(path), tmp_path / "a", LocalExecutor(1), options)
     record = json.loads((tmp_path / "a" / "index.json").read_text())["entries"][0]
-    assert record["outputs"]["bounds"]["file"] == "fig2-top_64x36.bounds.npz"
+    assert record["outputs"]["bounds"]["file"] == "fig2-top_64x36.npz"
     assert record["outputs"]["bounds"]["subpixel_bits"] == 4
-    with np.load(tmp_path / "a" / "fig2-top_64x36.bounds.npz") as npz:
-        frame = render(figure_scene("fig2-top", width=64, height=36), tolerance=4)
-        for name in ("lower", "upper", "reason"):
-            assert_array_equal(npz[name], getattr(frame.tolerance, name))
-        assert int(npz["subpixel_bits"]) == 4
+    # the pytest plugin's loader takes <id>.png + <id>.npz as an up-to-date stored reference
+    stored = load_baseline(tmp_path / "a" / "fig2-top_64x36", scene_hash=record["scene_sha256"], version=__version__,
+                           subpixel_bits=4)
+    frame = render(figure_scene("fig2-top", width=64, height=36), tolerance=4)
+    for name in ("lower", "upper", "reason"):
+        assert_array_equal(getattr(stored.tolerance, name), getattr(frame.tolerance, name))
+    assert_array_equal(stored.color, frame.color) and assert_array_equal(stored.covered, frame.covered)
+    assert record["scene_sha256"] == scene_sha256(figure_scene("fig2-top", width=64, height=36))
     render_corpus(load_manifest(path), tmp_path / "b", LocalExecutor(1), options)
     assert folder_bytes(tmp_path / "a") == folder_bytes(tmp_path / "b")  # no time stamps in the .npz
 
@@ -344,6 +349,25 @@ def test_against_exit_codes(cylinders, tmp_path, capsys):
     Image.fromarray(np.zeros((10, 10, 3), np.uint8)).save(gpu / f"{IDS[1]}.png")
     assert main(args + ["--report", str(tmp_path / "r3")]) == 2
     assert f"{IDS[1]}.png is 10x10, the entry is 96x54" in capsys.readouterr().out
+
+
+def test_against_takes_the_references_a_corpus_stored(cylinders, tmp_path, capsys):
+    path, first = cylinders
+    gpu = _gpu_folder(first, tmp_path / "gpu")
+    stored = tmp_path / "stored"
+    render_corpus(load_manifest(path), stored, LocalExecutor(2), Options(backend="numpy", bounds=True))
+    (stored / f"{IDS[1]}.npz").write_bytes(b"PK damaged")
+    rendered = check_corpus(load_manifest(path), gpu, tmp_path / "r1", LocalExecutor(2), NUMPY)
+    reused = check_corpus(load_manifest(path), gpu, tmp_path / "r2", LocalExecutor(2), NUMPY, corpus=stored)
+    how = {r["id"]: r.get("reference") for r in reused.rows}
+    assert how[IDS[0]] == how[IDS[2]] == "stored" and how[IDS[3]] is None  # IDS[3] is missing from gpu/
+    assert how[IDS[1]].startswith("rendered (the stored one is stale: ") and "not a readable baseline" in how[IDS[1]]
+    strip = lambda rows: [{k: v for k, v in r.items() if k != "reference"} for r in rows]  # noqa: E731
+    assert strip(reused.rows) == strip(rendered.rows)  # the same verdicts, counts and order
+    args = ["batch", str(path), "--against", str(gpu), "--backend", "numpy", "--corpus", str(stored)]
+    assert main(args + ["--report", str(tmp_path / "r3")]) == 2
+    assert main(["batch", str(path), "-o", str(tmp_path / "x"), "--corpus", str(stored)]) == 2
+    assert "--corpus goes with --against" in capsys.readouterr().err
 
 
 # ---- progress ----------------------------------------------------------------------------

@@ -1,7 +1,8 @@
 """Rendering a corpus into a folder (resumable), and cross-checking a folder of images against it.
 
 ``render_corpus(manifest, "out/", executor)`` writes ``out/<id>.png`` (and, asked for,
-``out/<id>.bounds.npz``) and ``out/index.json``::
+``out/<id>.npz``: the bounds, so that the two files are a stored reference as the pytest
+plugin writes them, :mod:`softraster.testing.baseline`) and ``out/index.json``::
 
     {"format": "softraster batch index 1", "softraster": "0.1.0", "manifest": "corpus.toml",
      "entries": [{"id": "fig2-top_320x180", "parameters": {"scene": "fig2-top", "size": [320, 180]},
@@ -17,7 +18,9 @@ is on disk with the recorded sha256; it renders the rest (missing, corrupted, st
 
 ``check_corpus(manifest, "gpu/", "report/", executor)`` cross-checks ``gpu/<id>.png`` for
 every entry and writes ``report/summary.json`` and ``report/summary.html`` (worst first),
-with a crosscheck report (``report/entries/<id>/index.html``) for each failing entry.
+with a crosscheck report (``report/entries/<id>/index.html``) for each failing entry. Given
+``corpus="out/"`` (rendered with bounds) it takes each entry's stored reference from there
+instead of rendering it, where the reference is up to date.
 """
 
 from __future__ import annotations
@@ -36,7 +39,9 @@ from .task import Options, check_entry, entry_scene, load_base, render_entry
 
 INDEX = "index.json"
 INDEX_FORMAT = "softraster batch index 1"
-SUFFIXES = {"png": ".png", "bounds": ".bounds.npz"}
+#: output kind -> file name suffix; ``<id>.png`` and ``<id>.npz`` make a stored reference
+#: (:mod:`softraster.testing.baseline`)
+SUFFIXES = {"png": ".png", "bounds": ".npz"}
 #: the index is rewritten at most this often while a run goes on (and always at its end)
 INDEX_EVERY_S = 1.0
 
@@ -56,6 +61,12 @@ def load_bases(manifest) -> dict:
         if entry.source not in bases:
             bases[entry.source] = load_base(entry)
     return bases
+
+
+def scene_digests(manifest, bases: dict) -> dict:
+    """id -> :func:`~softraster.digest.scene_sha256` of each entry's scene."""
+    memo: dict = {}  # each mesh hashed once, however many entries draw it
+    return {e.id: scene_sha256(entry_scene(bases[e.source].scene(), e), memo) for e in manifest.entries}
 
 
 @dataclass
@@ -124,9 +135,7 @@ def render_corpus(manifest, out_dir, executor, options: Options | None = None, f
     options = options or Options()
     out = Path(out_dir)
     bases = load_bases(manifest)  # scene files checked before the folder is touched
-    memo: dict = {}
-    digests = {e.id: scene_sha256(entry_scene(bases[e.source].scene(), e), memo) for e in manifest.entries}
-    del memo
+    digests = scene_digests(manifest, bases)
     _prepare_folder(out, force)
     index = out / INDEX
     old = _read_index(index, force)
@@ -141,7 +150,7 @@ def render_corpus(manifest, out_dir, executor, options: Options | None = None, f
     bar = progress(len(todo)) if progress else None
     last_write = time.monotonic()
     try:
-        for i, value in executor.run(render_entry, bases, [(e, options) for e in todo]):
+        for i, value in executor.run(render_entry, bases, [(e, options, digests[e.id]) for e in todo]):
             entry = todo[i]
             if isinstance(value, BaseException):
                 outcome.failed[entry.id] = f"{type(value).__name__}: {value}"
@@ -212,12 +221,27 @@ def _differing(counts: dict) -> int:
     return sum(v for k, v in counts.items() if k != "equal")
 
 
+def _stored_reference(corpus: Path, entry, digest: str, subpixel_bits: int):
+    """``(StoredReference or None, how)``: the entry's reference in a rendered corpus, if up to date."""
+    from ..testing.baseline import StaleBaseline, load_baseline
+
+    try:
+        stored = load_baseline(corpus / entry.id, scene_hash=digest, version=__version__, subpixel_bits=subpixel_bits)
+    except StaleBaseline as exc:
+        return None, f"rendered (the stored one is stale: {exc})"
+    if stored is None:
+        return None, f"rendered (none stored in {corpus})"
+    return stored, "stored"
+
+
 def check_corpus(manifest, gpu_dir, report_dir, executor, options: Options | None = None,
-                 progress=None) -> CheckOutcome:
+                 progress=None, corpus=None) -> CheckOutcome:
     """Cross-check ``gpu_dir/<id>.png`` for every entry; write the summary into ``report_dir``.
 
     ``report_dir`` must not hold a summary yet (``FileExistsError``); the command line gives
-    it a new folder and swaps that in when all is written.
+    it a new folder and swaps that in when all is written. ``corpus``: a folder rendered by
+    :func:`render_corpus` with bounds, whose up-to-date references are used instead of
+    rendering them (each row's ``reference`` says which it was).
     """
     from ..crosscheck import write_report
 
@@ -228,7 +252,10 @@ def check_corpus(manifest, gpu_dir, report_dir, executor, options: Options | Non
     taken = [p for p in (report_dir / "summary.json", report_dir / "summary.html", report_dir / "entries") if p.exists()]
     if taken:
         raise FileExistsError(f"{taken[0]} exists: give check_corpus a new or empty folder")
+    if corpus is not None and not Path(corpus).is_dir():
+        raise FileNotFoundError(f"--corpus {corpus}: no such folder")
     bases = load_bases(manifest)
+    digests = scene_digests(manifest, bases) if corpus is not None else {}
     rows, tasks = {}, []
     for entry in manifest.entries:
         scene = entry_scene(bases[entry.source].scene(), entry)
@@ -237,7 +264,9 @@ def check_corpus(manifest, gpu_dir, report_dir, executor, options: Options | Non
         if problem:
             row.update(status=problem[0], message=problem[1])
         else:
-            tasks.append((entry, data, row["image"], options))
+            stored, row["reference"] = (None, "rendered") if corpus is None else \
+                _stored_reference(Path(corpus), entry, digests[entry.id], options.subpixel_bits)
+            tasks.append((entry, data, row["image"], options, stored))
         rows[entry.id] = row
     report_dir.mkdir(parents=True, exist_ok=True)
     bar = progress(len(tasks)) if progress else None

@@ -20,7 +20,6 @@ import io
 import threading
 import time
 import warnings
-import zipfile
 from dataclasses import dataclass
 
 import numpy as np
@@ -31,8 +30,6 @@ from ..scene import AngleWarning, Draw, OrbitCamera, Scene
 #: Renders in one worker process take turns: Numba's default threading layer must not be
 #: entered from two threads at once, and a Dask worker may run several task threads.
 _RENDER_LOCK = threading.Lock()
-#: Fixed time stamp of the members of a bounds file, so that equal bounds give equal bytes.
-_ZIP_DATE = (1980, 1, 1, 0, 0, 0)
 
 
 class Base:
@@ -115,25 +112,6 @@ def png_bytes(image: np.ndarray) -> bytes:
     return buf.getvalue()
 
 
-def bounds_bytes(tolerance) -> bytes:
-    """A ``Tolerance`` as a compressed ``.npz`` (``lower``, ``upper``, ``reason``, ``subpixel_bits``).
-
-    Written member by member with a fixed time stamp, so equal bounds give equal bytes (and
-    equal hashes); ``numpy.load`` reads it.
-    """
-    arrays = {"lower": tolerance.lower, "upper": tolerance.upper, "reason": tolerance.reason,
-              "subpixel_bits": np.array(tolerance.subpixel_bits, np.int64)}
-    buf = io.BytesIO()
-    with zipfile.ZipFile(buf, "w", compression=zipfile.ZIP_DEFLATED) as zf:
-        for name, a in arrays.items():
-            member = io.BytesIO()
-            np.lib.format.write_array(member, np.asarray(a, order="C"), allow_pickle=False)  # keeps 0-d
-            info = zipfile.ZipInfo(f"{name}.npy", date_time=_ZIP_DATE)
-            info.compress_type = zipfile.ZIP_DEFLATED
-            zf.writestr(info, member.getvalue())
-    return buf.getvalue()
-
-
 def _set_threads(threads: int | None) -> None:
     if threads:
         import numba
@@ -141,8 +119,14 @@ def _set_threads(threads: int | None) -> None:
         numba.set_num_threads(max(1, min(threads, numba.config.NUMBA_NUM_THREADS)))
 
 
-def render_entry(bases: dict, entry, options: Options, threads: int | None = None) -> Rendered:
-    """Render one entry on a worker; return its PNG (and bounds) as bytes."""
+def render_entry(bases: dict, entry, options: Options, scene_hash: str, threads: int | None = None) -> Rendered:
+    """Render one entry on a worker; return its PNG (and bounds) as bytes.
+
+    The bounds are a stored reference's ``.npz`` (:func:`softraster.testing.baseline.bounds_npz`,
+    recording ``scene_hash``), so ``<id>.png`` and ``<id>.npz`` are a baseline the pytest
+    plugin and ``batch --against --corpus`` load.
+    """
+    from .. import __version__
     from ..render import render
 
     with _RENDER_LOCK:
@@ -153,7 +137,10 @@ def render_entry(bases: dict, entry, options: Options, threads: int | None = Non
         frame = render(scene, options.backend, tolerance=options.subpixel_bits if options.bounds else False)
         files = {"png": png_bytes(frame.color)}
         if options.bounds:
-            files["bounds"] = bounds_bytes(frame.tolerance)
+            from ..testing.baseline import bounds_npz
+
+            files["bounds"] = bounds_npz(frame.color, frame.covered, frame.tolerance, scene_hash=scene_hash,
+                                         version=__version__, label=entry.id, renderer=frame.renderer)
         return Rendered(entry.id, files, frame.renderer, time.perf_counter() - t0)
 
 
@@ -179,17 +166,23 @@ def decode_png(data: bytes, name: str) -> np.ndarray:
         return np.ascontiguousarray(as_rgb8(np.asarray(im.convert("RGB"), dtype=np.uint8), name))
 
 
-def check_entry(bases: dict, entry, image_png: bytes, image_name: str, options: Options,
+def check_entry(bases: dict, entry, image_png: bytes, image_name: str, options: Options, stored=None,
                 threads: int | None = None) -> Checked:
-    """Cross-check one entry's image (PNG bytes) against the reference, on a worker."""
+    """Cross-check one entry's image (PNG bytes) against the reference, on a worker.
+
+    ``stored`` (a :class:`~softraster.testing.baseline.StoredReference`, from a corpus rendered
+    with bounds) is used instead of rendering the reference and its bounds.
+    """
     from ..crosscheck import crosscheck
     from ..render import render
 
     with _RENDER_LOCK:
         scene = entry_scene(bases[entry.source].scene(), entry)
-        if options.backend == "numba":
+        if stored is None and options.backend == "numba":
             _set_threads(threads)
-        reference = render(scene, options.backend)
-        result = crosscheck(scene, decode_png(image_png, image_name), image_name, options.subpixel_bits, reference)
+        reference = stored if stored is not None else render(scene, options.backend)
+        tolerance = stored.tolerance if stored is not None else None
+        result = crosscheck(scene, decode_png(image_png, image_name), image_name, options.subpixel_bits, reference,
+                            tolerance, scene_name=entry.id)
         return Checked(entry.id, result.counts, result.ok, result.loose_fraction(), result.summary(),
                        None if result.ok else result)

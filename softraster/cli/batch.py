@@ -32,8 +32,9 @@ scene and parameters (fig3-lit-front_phi90_theta20_r3_320x180_normals_soup); the
 rules are in the module softraster.batch.manifest.
 
   softraster batch MANIFEST -o DIR
-      writes DIR/<id>.png (with --bounds also DIR/<id>.bounds.npz, the per-pixel
-      admissible colour bounds: numpy.load gives lower, upper, reason) and
+      writes DIR/<id>.png (with --bounds also DIR/<id>.npz, the per-pixel admissible
+      colour bounds: numpy.load gives lower, upper, reason, covered, meta; the two
+      files are a stored reference, as the pytest plugin's) and
       DIR/index.json: every entry's parameters, scene hash, the sha256 of each output
       and the softraster version. All files are written atomically. Run it again to
       resume: entries whose outputs are on disk with the recorded hash are skipped;
@@ -46,7 +47,9 @@ rules are in the module softraster.batch.manifest.
   softraster batch MANIFEST --against GPU_DIR [--report DIR]
       cross-checks GPU_DIR/<id>.png for every entry (as 'softraster crosscheck' does)
       and writes DIR/summary.html and DIR/summary.json, worst first, with a crosscheck
-      report for each failing entry under DIR/entries/<id>/.
+      report for each failing entry under DIR/entries/<id>/. With --corpus CORPUS_DIR
+      (rendered with --bounds) the references and bounds stored there are used instead
+      of rendering them, where they are up to date.
 {RULE_REPORT}
 
 Workers: by default --workers local processes (the usable cores); --dask ADDRESS sends
@@ -64,6 +67,7 @@ examples:
   softraster batch corpus.toml -o corpus/ --bounds --workers 8
   softraster batch corpus.toml -o corpus/ --dask tcp://scheduler:8786
   softraster batch corpus.toml --against gpu-images/ --report gpu-report/
+  softraster batch corpus.toml --against gpu-images/ --corpus corpus/   # no re-rendering
 
 {exit_status_help(
     ok="every entry rendered or up to date; with --against, every difference explained",
@@ -83,7 +87,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     what.add_argument("--against", metavar="GPU_DIR", type=Path, help="cross-check GPU_DIR/<id>.png for every entry")
     parser.add_argument("--report", metavar="DIR", type=Path,
                         help="with --against: the summary's folder (default ./crosscheck-MANIFEST), replaced by the next run")
-    parser.add_argument("--bounds", action="store_true", help="also write DIR/<id>.bounds.npz, the admissible colour bounds")
+    parser.add_argument("--corpus", metavar="DIR", type=Path,
+                        help="with --against: take the references and bounds from DIR (rendered with --bounds)")
+    parser.add_argument("--bounds", action="store_true", help="also write DIR/<id>.npz, the admissible colour bounds")
     parser.add_argument("--subpixel-bits", type=int, default=8, choices=range(1, 17), metavar="BITS",
                         help="sub-pixel precision the bounds and the cross-check allow for (default 8; 4 on some GPUs)")
     parser.add_argument("--backend", choices=("numba", "numpy"), default="numba",
@@ -107,8 +113,9 @@ def run(args) -> int:
     from ..batch.manifest import load_manifest
     from ..batch.task import Options
 
-    if args.report and not args.against:
-        raise ValueError("--report goes with --against (the summary's folder)")
+    for name in ("report", "corpus"):
+        if getattr(args, name) and not args.against:
+            raise ValueError(f"--{name} goes with --against")
     manifest = load_manifest(args.manifest)
     options = Options(backend=args.backend, bounds=args.bounds, subpixel_bits=args.subpixel_bits)
     report = args.report or Path(f"crosscheck-{args.manifest.stem}")
@@ -147,7 +154,7 @@ def _check(args, manifest, options, executor, report: Path) -> int:
     from ..batch.corpus import check_corpus
 
     with report_folder(report, "batch crosscheck summary") as building:
-        outcome = check_corpus(manifest, args.against, building, executor, options, _progress)
+        outcome = check_corpus(manifest, args.against, building, executor, options, _progress, args.corpus)
     bad = [r for r in outcome.rows if r["status"] != "ok"]
     for r in bad[:10]:  # a failing entry's message starts with its verdict, FAIL
         message = r.get("message", "")

@@ -17,7 +17,6 @@ sub-pixel bits all match and the PNG still holds the pixels it was written with;
 from __future__ import annotations
 
 import hashlib
-import io
 import json
 from dataclasses import dataclass
 from pathlib import Path
@@ -58,6 +57,21 @@ def _pixels_sha256(color: np.ndarray) -> str:
     return hashlib.sha256(np.ascontiguousarray(color, dtype=np.uint8).tobytes()).hexdigest()
 
 
+def bounds_npz(color, covered, tolerance: Tolerance, *, scene_hash: str, version: str, label: str,
+               renderer: str) -> bytes:
+    """The bytes of a baseline's ``STEM.npz`` (see the module docstring); equal inputs give
+    equal bytes (no time stamps), so a corpus can record their hash."""
+    from ..fileio import npz_bytes
+
+    meta = {
+        "format": BASELINE_FORMAT, "scene_hash": scene_hash, "softraster_version": version,
+        "subpixel_bits": int(tolerance.subpixel_bits), "label": label, "renderer": renderer,
+        "width": int(color.shape[1]), "height": int(color.shape[0]), "pixels_sha256": _pixels_sha256(color),
+    }
+    return npz_bytes({"lower": tolerance.lower, "upper": tolerance.upper, "reason": tolerance.reason,
+                      "covered": np.asarray(covered, dtype=bool), "meta": np.array(json.dumps(meta))})
+
+
 def save_baseline(stem, color, covered, tolerance: Tolerance, *, scene_hash: str, version: str, label: str,
                   renderer: str) -> tuple[Path, Path]:
     """Write the baseline files of ``stem`` (folders made as needed, each file atomically).
@@ -70,17 +84,10 @@ def save_baseline(stem, color, covered, tolerance: Tolerance, *, scene_hash: str
 
     png, npz = baseline_files(stem)
     png.parent.mkdir(parents=True, exist_ok=True)
-    meta = {
-        "format": BASELINE_FORMAT, "scene_hash": scene_hash, "softraster_version": version,
-        "subpixel_bits": int(tolerance.subpixel_bits), "label": label, "renderer": renderer,
-        "width": int(color.shape[1]), "height": int(color.shape[0]), "pixels_sha256": _pixels_sha256(color),
-    }
-    buf = io.BytesIO()
-    np.savez_compressed(buf, lower=tolerance.lower, upper=tolerance.upper, reason=tolerance.reason,
-                        covered=np.asarray(covered, dtype=bool), meta=np.array(json.dumps(meta)))
+    data = bounds_npz(color, covered, tolerance, scene_hash=scene_hash, version=version, label=label, renderer=renderer)
     # the npz (with the hash) last: a baseline interrupted between the two files is stale
     save_png(png, color, overwrite=True)
-    write_bytes_atomic(npz, buf.getvalue())
+    write_bytes_atomic(npz, data)
     return png, npz
 
 
