@@ -94,6 +94,10 @@ def test_generate_stores_the_reference_and_later_runs_load_it(suite):
     result.assert_outcomes(passed=1)
     assert len(suite.renders) == 1  # loaded, not rendered again
     result.stdout.fnmatch_lines(["*1 image check: 1 passed, 0 failed; references: 1 stored, 0 generated, 0 stale*"])
+    # regenerating an unchanged reference writes the same bytes (no churn under version control)
+    before = png.read_bytes(), npz.read_bytes()
+    _run(suite, "--softraster-generate").assert_outcomes(passed=1)
+    assert (png.read_bytes(), npz.read_bytes()) == before
 
 
 def test_without_a_stored_reference_the_check_renders_and_says_how_to_store(suite):
@@ -303,6 +307,7 @@ def test_a_results_folder_of_the_users_is_never_replaced(suite):
     assert (mine / "notes.txt").read_text() == "keep"
     bad = _run(suite, "--softraster-summary=htm")
     bad.stderr.fnmatch_lines(["*--softraster-summary=htm: expected html, json or html,json, got htm*"])
+    _run(suite, "--softraster-baseline-dir=good.png").stderr.fnmatch_lines(["*good.png is a file, not a folder*"])
 
 
 def test_a_baseline_folder_keeps_the_test_files_path(suite):
@@ -389,3 +394,28 @@ def test_examples(softraster_check, which):
     assert check["diagnosis"][0].startswith("likely cause: the sRGB encode is missing")
     assert not (suite.path / "baseline").exists()  # generated scenes are not stored
     assert list(suite.systemp.iterdir()) == []
+
+
+def test_load_baseline_names_what_is_wrong(tmp_path):
+    from softraster.testing.baseline import StaleBaseline, baseline_files, load_baseline, save_baseline
+
+    frame = softraster.render(figure_scene(VIEW, **SIZE), tolerance=True)
+    stem = tmp_path / "deep" / "check"
+    png, npz = save_baseline(stem, frame.color, frame.covered, frame.tolerance, scene_hash="ab" * 32, version="1.0",
+                             label=VIEW, renderer=frame.renderer)
+    assert (png, npz) == baseline_files(stem)
+    stored = load_baseline(stem, scene_hash="ab" * 32, version="1.0", subpixel_bits=8)
+    np.testing.assert_array_equal(stored.color, frame.color)
+    np.testing.assert_array_equal(stored.covered, frame.covered)
+    for a, b in ((stored.tolerance.lower, frame.tolerance.lower), (stored.tolerance.upper, frame.tolerance.upper),
+                 (stored.tolerance.reason, frame.tolerance.reason)):
+        np.testing.assert_array_equal(a, b)
+    assert load_baseline(tmp_path / "none", scene_hash="ab" * 32, version="1.0", subpixel_bits=8) is None
+    with pytest.raises(StaleBaseline, match="its bounds are for 8 sub-pixel bits, the check asks for 4"):
+        load_baseline(stem, scene_hash="ab" * 32, version="1.0", subpixel_bits=4)
+    npz.write_bytes(b"not a zip")
+    with pytest.raises(StaleBaseline, match=r"check.npz is not a readable baseline"):
+        load_baseline(stem, scene_hash="ab" * 32, version="1.0", subpixel_bits=8)
+    npz.unlink()
+    with pytest.raises(StaleBaseline, match="only one of check.png and check.npz exists"):
+        load_baseline(stem, scene_hash="ab" * 32, version="1.0", subpixel_bits=8)

@@ -19,6 +19,7 @@ from __future__ import annotations
 import hashlib
 import io
 import json
+import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -75,13 +76,26 @@ def save_baseline(stem, color, covered, tolerance: Tolerance, *, scene_hash: str
         "subpixel_bits": int(tolerance.subpixel_bits), "label": label, "renderer": renderer,
         "width": int(color.shape[1]), "height": int(color.shape[0]), "pixels_sha256": _pixels_sha256(color),
     }
-    buf = io.BytesIO()
-    np.savez_compressed(buf, lower=tolerance.lower, upper=tolerance.upper, reason=tolerance.reason,
-                        covered=np.asarray(covered, dtype=bool), meta=np.array(json.dumps(meta)))
+    arrays = {"lower": tolerance.lower, "upper": tolerance.upper, "reason": tolerance.reason,
+              "covered": np.asarray(covered, dtype=bool), "meta": np.array(json.dumps(meta, sort_keys=True))}
     # the npz (with the hash) last: a baseline interrupted between the two files is stale
     save_png(png, color, overwrite=True)
-    write_bytes_atomic(npz, buf.getvalue())
+    write_bytes_atomic(npz, _npz_bytes(arrays))
     return png, npz
+
+
+def _npz_bytes(arrays: dict) -> bytes:
+    """``np.savez_compressed`` of ``arrays``, but the same bytes for the same arrays: every member
+    is dated 1980-01-01 (numpy dates them now), so regenerating an unchanged reference leaves
+    the file as it was, for version control."""
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED) as zf:
+        for name, a in arrays.items():
+            info = zipfile.ZipInfo(f"{name}.npy", date_time=(1980, 1, 1, 0, 0, 0))
+            info.compress_type = zipfile.ZIP_DEFLATED
+            with zf.open(info, "w") as f:
+                np.lib.format.write_array(f, np.asarray(a), allow_pickle=False)
+    return buf.getvalue()
 
 
 class StaleBaseline(Exception):

@@ -118,6 +118,8 @@ class CheckSession:
 
     def start(self) -> None:
         """Remove the results of the previous session; refuse a folder that is not one."""
+        if self.baseline_dir is not None and self.baseline_dir.exists() and not self.baseline_dir.is_dir():
+            raise ValueError(f"--softraster-baseline-dir {self.baseline_dir} is a file, not a folder")
         d = self.results_dir
         if not d.exists():
             return
