@@ -219,7 +219,7 @@ def test_every_subcommand_documents_the_output_rule_and_every_exit_status(capsys
             parser.parse_args([name, "--help"])
         text = capsys.readouterr().out
         assert "exit status:" in text, name
-        for status in ("0", "2", "130", "141"):
+        for status in ("0", "2", "130", "141", "143"):
             assert f"\n  {status} " in text, (name, status)
         assert "\noutputs: " in text, name
 

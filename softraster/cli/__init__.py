@@ -44,7 +44,7 @@ def build_parser() -> argparse.ArgumentParser:
         "outputs: a command writes a file only where you name it, and replaces one only with --force;\n"
         "a cross-check report goes into a folder of its own, which the next run replaces.\n"
         "exit status: 0 done; 1 a check ran and failed; 2 bad input; 3 not written (an output exists);\n"
-        "130 interrupted; 141 the reader of stdout went away.",
+        "130 interrupted; 141 the reader of stdout went away; 143 terminated (SIGTERM).",
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     from .. import __version__

@@ -29,6 +29,7 @@ FAILED = 1  # the check ran and failed (images differ, unexplained pixels)
 BAD_INPUT = 2  # also argparse's status for a bad command line
 OUTPUT_EXISTS = 3
 INTERRUPTED = 130  # Ctrl-C, as a shell reports SIGINT
+TERMINATED = 143  # SIGTERM (kill, a job scheduler), as a shell reports it
 CLOSED_PIPE = 141  # the reader of stdout went away (``| head``), as a shell reports SIGPIPE
 
 #: the file that marks a folder as a softraster report (replaced by the next run)
@@ -52,6 +53,7 @@ def exit_status_help(ok: str, failed: str | None = None, bad_input: str = "", ex
             (BAD_INPUT, "bad input: " + (bad_input or "a wrong option or value") + "; the message says what"),
             (OUTPUT_EXISTS, exists and f"not written: {exists}"),
             (INTERRUPTED, "interrupted (Ctrl-C); nothing half-written is left"),
+            (TERMINATED, "terminated (SIGTERM); nothing half-written is left"),
             (CLOSED_PIPE, "the reader of the output went away (e.g. '| head'); ends quietly")]
     lines = ["exit status:"]
     for status, text in rows:
