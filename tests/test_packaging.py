@@ -165,3 +165,11 @@ def test_a_wheel_installed_elsewhere_runs_every_documented_command(tmp_path):
 
     for name in COMMANDS:
         assert "exit status:" in run(f"softraster {name} --help"), name
+
+
+def test_every_repository_path_the_readme_and_docs_name_exists():
+    """`data/bunny.ply`, `docs/SCENES.md`, `softraster/tolerance.py`, ...: named, so there."""
+    prefixes = "data|docs|scenes|assets|reference_images|benchmarks|tests|softraster"
+    for doc in [ROOT / "README.md", *(ROOT / "docs").glob("*.md")]:
+        for path in re.findall(rf"`((?:{prefixes})/[\w./-]*)`", doc.read_text()):
+            assert (ROOT / path).exists(), (doc.name, path)
