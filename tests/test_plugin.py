@@ -392,6 +392,7 @@ def test_examples(softraster_check, which):
     (check,) = json.loads((results / "summary.json").read_text())["checks"]
     assert check["status"] == "failed" and check["reference"] == "example" and check["examples"] >= 2
     assert check["diagnosis"][0].startswith("likely cause: the sRGB encode is missing")
+    assert (results / check["classes_thumbnail"]).is_file()  # the thumbnails are the kept (failing) example's
     assert not (suite.path / "baseline").exists()  # generated scenes are not stored
     assert list(suite.systemp.iterdir()) == []
 

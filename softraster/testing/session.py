@@ -205,10 +205,9 @@ class CheckSession:
                 record.diagnosis = likely_causes(result, scene, image)
                 report = write_report(result, folder, overwrite=True)
             record.report = self._link(report)
-        if self.summary:
+        if self._record(record, examples) and self.summary:
             self._thumbnails(record, result)
         record.seconds = time.perf_counter() - t0
-        self._record(record, examples)
         if how == STALE:
             warnings.warn(StaleReferenceWarning(
                 f"the stored reference {stem}.png is stale: {note}; it was rendered afresh. Run pytest with "
@@ -218,19 +217,20 @@ class CheckSession:
             raise ReferenceMismatch(failure_message(label, result, report, causes), result, report)
         return result
 
-    def _record(self, record: CheckRecord, examples: bool) -> None:
-        """Keep ``record``; a hypothesis test's examples share one (the last failing, else the last)."""
+    def _record(self, record: CheckRecord, examples: bool) -> bool:
+        """Keep ``record`` (and say so); a hypothesis test's examples share one: the last failing, else the last."""
         kept = self._kept.get(record.key) if examples else None
         if kept is None:
             self.records.append(record)
             if examples:
                 self._kept[record.key] = record
-            return
+            return True
         record.examples = kept.examples + 1
         if kept.status == "failed" and record.status == "passed":
             kept.examples = record.examples
-            return
+            return False
         self.records[self.records.index(kept)] = self._kept[record.key] = record
+        return True
 
     def end_test(self) -> None:
         """After a test: diagnose and report the last failing example of each of its hypothesis checks."""
