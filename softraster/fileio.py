@@ -200,3 +200,29 @@ def atomic_output(path, overwrite: bool = True):
 def write_bytes_atomic(path, data: bytes, overwrite: bool = True) -> None:
     with atomic_output(path, overwrite) as tmp:
         tmp.write_bytes(data)
+
+
+#: Time stamp of every member of :func:`npz_bytes` (numpy's ``savez`` dates them now).
+_ZIP_DATE = (1980, 1, 1, 0, 0, 0)
+
+
+def npz_bytes(arrays: dict) -> bytes:
+    """``numpy.savez_compressed`` of ``{name: array}``, as bytes that depend on the arrays alone.
+
+    Written member by member with a fixed time stamp, so equal arrays give equal bytes (equal
+    hashes, no churn under version control); ``numpy.load`` reads it. 0-d arrays stay 0-d.
+    """
+    import io
+    import zipfile
+
+    import numpy as np
+
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w", compression=zipfile.ZIP_DEFLATED) as zf:
+        for name, a in arrays.items():
+            member = io.BytesIO()
+            np.lib.format.write_array(member, np.asarray(a, order="C"), allow_pickle=False)
+            info = zipfile.ZipInfo(f"{name}.npy", date_time=_ZIP_DATE)
+            info.compress_type = zipfile.ZIP_DEFLATED
+            zf.writestr(info, member.getvalue())
+    return buf.getvalue()

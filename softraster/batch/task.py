@@ -20,7 +20,6 @@ import io
 import threading
 import time
 import warnings
-import zipfile
 from dataclasses import dataclass
 
 import numpy as np
@@ -31,8 +30,6 @@ from ..scene import AngleWarning, Draw, OrbitCamera, Scene
 #: Renders in one worker process take turns: Numba's default threading layer must not be
 #: entered from two threads at once, and a Dask worker may run several task threads.
 _RENDER_LOCK = threading.Lock()
-#: Fixed time stamp of the members of a bounds file, so that equal bounds give equal bytes.
-_ZIP_DATE = (1980, 1, 1, 0, 0, 0)
 
 
 class Base:
@@ -121,17 +118,10 @@ def bounds_bytes(tolerance) -> bytes:
     Written member by member with a fixed time stamp, so equal bounds give equal bytes (and
     equal hashes); ``numpy.load`` reads it.
     """
-    arrays = {"lower": tolerance.lower, "upper": tolerance.upper, "reason": tolerance.reason,
-              "subpixel_bits": np.array(tolerance.subpixel_bits, np.int64)}
-    buf = io.BytesIO()
-    with zipfile.ZipFile(buf, "w", compression=zipfile.ZIP_DEFLATED) as zf:
-        for name, a in arrays.items():
-            member = io.BytesIO()
-            np.lib.format.write_array(member, np.asarray(a, order="C"), allow_pickle=False)  # keeps 0-d
-            info = zipfile.ZipInfo(f"{name}.npy", date_time=_ZIP_DATE)
-            info.compress_type = zipfile.ZIP_DEFLATED
-            zf.writestr(info, member.getvalue())
-    return buf.getvalue()
+    from ..fileio import npz_bytes
+
+    return npz_bytes({"lower": tolerance.lower, "upper": tolerance.upper, "reason": tolerance.reason,
+                      "subpixel_bits": np.array(tolerance.subpixel_bits, np.int64)})
 
 
 def _set_threads(threads: int | None) -> None:

@@ -17,9 +17,7 @@ sub-pixel bits all match and the PNG still holds the pixels it was written with;
 from __future__ import annotations
 
 import hashlib
-import io
 import json
-import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -66,7 +64,7 @@ def save_baseline(stem, color, covered, tolerance: Tolerance, *, scene_hash: str
     ``color`` (H, W, 3) uint8 and ``covered`` (H, W) bool are the reference's
     (``Frame.color``, ``Frame.covered``); ``tolerance`` its bounds. Returns the two paths.
     """
-    from ..fileio import write_bytes_atomic
+    from ..fileio import npz_bytes, write_bytes_atomic
     from ..images import save_png
 
     png, npz = baseline_files(stem)
@@ -80,22 +78,9 @@ def save_baseline(stem, color, covered, tolerance: Tolerance, *, scene_hash: str
               "covered": np.asarray(covered, dtype=bool), "meta": np.array(json.dumps(meta, sort_keys=True))}
     # the npz (with the hash) last: a baseline interrupted between the two files is stale
     save_png(png, color, overwrite=True)
-    write_bytes_atomic(npz, _npz_bytes(arrays))
+    write_bytes_atomic(npz, npz_bytes(arrays))  # the same bytes when regenerated unchanged
     return png, npz
 
-
-def _npz_bytes(arrays: dict) -> bytes:
-    """``np.savez_compressed`` of ``arrays``, but the same bytes for the same arrays: every member
-    is dated 1980-01-01 (numpy dates them now), so regenerating an unchanged reference leaves
-    the file as it was, for version control."""
-    buf = io.BytesIO()
-    with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED) as zf:
-        for name, a in arrays.items():
-            info = zipfile.ZipInfo(f"{name}.npy", date_time=(1980, 1, 1, 0, 0, 0))
-            info.compress_type = zipfile.ZIP_DEFLATED
-            with zf.open(info, "w") as f:
-                np.lib.format.write_array(f, np.asarray(a), allow_pickle=False)
-    return buf.getvalue()
 
 
 class StaleBaseline(Exception):
