@@ -134,7 +134,11 @@ def report_folder(folder: Path, what: str):
             check_report_folder(folder)  # still ours (nothing moved in while we worked)
             old = folder.with_name(f".{folder.name}.old-{os.getpid()}")
             folder.rename(old)
-            tmp.rename(folder)
+            try:
+                tmp.rename(folder)
+            except BaseException:
+                old.rename(folder)  # put the previous report back
+                raise
             shutil.rmtree(old, ignore_errors=True)
         else:
             tmp.rename(folder)
