@@ -202,26 +202,27 @@ def write_bytes_atomic(path, data: bytes, overwrite: bool = True) -> None:
         tmp.write_bytes(data)
 
 
-#: Time stamp of every member of an :func:`npz_bytes` archive: equal arrays give equal bytes.
-NPZ_DATE = (1980, 1, 1, 0, 0, 0)
+#: Time stamp of every member of :func:`npz_bytes` (numpy's ``savez`` dates them now).
+_ZIP_DATE = (1980, 1, 1, 0, 0, 0)
 
 
 def npz_bytes(arrays: dict) -> bytes:
-    """A compressed ``.npz`` of ``arrays`` (name -> array), as ``numpy.savez_compressed`` writes
-    one but with a fixed time stamp, so that the bytes (and their hash) depend on the arrays
-    only; ``numpy.load`` reads it. 0-d arrays stay 0-d."""
+    """``numpy.savez_compressed`` of ``{name: array}``, as bytes that depend on the arrays alone.
+
+    Written member by member with a fixed time stamp, so equal arrays give equal bytes (equal
+    hashes, no churn under version control); ``numpy.load`` reads it. 0-d arrays stay 0-d.
+    """
     import io
     import zipfile
 
     import numpy as np
-    from numpy.lib import format as npy
 
     buf = io.BytesIO()
     with zipfile.ZipFile(buf, "w", compression=zipfile.ZIP_DEFLATED) as zf:
         for name, a in arrays.items():
             member = io.BytesIO()
-            npy.write_array(member, np.asarray(a, order="C"), allow_pickle=False)
-            info = zipfile.ZipInfo(f"{name}.npy", date_time=NPZ_DATE)
+            np.lib.format.write_array(member, np.asarray(a, order="C"), allow_pickle=False)
+            info = zipfile.ZipInfo(f"{name}.npy", date_time=_ZIP_DATE)
             info.compress_type = zipfile.ZIP_DEFLATED
             zf.writestr(info, member.getvalue())
     return buf.getvalue()

@@ -59,8 +59,8 @@ def _pixels_sha256(color: np.ndarray) -> str:
 
 def bounds_npz(color, covered, tolerance: Tolerance, *, scene_hash: str, version: str, label: str,
                renderer: str) -> bytes:
-    """The bytes of a baseline's ``STEM.npz`` (see the module docstring); equal inputs give
-    equal bytes (no time stamps), so a corpus can record their hash."""
+    """The bytes of a baseline's ``STEM.npz`` (see the module docstring): the same bytes for
+    the same reference (no time stamps), so a batch corpus can record their hash."""
     from ..fileio import npz_bytes
 
     meta = {
@@ -69,7 +69,7 @@ def bounds_npz(color, covered, tolerance: Tolerance, *, scene_hash: str, version
         "width": int(color.shape[1]), "height": int(color.shape[0]), "pixels_sha256": _pixels_sha256(color),
     }
     return npz_bytes({"lower": tolerance.lower, "upper": tolerance.upper, "reason": tolerance.reason,
-                      "covered": np.asarray(covered, dtype=bool), "meta": np.array(json.dumps(meta))})
+                      "covered": np.asarray(covered, dtype=bool), "meta": np.array(json.dumps(meta, sort_keys=True))})
 
 
 def save_baseline(stem, color, covered, tolerance: Tolerance, *, scene_hash: str, version: str, label: str,
@@ -87,7 +87,7 @@ def save_baseline(stem, color, covered, tolerance: Tolerance, *, scene_hash: str
     data = bounds_npz(color, covered, tolerance, scene_hash=scene_hash, version=version, label=label, renderer=renderer)
     # the npz (with the hash) last: a baseline interrupted between the two files is stale
     save_png(png, color, overwrite=True)
-    write_bytes_atomic(npz, data)
+    write_bytes_atomic(npz, data)  # the same bytes when regenerated unchanged
     return png, npz
 
 
