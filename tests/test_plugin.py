@@ -420,3 +420,15 @@ def test_load_baseline_names_what_is_wrong(tmp_path):
     npz.unlink()
     with pytest.raises(StaleBaseline, match="only one of check.png and check.npz exists"):
         load_baseline(stem, scene_hash="ab" * 32, version="1.0", subpixel_bits=8)
+
+
+def test_help_leaves_the_last_results_alone(suite):
+    results = suite.path / ".softraster-results"
+    results.mkdir()
+    (results / ".softraster-results").write_text("")
+    (results / "summary.json").write_text("{}")
+    _run(suite, "--help")
+    assert (results / "summary.json").is_file()  # only a session replaces them
+    _test_file(suite, PASSING)
+    _run(suite).assert_outcomes(passed=1)
+    assert not results.exists()

@@ -55,14 +55,22 @@ def pytest_configure(config):
     opt = config.option
     try:
         formats = parse_formats(opt.softraster_summary) if opt.softraster_summary else ()
-        session = CheckSession(config.rootpath, opt.softraster_results_dir or config.rootpath / RESULTS_DIR,
-                               opt.softraster_baseline_dir, opt.softraster_generate, formats)
-        if not hasattr(config, "workerinput"):  # under pytest-xdist, only the controller clears the folder
-            session.start()
     except ValueError as exc:
         raise pytest.UsageError(str(exc)) from None
+    session = CheckSession(config.rootpath, opt.softraster_results_dir or config.rootpath / RESULTS_DIR,
+                           opt.softraster_baseline_dir, opt.softraster_generate, formats)
     config.stash[_SESSION] = session
     reference._SESSIONS.append(session)
+
+
+def pytest_sessionstart(session):
+    """Replace the previous session's results (not on ``--help``, which configures but runs no session)."""
+    if hasattr(session.config, "workerinput"):  # under pytest-xdist, only the controller clears the folder
+        return
+    try:
+        session.config.stash[_SESSION].start()
+    except ValueError as exc:
+        raise pytest.UsageError(str(exc)) from None
 
 
 def pytest_unconfigure(config):
@@ -101,12 +109,12 @@ def pytest_runtest_makereport(item, call):
 def pytest_sessionfinish(session):
     checks = session.config.stash.get(_SESSION, None)
     if checks is not None:
-        checks.written = checks.finish()
+        checks.finish()
 
 
 def pytest_terminal_summary(terminalreporter, config):
     checks = config.stash.get(_SESSION, None)
-    lines = checks.terminal_lines(getattr(checks, "written", ())) if checks is not None else []
+    lines = checks.terminal_lines() if checks is not None else []
     if lines:
         terminalreporter.section("softraster")
         for line in lines:

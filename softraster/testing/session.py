@@ -112,6 +112,7 @@ class CheckSession:
         self._names: dict[str, set] = {}
         self._kept: dict[str, CheckRecord] = {}  # key -> the record a hypothesis test's examples share
         self._pending: dict[str, tuple] = {}  # key -> the last failing example, reported at the test's end
+        self.written: list[Path] = []  # the summary files, once written
         self._meshes: dict = {}  # mesh hashes by identity (scene_sha256's memo): the Armadillo is hashed once
 
     # ---- the folders ---------------------------------------------------------------------
@@ -287,14 +288,14 @@ class CheckSession:
     # ---- the session's end ---------------------------------------------------------------
 
     def finish(self) -> list[Path]:
-        """Write the summary files asked for; return their paths (none without checks or formats)."""
-        if not self.summary:
-            return []
-        from .summary import write_summary
+        """Write the summary files asked for; return (and keep in :attr:`written`) their paths."""
+        if self.summary:
+            from .summary import write_summary
 
-        return write_summary(self.records, self._results(), self.summary)
+            self.written = write_summary(self.records, self._results(), self.summary)
+        return self.written
 
-    def terminal_lines(self, written=()) -> list[str]:
+    def terminal_lines(self) -> list[str]:
         """What the plugin prints at the end of the session."""
         if not self.records:
             return []
@@ -319,5 +320,5 @@ class CheckSession:
                 lines += [f"  {line}" for line in r.diagnosis or ()]
         if len(reports) > 10:
             lines.append(f"... and {len(reports) - 10} more failed checks: see {self.results_dir}")
-        lines += [f"summary: {p}" for p in written]
+        lines += [f"summary: {p}" for p in self.written]
         return lines
