@@ -225,8 +225,11 @@ def explain_pixels(scene: Scene, pixels, against=None, against_name: str = "imag
     offsets = draw_offsets(scene)
     clear = _codes(output.encode(output.clamp01(scene.clear_color), scene.srgb))
     out = [PixelHistory(x, y, w, h, clear) for x, y in pixels]
-    for d, draw in enumerate(scene.draws):  # one draw's geometry in memory at a time
-        at = _DrawAtPixels(scene, d, draw, int(offsets[d]))
+    # a draw whose bounding box cannot reach the pixels' box needs no geometry (most of the
+    # roll's 400, for one pixel); a pixel more than the box covers rounding
+    near = tol.draws_near_window(scene, window, setup.ONE)
+    for d in sorted(near):  # one draw's geometry in memory at a time
+        at = _DrawAtPixels(scene, d, scene.draws[d], int(offsets[d]))
         for hist in out:
             frags, skipped = at.history(hist.x, hist.y)
             hist.fragments += frags

@@ -34,8 +34,8 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from .pipeline import output, raster, setup, shade
-from .pipeline.render import draw_geometry, draw_offsets, fragment_shader
+from .pipeline import clip, output, raster, setup, shade
+from .pipeline.render import draw_geometry, draw_offsets, fragment_shader, mesh_bounds
 from .scene import Scene
 
 #: reason flags of :attr:`Tolerance.reason`
@@ -177,15 +177,47 @@ class _Batch:
     jitter: np.ndarray
 
 
+def _window_pad(margin_px: float) -> int:
+    """How far (fixed point) beyond a window a triangle may lie and still matter to its
+    pixels: a widened box reaches 3 deltas beyond the corners, an edge near a centre lies
+    within 3 (|a| + |b|) / |(a, b)| <= 3 sqrt(2) deltas of it; a pixel more covers float slop."""
+    return int(np.ceil(5 * (margin_px + CLIP_SLACK_PX) * setup.ONE)) + setup.ONE
+
+
+def window_planes(scene: Scene, window, pad: int) -> np.ndarray:
+    """``(4, 4) float32`` clip-space planes (inside: ``p . (x, y, z, w) >= 0``) around the
+    centres of ``window`` (``x0, x1, y0, y1``, inclusive pixels, row 0 at the top) widened by
+    ``pad`` (fixed point). A draw whose bounding box lies outside one of them
+    (:func:`~softraster.pipeline.clip.bounds_outside_frustum`) reaches no pixel of the
+    window: every point the rasterizer sees has ``w > 0``, where ``x - x_ndc w < 0`` means
+    left of ``x_ndc``."""
+    x0, x1, y0, y1 = window
+    w, h, pad_px = scene.width, scene.height, pad / setup.ONE
+    left, right = 2 * (x0 + 0.5 - pad_px) / w - 1, 2 * (x1 + 0.5 + pad_px) / w - 1
+    bottom, top = 1 - 2 * (y1 + 0.5 + pad_px) / h, 1 - 2 * (y0 + 0.5 - pad_px) / h  # GL's y points up
+    return np.array([[1, 0, 0, -left], [-1, 0, 0, right], [0, 1, 0, -bottom], [0, -1, 0, top]], np.float32)
+
+
+def draws_near_window(scene: Scene, window, pad: int) -> set:
+    """Indices of the draws whose bounding box may reach :func:`window_planes` (``window``
+    widened by ``pad``, fixed point); the others cannot cover a centre there."""
+    planes, bounds, near = window_planes(scene, window, pad), {}, set()
+    for d, draw in enumerate(scene.draws):
+        if id(draw.mesh) not in bounds:  # (the roll draws one mesh 400 times)
+            bounds[id(draw.mesh)] = mesh_bounds(draw.mesh)
+        box = bounds[id(draw.mesh)]
+        if box is not None and not clip.bounds_outside_frustum(*box, scene.uniforms(draw)[0], planes):
+            near.add(d)
+    return near
+
+
 def _near_window(geom, window, margin_px: float):
     """``geom`` with only the triangles whose snapped corners come near ``window`` (``x0, x1,
     y0, y1``, inclusive pixels): every triangle whose widened box reaches a centre inside
     it, and every neighbour across an edge that passes that close (so that
     :func:`_shared_edges` finds the same pairs there as on the whole draw)."""
     x0, x1, y0, y1 = window
-    # a widened box reaches 3 deltas beyond the corners, an edge near a centre lies within
-    # 3 (|a| + |b|) / |(a, b)| <= 3 sqrt(2) deltas of it; a pixel more covers float slop
-    pad = int(np.ceil(5 * (margin_px + CLIP_SLACK_PX) * setup.ONE)) + setup.ONE
+    pad = _window_pad(margin_px)
     near = np.ones(geom.tri.shape[0], dtype=bool)
     for v, lo, hi in ((geom.win.x_fix, x0, x1), (geom.win.y_fix, y0, y1)):
         a, b, c = v[geom.tri[:, 0]], v[geom.tri[:, 1]], v[geom.tri[:, 2]]
@@ -211,7 +243,10 @@ def _fragments(scene: Scene, subpixel_bits: int, window=None):
     pixel centres inside ``window``, ``x0, x1, y0, y1`` inclusive, if given)."""
     margin_px = _margin_px(subpixel_bits)
     offsets = draw_offsets(scene)
+    reaching = None if window is None else draws_near_window(scene, window, _window_pad(margin_px))
     for d, draw in enumerate(scene.draws):
+        if reaching is not None and d not in reaching:  # it cannot reach the window: no geometry needed
+            continue
         geom = draw_geometry(scene, draw, int(offsets[d]))
         if window is not None:
             geom = _near_window(geom, window, margin_px)
