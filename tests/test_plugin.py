@@ -94,6 +94,10 @@ def test_generate_stores_the_reference_and_later_runs_load_it(suite):
     result.assert_outcomes(passed=1)
     assert len(suite.renders) == 1  # loaded, not rendered again
     result.stdout.fnmatch_lines(["*1 image check: 1 passed, 0 failed; references: 1 stored, 0 generated, 0 stale*"])
+    # regenerating an unchanged reference writes the same bytes (no churn under version control)
+    before = png.read_bytes(), npz.read_bytes()
+    _run(suite, "--softraster-generate").assert_outcomes(passed=1)
+    assert (png.read_bytes(), npz.read_bytes()) == before
 
 
 def test_without_a_stored_reference_the_check_renders_and_says_how_to_store(suite):
@@ -277,7 +281,7 @@ def test_bad_input_is_named_before_rendering(suite):
 import pytest
 
 def test_size(softraster_check):
-    with pytest.raises(ValueError, match="the image is 160x90 but {VIEW} is 320x180 .*pass width=160, height=90"):
+    with pytest.raises(ValueError, match="{VIEW}: the image is 160x90 but the scene renders at 320x180 .*with width=160, height=90$"):
         softraster_check(str(HERE / "good.png"), "{VIEW}", width=320, height=180)
 
 def test_sheet(softraster_check):
@@ -303,6 +307,7 @@ def test_a_results_folder_of_the_users_is_never_replaced(suite):
     assert (mine / "notes.txt").read_text() == "keep"
     bad = _run(suite, "--softraster-summary=htm")
     bad.stderr.fnmatch_lines(["*--softraster-summary=htm: expected html, json or html,json, got htm*"])
+    _run(suite, "--softraster-baseline-dir=good.png").stderr.fnmatch_lines(["*good.png is a file, not a folder*"])
 
 
 def test_a_baseline_folder_keeps_the_test_files_path(suite):
@@ -361,3 +366,56 @@ def test_outside_pytest_the_function_reports_beside_the_caller(tmp_path, monkeyp
     with pytest.raises(reference.ReferenceMismatch, match=r"report: crosscheck-fig2-top/index.html$") as info:
         assert_matches_reference(bad, VIEW, **SIZE)
     assert info.value.result.unexplained == 160 * 90 and (tmp_path / "crosscheck-fig2-top" / "report.json").is_file()
+
+
+def test_a_hypothesis_test_keeps_one_report_of_its_last_failing_example(suite):
+    _test_file(suite, f"""
+from hypothesis import given, settings, strategies as st
+
+@settings(max_examples=20, deadline=None, database=None)
+@given(st.sampled_from(["good", "bad"]))
+def test_examples(softraster_check, which):
+    softraster_check(str(HERE / (which + ".png")), "{VIEW}", width=160, height=90)
+""")
+    result = suite.runpytest("-p", "no:cacheprovider", "--softraster-generate", "--softraster-summary=json")
+    result.assert_outcomes(failed=1)
+    out = result.stdout.str()
+    assert "FailedHealthCheck" not in out
+    result.stdout.fnmatch_lines(["report: *", "* test_examples(", "*which='bad',"])  # hypothesis' note kept
+    result.stdout.fnmatch_lines(["*1 hypothesis test (every example rendered)*",
+                                 "failed: test_gpu.py::test_examples: report *test_gpu.test_examples/index.html",
+                                 "  likely cause: the sRGB encode is missing *"])
+    results = suite.path / ".softraster-results"
+    assert sorted(p.name for p in results.iterdir() if p.is_dir()) == ["test_gpu.test_examples", "thumbnails"]
+    report = json.loads((results / "test_gpu.test_examples" / "report.json").read_text())
+    assert report["counts"]["unexplained"] == 160 * 90  # the bad image's report, written once at the end
+    (check,) = json.loads((results / "summary.json").read_text())["checks"]
+    assert check["status"] == "failed" and check["reference"] == "example" and check["examples"] >= 2
+    assert check["diagnosis"][0].startswith("likely cause: the sRGB encode is missing")
+    assert not (suite.path / "baseline").exists()  # generated scenes are not stored
+    assert list(suite.systemp.iterdir()) == []
+
+
+def test_load_baseline_names_what_is_wrong(tmp_path):
+    from softraster.testing.baseline import StaleBaseline, baseline_files, load_baseline, save_baseline
+
+    frame = softraster.render(figure_scene(VIEW, **SIZE), tolerance=True)
+    stem = tmp_path / "deep" / "check"
+    png, npz = save_baseline(stem, frame.color, frame.covered, frame.tolerance, scene_hash="ab" * 32, version="1.0",
+                             label=VIEW, renderer=frame.renderer)
+    assert (png, npz) == baseline_files(stem)
+    stored = load_baseline(stem, scene_hash="ab" * 32, version="1.0", subpixel_bits=8)
+    np.testing.assert_array_equal(stored.color, frame.color)
+    np.testing.assert_array_equal(stored.covered, frame.covered)
+    for a, b in ((stored.tolerance.lower, frame.tolerance.lower), (stored.tolerance.upper, frame.tolerance.upper),
+                 (stored.tolerance.reason, frame.tolerance.reason)):
+        np.testing.assert_array_equal(a, b)
+    assert load_baseline(tmp_path / "none", scene_hash="ab" * 32, version="1.0", subpixel_bits=8) is None
+    with pytest.raises(StaleBaseline, match="its bounds are for 8 sub-pixel bits, the check asks for 4"):
+        load_baseline(stem, scene_hash="ab" * 32, version="1.0", subpixel_bits=4)
+    npz.write_bytes(b"not a zip")
+    with pytest.raises(StaleBaseline, match=r"check.npz is not a readable baseline"):
+        load_baseline(stem, scene_hash="ab" * 32, version="1.0", subpixel_bits=8)
+    npz.unlink()
+    with pytest.raises(StaleBaseline, match="only one of check.png and check.npz exists"):
+        load_baseline(stem, scene_hash="ab" * 32, version="1.0", subpixel_bits=8)
