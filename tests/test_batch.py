@@ -13,6 +13,7 @@ import json
 import multiprocessing
 import os
 import signal
+import socket
 import textwrap
 import warnings
 from pathlib import Path
@@ -407,6 +408,23 @@ def dask_cluster():
 
     with DaskExecutor("local", workers=2) as executor:
         yield executor
+
+
+@pytest.mark.dask
+def test_a_scheduler_that_does_not_answer_is_bad_input(tmp_path, capsys, monkeypatch):
+    pytest.importorskip("distributed", reason="dask.distributed is not installed (pip install 'softraster[dask]')")
+    from softraster.batch import executors
+
+    monkeypatch.setattr(executors, "CONNECT_TIMEOUT_S", 1)
+    path = write(tmp_path, '[[sweep]]\nscenes = ["fig1-top"]\nsize = "8x8"\n')
+    with socket.socket() as s:  # a port nobody listens on: bound, never listening
+        s.bind(("127.0.0.1", 0))
+        address = f"tcp://127.0.0.1:{s.getsockname()[1]}"
+        assert main(["batch", str(path), "-o", str(tmp_path / "out"), "--dask", address]) == 2
+    assert f"cannot reach the Dask scheduler at {address}" in capsys.readouterr().err
+    assert main(["batch", str(path), "-o", str(tmp_path / "out"), "--dask", address, "--workers", "2"]) == 2
+    assert "--workers sets a local cluster's size" in capsys.readouterr().err
+    assert not (tmp_path / "out").exists()
 
 
 @pytest.mark.dask

@@ -17,6 +17,8 @@ import warnings
 
 #: A task whose worker dies this many times is reported as failed, not retried again.
 MAX_LOSSES = 3
+#: How long to wait for a Dask scheduler to answer.
+CONNECT_TIMEOUT_S = 10
 
 
 def usable_cores() -> int:
@@ -127,8 +129,11 @@ class DaskExecutor:
             self.client = Client(self._cluster)
             self.description = f"a local Dask cluster of {n} worker process{'es' if n != 1 else ''}"
         else:
+            if workers:
+                raise ValueError(f"--workers sets a local cluster's size; the cluster at {address} has the workers "
+                                 "its 'dask worker' commands started")
             try:
-                self.client = Client(address, timeout=30)
+                self.client = Client(address, timeout=CONNECT_TIMEOUT_S)
             except OSError as exc:
                 raise ValueError(f"cannot reach the Dask scheduler at {address}: {exc}") from None
             self.description = f"the Dask cluster at {address}"

@@ -15,7 +15,6 @@ of that source reuses it, as every render reuses the worker's compiled Numba ker
 
 from __future__ import annotations
 
-import hashlib
 import io
 import threading
 import time
@@ -99,9 +98,6 @@ class Rendered:
     renderer: str
     seconds: float
 
-    def sha256(self) -> dict:
-        return {kind: hashlib.sha256(data).hexdigest() for kind, data in self.files.items()}
-
 
 def png_bytes(image: np.ndarray) -> bytes:
     """``(H, W, 3) uint8`` -> PNG bytes (Pillow's defaults: equal images give equal bytes)."""
@@ -182,7 +178,10 @@ def check_entry(bases: dict, entry, image_png: bytes, image_name: str, options: 
             _set_threads(threads)
         reference = stored if stored is not None else render(scene, options.backend)
         tolerance = stored.tolerance if stored is not None else None
+        # the report's 'softraster explain SCENE' line can name the scene only where no orbit or
+        # shading of the entry changes it (explain takes a size, not those)
+        plain = not any(k.startswith(("phi", "theta", "radius", "shading")) for k in entry.parameters)
         result = crosscheck(scene, decode_png(image_png, image_name), image_name, options.subpixel_bits, reference,
-                            tolerance, scene_name=entry.id)
+                            tolerance, scene_name=entry.scene if plain else "SCENE")
         return Checked(entry.id, result.counts, result.ok, result.loose_fraction(), result.summary(),
                        None if result.ok else result)
