@@ -25,6 +25,7 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 from . import tolerance as tol
+from .crosscheck import CLASSES, classify
 from .pipeline import clip, depth, output, raster, setup, shade, vertex
 from .pipeline.render import draw_geometry, draw_offsets, fragment_shader
 from .scene import Scene
@@ -512,8 +513,6 @@ def _side(steps: float) -> str:
 
 def _against(hist: PixelHistory, one: tol.Tolerance, other: np.ndarray, name: str, x: int, y: int) -> Against:
     """The cross-check's verdict on ``other``'s value at the pixel (``one``: its bounds, (1, 1))."""
-    from .crosscheck import CLASSES, classify
-
     reference = np.array(hist.final_code, dtype=np.uint8)[None, None]
     cls = CLASSES[int(classify(reference, other[y:y + 1, x:x + 1], one)[0, 0])]
     value = _codes(other[y, x])

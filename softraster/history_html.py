@@ -16,6 +16,9 @@ import json
 
 import numpy as np
 
+from .crosscheck import CLASSES, DEPTH_CLASS, EDGE_CLASS, INTERP_CLASS, ROUNDING, UNEXPLAINED
+from .explain import explain_pixels
+
 #: the most pixel histories a report embeds (about 1 kB and 10-15 ms each on figure 3)
 HISTORY_CAP = 100
 #: how many of the first unexplained pixels the page shows without a click
@@ -28,8 +31,6 @@ def chosen_pixels(classes: np.ndarray, cap: int = HISTORY_CAP) -> list:
 
     ``classes`` : (H, W) uint8, :data:`softraster.crosscheck.CLASSES` indices.
     """
-    from .crosscheck import DEPTH_CLASS, EDGE_CLASS, INTERP_CLASS, ROUNDING, UNEXPLAINED
-
     out = []
     for cls in (UNEXPLAINED, EDGE_CLASS, DEPTH_CLASS, INTERP_CLASS, ROUNDING):
         ys, xs = np.nonzero(classes == cls)
@@ -47,9 +48,6 @@ def history_section(result, cap: int = HISTORY_CAP) -> str:
     """The report's pixel-history section (HTML with its data and script), or ``""`` where
     the result does not carry its scene (a :class:`~softraster.crosscheck.CrosscheckResult`
     made by hand)."""
-    from .crosscheck import CLASSES
-    from .explain import explain_pixels
-
     if result.scene is None:
         return ""
     pixels = chosen_pixels(result.classes, cap)
@@ -62,7 +60,7 @@ def history_section(result, cap: int = HISTORY_CAP) -> str:
         "pixels": {f"{p.x},{p.y}": {"class": CLASSES[result.classes[p.y, p.x]], "text": p.format_text()}
                    for p in histories},
     }
-    first = [p for p in histories if result.classes[p.y, p.x] == CLASSES.index("unexplained")][:SHOWN]
+    first = [p for p in histories if result.classes[p.y, p.x] == UNEXPLAINED][:SHOWN]
     shown = "".join(f"<pre class=history>{html.escape(p.format_text())}</pre>" for p in first)
     # "</" would end the script element early; JSON allows the escaped form
     payload = json.dumps(data).replace("</", "<\\/")
