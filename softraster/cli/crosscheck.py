@@ -35,7 +35,9 @@ named, best first, with what to change.
 
 Writes an HTML report (index.html: the reference, the other image, the difference, a map
 of the classes and the diagnosis, with report.json) into --report DIR (default: ./crosscheck-SCENE);
-for a sheet, one subfolder per view. --no-report writes nothing and only prints.
+for a sheet, one subfolder per view. --no-report writes nothing and only prints. The page
+holds the pixel history ('softraster explain') of the first unexplained, then other
+differing, pixels: click a pixel of the class map to see it.
 
 {RULE_REPORT}
 So a second cross-check of the same SCENE in the same folder replaces the first's report.
