@@ -28,14 +28,15 @@ or read IMAGE.png), and sort every pixel where the two differ:
   unexplained  no correct implementation puts that value there: a real error
 
 When pixels are unexplained, the known mistakes are tested one by one (rows flipped, BGR,
-sRGB missing or doubled, a one-pixel shift, a JPEG, alpha; the normal matrix, normals not
-renormalised, the light, untransposed matrices, culling, winding, depth test, aspect ratio,
-the clear colour's encoding) and those that explain (nearly) every unexplained pixel are
-named, best first, with what to change.
+sRGB missing or doubled, a one-pixel shift, a JPEG, alpha, two of these at once; the normal
+matrix, normals not renormalised, the light, untransposed matrices, culling, winding, depth
+test, aspect ratio, the clear colour's encoding). Those that, assumed, leave at most 1 % of
+the unexplained pixels unexplained are named, best first, with what to change.
 
 Writes an HTML report (index.html: the reference, the other image, the difference, a map
-of the classes and the diagnosis, with report.json) into --report DIR (default: ./crosscheck-SCENE);
-for a sheet, one subfolder per view. --no-report writes nothing and only prints.
+of the classes and the diagnosis, with report.json) into --report DIR (default:
+./crosscheck-SCENE); for a sheet, one subfolder per view. --no-report writes nothing and
+only prints.
 
 {RULE_REPORT}
 So a second cross-check of the same SCENE in the same folder replaces the first's report.
