@@ -248,6 +248,15 @@ def _not_renormalized(scene):
     return scene.replace(draws=[dataclasses.replace(d, renormalize=False) for d in scene.draws]) if scene.draws else None
 
 
+@_mistake("program", "shader-gamma",
+          "the fragment shader gamma-encodes its output (pow(c, 1/2.2)) and the sRGB framebuffer encodes it again",
+          "drop the pow: GL_FRAMEBUFFER_SRGB does the encoding")
+def _shader_gamma(scene):
+    if not (scene.srgb and scene.draws):
+        return None
+    return scene.replace(draws=[dataclasses.replace(d, output_gamma=2.2) for d in scene.draws])
+
+
 def _with_light(scene: Scene, direction, normalize: bool) -> Scene | None:
     if not any(d.shading == "lit" for d in scene.draws):
         return None

@@ -83,7 +83,8 @@ class Draw:
     :mod:`softraster.diagnose` to render a known mistake; their defaults are the seed's:
     ``normal_matrix_override`` (3, 3) is uploaded as ``uNormalMatrix`` instead of the inverse
     transpose of ``model2world``'s upper 3x3; ``renormalize=False`` drops the fragment
-    shader's ``normalize(v2fNormal)``.
+    shader's ``normalize(v2fNormal)``; ``output_gamma`` (a float) ends the fragment shader
+    with ``oColor = pow(oColor, vec3(1 / output_gamma))``.
     """
 
     mesh: SimpleMeshData
@@ -91,6 +92,7 @@ class Draw:
     shading: str = "lit"
     normal_matrix_override: np.ndarray | None = None
     renormalize: bool = True
+    output_gamma: float | None = None
 
     def __post_init__(self):
         if not isinstance(self.mesh, SimpleMeshData):
@@ -105,6 +107,20 @@ class Draw:
             object.__setattr__(self, "normal_matrix_override", np.ascontiguousarray(m))
         if not isinstance(self.renormalize, (bool, np.bool_)):
             raise SceneError(f"Draw.renormalize: expected true or false, got {self.renormalize!r}")
+        g = self.output_gamma
+        if g is not None and (isinstance(g, bool) or not isinstance(g, (int, float, np.integer, np.floating))
+                              or not 0 < g < float("inf")):
+            raise SceneError(f"Draw.output_gamma: expected None or a positive number, got {g!r}")
+
+    @property
+    def shader_key(self) -> tuple:
+        """``(shading, renormalize, output_gamma)``: which fragment shader the draw runs."""
+        return self.shading, self.renormalize, self.output_gamma
+
+    @property
+    def seed_shader(self) -> bool:
+        """The draw runs one of the seed's fragment shaders unchanged."""
+        return self.renormalize and self.output_gamma is None
 
     def __repr__(self) -> str:
         m = self.mesh

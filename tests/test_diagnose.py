@@ -83,7 +83,7 @@ def test_no_known_mistake_is_said_when_none_fits():
     d = _diagnosis(scene, image)
     assert d.likely == []
     assert d.lines() == ["no known mistake explains the differences (tested: 8 image mistakes, 25 pairs of them, "
-                         "10 program mistakes that apply here)"]
+                         "11 program mistakes that apply here)"]
 
 
 @pytest.mark.parametrize("painted, reported", [(20, True), (80, False)])
@@ -204,6 +204,18 @@ def test_normals_in_camera_space_are_named(gl_ctx, monkeypatch):
         m.setattr(sr.Draw, "normal_matrix", lambda d: vmlib.normal_matrix(scene.world2camera @ d.model2world))
         image = _gl(scene, gl_ctx)
     assert _top(scene, image) == "normals-in-camera-space"
+
+
+@pytest.mark.gl
+def test_gamma_in_the_shader_on_an_srgb_framebuffer_is_named(fig2, gl_ctx, monkeypatch):
+    scene, _ = fig2
+    source = gl_backend.asset("shaders/default.frag").read_text()
+    gamma = source.replace("* v2fColor;", "* v2fColor;\n\toColor = pow(oColor, vec3(1.0 / 2.2));")
+    assert gamma != source
+    with monkeypatch.context() as m:
+        m.setattr(gl_backend, "fragment_source", lambda *a: gamma)
+        image = _gl(scene, gl_ctx)
+    assert _top(scene, image) == "shader-gamma"
 
 
 @pytest.mark.gl
@@ -381,13 +393,18 @@ def test_scene_hooks_default_to_the_seed_and_validate():
         sr.Draw(draw.mesh, normal_matrix_override=np.eye(4))
     with pytest.raises(sr.SceneError, match="renormalize"):
         sr.Draw(draw.mesh, renormalize="no")
+    for bad in (0, -2.2, float("nan"), "2.2", True):
+        with pytest.raises(sr.SceneError, match="output_gamma"):
+            sr.Draw(draw.mesh, output_gamma=bad)
 
 
 @pytest.mark.gl
-def test_unrenormalised_draws_render_alike_in_every_backend(gl_ctx):
+@pytest.mark.parametrize("variant", [dict(renormalize=False), dict(output_gamma=2.2),
+                                     dict(renormalize=False, output_gamma=1.8)])
+def test_shader_variants_render_alike_in_every_backend(gl_ctx, variant):
     coarse = make_cylinder(True, 6, (0.4, 0.4, 0.4), vmlib.make_rotation_z(np.pi / 2) @ vmlib.make_scaling(8, 2, 2))
     for shading in ("lit", "normals"):
-        scene = sr.Scene([sr.Draw(coarse, shading=shading, renormalize=False)], camera=TOP, **SMALL)
+        scene = sr.Scene([sr.Draw(coarse, shading=shading, **variant)], camera=TOP, **SMALL)
         reference = sr.render(scene)
         assert not np.array_equal(reference.color, sr.render(scene.replace(draws=[sr.Draw(coarse, shading=shading)])).color)
         assert np.array_equal(sr.render(scene, "numba").color, reference.color)

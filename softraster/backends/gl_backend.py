@@ -233,16 +233,19 @@ def _program(ctx, fragment_source: str):
     return program
 
 
-def fragment_source(shading: str, renormalize: bool = True) -> str:
+def fragment_source(shading: str, renormalize: bool = True, output_gamma: float | None = None) -> str:
     """The seed's fragment shader for ``shading``; ``renormalize=False`` drops its
-    ``normalize(v2fNormal)`` (the mistake a ``Draw`` may ask for, see :class:`~softraster.scene.Draw`)."""
+    ``normalize(v2fNormal)``, ``output_gamma`` appends ``oColor = pow(oColor, vec3(1 / gamma))``
+    (the mistakes a ``Draw`` may ask for, see :class:`~softraster.scene.Draw`)."""
     source = asset(FRAGMENT_SHADERS[shading]).read_text()
-    if renormalize:
-        return source
-    call = "normalize(v2fNormal)"
-    if source.count(call) != 1:
-        raise GLCheckError(f"{FRAGMENT_SHADERS[shading]}: expected one {call} to drop, found {source.count(call)}")
-    return source.replace(call, "v2fNormal")
+    edits = [] if renormalize else [("normalize(v2fNormal)", "v2fNormal")]
+    if output_gamma is not None:
+        edits.append(("\n}", f"\n\toColor = pow(max(oColor, vec3(0.0)), vec3(1.0 / {float(output_gamma)!r}));\n}}"))
+    for old, new in edits:
+        if source.count(old) != 1:
+            raise GLCheckError(f"{FRAGMENT_SHADERS[shading]}: expected one {old!r} to change, found {source.count(old)}")
+        source = source.replace(old, new)
+    return source
 
 
 def _vertex_array(ctx, program, mesh: GLMesh):
@@ -321,7 +324,7 @@ def _draw_all(scene: Scene, programs: dict, vaos: dict, offsets, progress=None, 
     """One draw call per ``Draw``, in order, with the seed's uniforms."""
     light = scene.light
     for k, draw in enumerate(scene.draws):
-        program = programs["id" if id_pass else (draw.shading, draw.renormalize)]
+        program = programs["id" if id_pass else draw.shader_key]
         proj_camera_world, normal_matrix = scene.uniforms(draw)
         _set(program, "uProjCameraWorld", proj_camera_world.T)  # column-major bytes, see module doc
         _set(program, "uNormalMatrix", normal_matrix.T)
@@ -398,9 +401,9 @@ def _render(ctx, scene, offsets, progress, float_target, primitive_ids, preloade
     previous_fbo = ctx.fbo
     try:
         programs = {}
-        for shading, renormalize in sorted({(d.shading, d.renormalize) for d in scene.draws}):
-            programs[shading, renormalize] = _program(ctx, fragment_source(shading, renormalize))
-            created.append(programs[shading, renormalize])
+        for key in dict.fromkeys(d.shader_key for d in scene.draws):
+            programs[key] = _program(ctx, fragment_source(*key))
+            created.append(programs[key])
         if primitive_ids:
             programs["id"] = _program(ctx, PRIMITIVE_ID_FRAG)
             created.append(programs["id"])
@@ -419,8 +422,7 @@ def _render(ctx, scene, offsets, progress, float_target, primitive_ids, preloade
                         draw.mesh.is_indexed):
                     raise ValueError("gl_meshes: a GLMesh's counts differ from its SimpleMeshData's")
                 meshes[draw.mesh] = gm
-            colour_key = (draw.shading, draw.renormalize)
-            for key in ((colour_key, "id") if primitive_ids else (colour_key,)):
+            for key in ((draw.shader_key, "id") if primitive_ids else (draw.shader_key,)):
                 program = programs[key]
                 if (id(program), draw.mesh) not in vaos:
                     vao = _vertex_array(ctx, program, meshes[draw.mesh])

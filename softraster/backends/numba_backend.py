@@ -255,7 +255,7 @@ def render(scene: Scene, progress=None, timer=None, **_options) -> Frame:
     ``progress(i, n)`` is called after each draw; ``timer`` (a
     :class:`~softraster.pipeline.render.StageTimer`) collects seconds per stage.
     """
-    if not all(d.renormalize for d in scene.draws):  # a mistake's shader (diagnose): the kernels run the seed's
+    if not all(d.seed_shader for d in scene.draws):  # a mistake's shader (diagnose): the kernels run the seed's
         from ..pipeline.render import render_numpy
 
         return render_numpy(scene, progress, timer)

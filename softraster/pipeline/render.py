@@ -186,10 +186,16 @@ def _clip_and_window(vs: vertex.VertexOut, all_tri: np.ndarray, all_seq: np.ndar
 
 def fragment_shader(scene: Scene, draw: Draw) -> Callable[[np.ndarray], np.ndarray]:
     """The draw's fragment shader as a function of ``(F, 6) float32`` interpolated varyings."""
-    renormalize = draw.renormalize
-    if draw.shading == "lit":
-        return lambda v: shade.shade_lit(v[:, :3], v[:, 3:], scene.light, renormalize)
-    return lambda v: shade.shade_normals(v[:, 3:], renormalize)
+    renormalize, gamma = draw.renormalize, draw.output_gamma
+
+    def shader(v):
+        if draw.shading == "lit":
+            out = shade.shade_lit(v[:, :3], v[:, 3:], scene.light, renormalize)
+        else:
+            out = shade.shade_normals(v[:, 3:], renormalize)
+        return out if gamma is None else shade.gamma_encode(out, gamma)
+
+    return shader
 
 
 def mesh_bounds(mesh) -> tuple[np.ndarray, np.ndarray] | None:

@@ -43,6 +43,13 @@ def shade_lit(color: np.ndarray, normal: np.ndarray, light, renormalize: bool = 
     return (light.ambient + n_dot_l[:, None] * light.diffuse) * color
 
 
+def gamma_encode(color: np.ndarray, gamma: float) -> np.ndarray:
+    """``pow(oColor, vec3(1 / gamma))`` at a fragment shader's end, ``(F, 3) float32`` (a mistake
+    on an sRGB framebuffer, which encodes again); negative values (undefined in GLSL) give 0."""
+    with np.errstate(invalid="ignore"):
+        return np.power(np.maximum(color, F32(0.0)), F32(1.0 / gamma))
+
+
 def shade_normals(normal: np.ndarray, renormalize: bool = True) -> np.ndarray:
     """The debug shader: ``oColor = normalize(v2fNormal)``, ``(F, 3) float32`` (``renormalize=False``:
     ``oColor = v2fNormal``)."""
