@@ -300,7 +300,6 @@ class _GLDrawLoop:
     depth framebuffer, and the colour readback, timed frame by frame."""
 
     def __init__(self, ctx, scene: Scene, meshes: dict):
-        from .assets import asset
         from .backends import gl_backend as G
         from .pipeline.render import draw_offsets
 
@@ -308,12 +307,12 @@ class _GLDrawLoop:
         self.offsets = draw_offsets(scene)
         self.created = []
         self.programs = {}
-        for shading in sorted({d.shading for d in scene.draws}):
-            self.programs[shading] = G._program(ctx, asset(G.FRAGMENT_SHADERS[shading]).read_text())
-            self.created.append(self.programs[shading])
+        for shading, renormalize in sorted({(d.shading, d.renormalize) for d in scene.draws}):
+            program = self.programs[shading, renormalize] = G._program(ctx, G.fragment_source(shading, renormalize))
+            self.created.append(program)
         self.vaos = {}
         for d in scene.draws:
-            program = self.programs[d.shading]
+            program = self.programs[d.shading, d.renormalize]
             if (id(program), d.mesh) not in self.vaos:
                 vao = G._vertex_array(ctx, program, meshes[d.mesh])
                 self.created.append(vao)
@@ -374,11 +373,9 @@ def machine_lines(gl: GLBench | None, gl_error: str | None) -> list[str]:
     if "numba" in sys.modules:
         import numba
 
-        lines[-1] += f", Numba {numba.__version__} ({numba.get_num_threads()} threads, "
-        try:
-            lines[-1] += f"threading layer {numba.threading_layer()})"
-        except ValueError:
-            lines[-1] += "threading layer not started)"
+        from .backends.numba_backend import thread_count
+
+        lines[-1] += f", Numba {numba.__version__} (up to {thread_count()} threads)"
     if gl is not None:
         lines.append(f"- OpenGL: {gl.renderer}; {gl.version}; {gl.vendor}; timing: {gl.timing}")
     elif gl_error:

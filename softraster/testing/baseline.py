@@ -17,7 +17,6 @@ sub-pixel bits all match and the PNG still holds the pixels it was written with;
 from __future__ import annotations
 
 import hashlib
-import io
 import json
 from dataclasses import dataclass
 from pathlib import Path
@@ -65,7 +64,7 @@ def save_baseline(stem, color, covered, tolerance: Tolerance, *, scene_hash: str
     ``color`` (H, W, 3) uint8 and ``covered`` (H, W) bool are the reference's
     (``Frame.color``, ``Frame.covered``); ``tolerance`` its bounds. Returns the two paths.
     """
-    from ..fileio import write_bytes_atomic
+    from ..fileio import npz_bytes, write_bytes_atomic
     from ..images import save_png
 
     png, npz = baseline_files(stem)
@@ -75,13 +74,13 @@ def save_baseline(stem, color, covered, tolerance: Tolerance, *, scene_hash: str
         "subpixel_bits": int(tolerance.subpixel_bits), "label": label, "renderer": renderer,
         "width": int(color.shape[1]), "height": int(color.shape[0]), "pixels_sha256": _pixels_sha256(color),
     }
-    buf = io.BytesIO()
-    np.savez_compressed(buf, lower=tolerance.lower, upper=tolerance.upper, reason=tolerance.reason,
-                        covered=np.asarray(covered, dtype=bool), meta=np.array(json.dumps(meta)))
+    arrays = {"lower": tolerance.lower, "upper": tolerance.upper, "reason": tolerance.reason,
+              "covered": np.asarray(covered, dtype=bool), "meta": np.array(json.dumps(meta, sort_keys=True))}
     # the npz (with the hash) last: a baseline interrupted between the two files is stale
     save_png(png, color, overwrite=True)
-    write_bytes_atomic(npz, buf.getvalue())
+    write_bytes_atomic(npz, npz_bytes(arrays))  # the same bytes when regenerated unchanged
     return png, npz
+
 
 
 class StaleBaseline(Exception):
