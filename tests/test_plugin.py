@@ -432,3 +432,12 @@ def test_help_leaves_the_last_results_alone(suite):
     _test_file(suite, PASSING)
     _run(suite).assert_outcomes(passed=1)
     assert not results.exists()
+
+
+
+def test_file_names_of_checks_stay_apart():
+    from softraster.testing.session import safe_name
+
+    assert safe_name("test_view[fig2-top]-lit") == "test_view[fig2-top]-lit"  # clean names are kept
+    names = {safe_name(t) for t in ("test_x[a b]", "test_x[a/b]", "test_x[a_b]", "x" * 400, "x" * 401)}
+    assert len(names) == 5 and all(len(n) <= 150 and "/" not in n for n in names)

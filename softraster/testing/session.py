@@ -75,9 +75,10 @@ class CheckRecord:
 
 def safe_name(text: str, limit: int = 150) -> str:
     """``text`` as one file name: characters other than letters, digits and ``._-[]=+,`` become
-    ``_``; a long one is cut and given a short hash of the whole, so it stays unique."""
-    s = re.sub(r"[^A-Za-z0-9._\-\[\]=+,]", "_", text).lstrip(".") or "_"
-    if len(s) > limit:
+    ``_``, and then (as for a name cut to ``limit``) a short hash of ``text`` is appended, so
+    that ``a b`` and ``a/b`` stay apart."""
+    s = re.sub(r"[^A-Za-z0-9._\-\[\]=+,]", "_", text).lstrip(".")
+    if s != text or len(s) > limit:
         s = s[: limit - 13] + "-" + hashlib.sha256(text.encode()).hexdigest()[:12]
     return s
 
