@@ -20,13 +20,28 @@ F32 = np.float32
 GUARD_BAND_PX = 16384
 
 
-def clip_planes(width: int, height: int) -> np.ndarray:
-    """``(6, 4) float32`` planes: near, far, then the x/y guard band (left, right, bottom, top)."""
-    gx = F32(1.0 + 2.0 * GUARD_BAND_PX / width)  # |x_ndc| <= gx  <=>  window x within the band
-    gy = F32(1.0 + 2.0 * GUARD_BAND_PX / height)
-    return np.array(
+#: clipping strategies a correct implementation may use (:func:`clip_planes`)
+CLIP_STRATEGIES = ("guard-band", "six-plane", "homogeneous")
+
+
+def clip_planes(width: int, height: int, strategy: str = "guard-band") -> np.ndarray:
+    """``(6, 4) float32`` planes: near, far, then the x/y guard band (left, right, bottom, top).
+
+    ``strategy`` picks another legal implementation's planes: ``"six-plane"`` clips x and y
+    at the viewport itself (no guard band); ``"homogeneous"`` (a rasterizer that needs no
+    geometric clipping) returns only the four guard-band planes, ``(4, 4)``: they cut
+    nothing that reaches the viewport and keep ``w > 0``, and near/far become a per-fragment
+    depth test (``to_window(..., clamp_depth=False)``, ``raster.depth24(..., clip_depth=True)``).
+    """
+    if strategy not in CLIP_STRATEGIES:
+        raise ValueError(f"clipping strategy must be one of {CLIP_STRATEGIES}, got {strategy!r}")
+    band = 0 if strategy == "six-plane" else GUARD_BAND_PX
+    gx = F32(1.0 + 2.0 * band / width)  # |x_ndc| <= gx  <=>  window x within the band
+    gy = F32(1.0 + 2.0 * band / height)
+    planes = np.array(
         [[0, 0, 1, 1], [0, 0, -1, 1], [1, 0, 0, gx], [-1, 0, 0, gx], [0, 1, 0, gy], [0, -1, 0, gy]], dtype=F32
     )
+    return planes[2:] if strategy == "homogeneous" else planes
 
 
 def plane_distances(pos_clip: np.ndarray, planes: np.ndarray) -> np.ndarray:
@@ -42,6 +57,12 @@ def outcodes(pos_clip: np.ndarray, planes: np.ndarray) -> np.ndarray:
     directly (``z + w < 0`` iff ``z < -w``: a rounded sum keeps the exact sum's sign), which
     gives the same bits without forming the (V, P) distances.
     """
+    if planes.shape[0] != 6:  # not near/far/x/y: test the planes as they come
+        with np.errstate(invalid="ignore"):
+            outside = plane_distances(pos_clip, planes) < 0
+        finite = np.all(np.isfinite(pos_clip), axis=1)
+        weights = (1 << np.arange(planes.shape[0])).astype(np.uint8)
+        return (outside.astype(np.uint8) @ weights).astype(np.uint8) | ((~finite).view(np.uint8) << np.uint8(7))
     x, y, z, w = (pos_clip[:, i] for i in range(4))
     gx_w, gy_w = planes[2, 3] * w, planes[4, 3] * w
     code = np.zeros(pos_clip.shape[0], dtype=np.uint8)

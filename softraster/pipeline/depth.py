@@ -19,16 +19,41 @@ SEQ_LIMIT = 1 << SEQ_BITS  # submission indices must stay below this
 CLEAR_KEY = np.uint64(DEPTH_MAX << SEQ_BITS)
 
 
-def fragment_keys(d24: np.ndarray, seq: np.ndarray, depth_test: bool) -> np.ndarray:
-    """``(F,) uint64`` keys; smaller wins. Depth off: the latest ``seq`` wins."""
+#: the float32 depth format's keys: the bits of a depth in [0, 1] (below 2**30), then seq
+FLOAT_SEQ_BITS = 34
+_ONE_F32_BITS = int(np.float32(1.0).view(np.int32))
+#: a key that never passes the test (fragments a homogeneous rasterizer clips by depth)
+NEVER = np.uint64(np.iinfo(np.uint64).max)
+
+
+def _seq_bits(depth_format: str) -> int:
+    return SEQ_BITS if depth_format == "unorm24" else FLOAT_SEQ_BITS
+
+
+def fragment_keys(d24: np.ndarray, seq: np.ndarray, depth_test: bool, depth_format: str = "unorm24") -> np.ndarray:
+    """``(F,) uint64`` keys; smaller wins. Depth off: the latest ``seq`` wins.
+
+    ``d24`` is :func:`~softraster.pipeline.raster.depth24`'s (24-bit value or, for
+    ``depth_format="float32"``, float bits); a negative one (clipped by depth) never wins.
+    """
     if depth_test:
-        return (d24.astype(np.uint64) << np.uint64(SEQ_BITS)) | seq.astype(np.uint64)
-    return (np.uint64(SEQ_LIMIT - 1) - seq.astype(np.uint64))
+        key = (d24.astype(np.uint64) << np.uint64(_seq_bits(depth_format))) | seq.astype(np.uint64)
+    else:
+        key = (np.uint64(SEQ_LIMIT - 1) - seq.astype(np.uint64))
+    if depth_format != "unorm24" or np.any(d24 < 0):
+        if depth_test and np.any(seq >= (1 << FLOAT_SEQ_BITS)):
+            raise ValueError(f"the float32 depth format supports fewer than 2**{FLOAT_SEQ_BITS} triangles")
+        key[d24 < 0] = NEVER if depth_test else np.uint64(SEQ_LIMIT)
+    return key
 
 
-def clear_keys(n_pixels: int, depth_test: bool) -> np.ndarray:
+def clear_keys(n_pixels: int, depth_test: bool, depth_format: str = "unorm24") -> np.ndarray:
     """The key buffer of a cleared framebuffer, ``(H*W,) uint64``."""
-    return np.full(n_pixels, CLEAR_KEY if depth_test else np.uint64(SEQ_LIMIT), dtype=np.uint64)
+    if not depth_test:
+        return np.full(n_pixels, np.uint64(SEQ_LIMIT), dtype=np.uint64)
+    if depth_format == "unorm24":
+        return np.full(n_pixels, CLEAR_KEY, dtype=np.uint64)
+    return np.full(n_pixels, np.uint64(_ONE_F32_BITS << FLOAT_SEQ_BITS), dtype=np.uint64)
 
 
 def depth_test(key_buffer: np.ndarray, pix: np.ndarray, key: np.ndarray) -> np.ndarray:
@@ -42,10 +67,12 @@ def depth_test(key_buffer: np.ndarray, pix: np.ndarray, key: np.ndarray) -> np.n
     return (key < before) & (key == key_buffer[pix])
 
 
-def depth_from_keys(key_buffer: np.ndarray) -> np.ndarray:
-    """``(N,) float32`` window depth the 24-bit buffer holds (depth-test keys)."""
-    d24 = key_buffer >> np.uint64(SEQ_BITS)
-    return (d24.astype(np.float64) / DEPTH_MAX).astype(np.float32)
+def depth_from_keys(key_buffer: np.ndarray, depth_format: str = "unorm24") -> np.ndarray:
+    """``(N,) float32`` window depth the 24-bit (or float32) buffer holds (depth-test keys)."""
+    d = key_buffer >> np.uint64(_seq_bits(depth_format))
+    if depth_format != "unorm24":
+        return d.astype(np.int32).view(np.float32)
+    return (d.astype(np.float64) / DEPTH_MAX).astype(np.float32)
 
 
 

@@ -35,8 +35,29 @@ def clamp01(linear: np.ndarray) -> np.ndarray:
     return np.clip(np.where(np.isnan(linear), F32(0.0), linear), 0.0, 1.0).astype(F32)
 
 
-def encode(linear: np.ndarray, srgb: bool) -> np.ndarray:
-    """Clamped linear colour (any shape, float32) -> uint8 codes, sRGB or linear."""
+#: how an encoder may round (GL: "one of the two closest integers, rounding to nearest
+#: preferred"): ``"nearest"`` (the reference), ``"down"``, ``"up"``, or ``"far"`` (always the
+#: other of the two: the worst a legal encoder may do)
+ENCODER_ROUNDINGS = ("nearest", "down", "up", "far")
+
+
+def encode(linear: np.ndarray, srgb: bool, rounding: str = "nearest") -> np.ndarray:
+    """Clamped linear colour (any shape, float32) -> uint8 codes, sRGB or linear.
+
+    ``rounding`` other than ``"nearest"`` is another legal encoder (:data:`ENCODER_ROUNDINGS`),
+    from the exact, unrounded code.
+    """
+    if rounding != "nearest":
+        if rounding not in ENCODER_ROUNDINGS:
+            raise ValueError(f"encoder rounding must be one of {ENCODER_ROUNDINGS}, got {rounding!r}")
+        exact = 255.0 * (linear_to_srgb(linear) if srgb else linear.astype(np.float64))
+        down, up = np.floor(exact), np.ceil(exact)
+        if rounding == "far":
+            near = encode(linear, srgb).astype(np.float64)
+            code = np.where(near == down, up, down)
+        else:
+            code = down if rounding == "down" else up
+        return np.clip(code, 0, 255).astype(np.uint8)
     if srgb:
         return np.searchsorted(SRGB_THRESHOLDS, linear, side="right").astype(np.uint8)
     return np.floor(linear.astype(np.float64) * 255.0 + 0.5).astype(np.uint8)

@@ -59,14 +59,16 @@ def _chunks(sizes: np.ndarray, budget: int) -> Iterator[tuple[int, int]]:
         yield int(lo), int(hi)
 
 
-def rasterize(t: Triangles, width: int, chunk_pixels: int = CHUNK_PIXELS, slack=None) -> Iterator[Fragments]:
+def rasterize(t: Triangles, width: int, chunk_pixels: int = CHUNK_PIXELS, slack=None, *, tie_x: str = "left",
+              tie_y: str = "bottom") -> Iterator[Fragments]:
     """Yield the covered pixel centres of all triangles ``t``, chunk by chunk.
 
     ``slack`` ((T, 3) int64, optional) widens each edge: a centre counts as covered when
     ``E_i + slack_i`` passes the test. The tolerance model uses it to find the centres a
-    slightly different snapping could cover; rendering never does.
+    slightly different snapping could cover; rendering never does. ``tie_x``, ``tie_y``:
+    the tie rule (:func:`~softraster.pipeline.setup.edge_coefficients`).
     """
-    a, b, c, owns_ties = edge_coefficients(t)
+    a, b, c, owns_ties = edge_coefficients(t, tie_x, tie_y)
     bias = owns_ties.astype(np.int64) - 1  # covered iff E + bias >= 0: E > 0, or E == 0 on an owning edge
     if slack is not None:
         bias = bias + slack
@@ -93,8 +95,44 @@ def barycentrics(frags: Fragments, t: Triangles) -> np.ndarray:
     return frags.edge / t.area2[frags.tri, None].astype(np.float64)
 
 
-def depth24(bary: np.ndarray, z_corner: np.ndarray) -> np.ndarray:
+def barycentrics_at(frags: Fragments, width: int, x_corner: np.ndarray, y_corner: np.ndarray) -> np.ndarray:
+    """``(F, 3) float64`` screen-space weights of the fragments' centres in triangles with
+    corners ``(F, 3)`` (any float, pixels, image orientation): attribute planes set up on
+    other corners than the snapped ones (unsnapped float corners, as llvmpipe does)."""
+    px, py = frags.pix % width + 0.5, frags.pix // width + 0.5
+    return point_barycentrics(px, py, x_corner, y_corner)
+
+
+def point_barycentrics(px: np.ndarray, py: np.ndarray, cx: np.ndarray, cy: np.ndarray) -> np.ndarray:
+    """``(F, 3) float64`` barycentrics of points ``(F,)`` in triangles with corners ``(F, 3)``."""
+    x0, x1, x2 = (cx[:, i].astype(np.float64) for i in range(3))
+    y0, y1, y2 = (cy[:, i].astype(np.float64) for i in range(3))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        area = (x1 - x0) * (y2 - y0) - (y1 - y0) * (x2 - x0)
+        b1 = ((px - x0) * (y2 - y0) - (py - y0) * (x2 - x0)) / area
+        b2 = ((x1 - x0) * (py - y0) - (y1 - y0) * (px - x0)) / area
+    return np.stack([1.0 - b1 - b2, b1, b2], axis=1)
+
+
+#: depth buffer formats: 24-bit unsigned normalised (the reference) or 32-bit float
+DEPTH_FORMATS = ("unorm24", "float32")
+
+
+def depth24(bary: np.ndarray, z_corner: np.ndarray, depth_format: str = "unorm24", clip_depth: bool = False) -> np.ndarray:
     """Screen-linear window depth, quantised: ``(F, 3) float64`` weights, ``(F, 3) float32``
-    corner depths -> ``(F,) int64`` in ``0 .. 2**24 - 1``."""
+    corner depths -> ``(F,) int64`` in ``0 .. 2**24 - 1``.
+
+    ``depth_format="float32"`` gives the float32 depth's bit pattern instead (it orders like
+    the value for depths in ``[0, 1]``). ``clip_depth``: depths outside ``[0, 1]`` give -1
+    (a rasterizer without near/far clipping discards such fragments; :func:`depth.fragment_keys`).
+    """
     z = bary[:, 0] * z_corner[:, 0] + bary[:, 1] * z_corner[:, 1] + bary[:, 2] * z_corner[:, 2]
-    return np.rint(np.clip(z, 0.0, 1.0) * DEPTH_MAX).astype(np.int64)
+    if depth_format == "unorm24":
+        d = np.rint(np.clip(z, 0.0, 1.0) * DEPTH_MAX).astype(np.int64)
+    elif depth_format == "float32":
+        d = np.clip(z, 0.0, 1.0).astype(np.float32).view(np.int32).astype(np.int64)
+    else:
+        raise ValueError(f"depth_format must be one of {DEPTH_FORMATS}, got {depth_format!r}")
+    if clip_depth:
+        d[~((z >= 0.0) & (z <= 1.0))] = -1
+    return d

@@ -14,6 +14,7 @@ import numpy as np
 
 from ..frame import Frame
 from ..scene import Draw, Scene
+from ..variants import REFERENCE, Variant
 from . import clip, depth, output, raster, setup, shade, vertex
 
 F32 = np.float32
@@ -80,10 +81,10 @@ NO_TIMER = _NoTimer()
 class FrameBuffers:
     """Colour, depth/ordering key and winning primitive of every pixel, flat ``(H*W, ...)``."""
 
-    def __init__(self, scene: Scene):
+    def __init__(self, scene: Scene, variant: Variant = REFERENCE):
         n = scene.width * scene.height
-        self.depth_test = scene.depth_test
-        self.key = depth.clear_keys(n, scene.depth_test)
+        self.depth_test, self.variant = scene.depth_test, variant
+        self.key = depth.clear_keys(n, scene.depth_test, variant.depth_format)
         self.linear = np.empty((n, 3), F32)
         self.linear[:] = output.clamp01(scene.clear_color)
         self.primitive = np.full(n, -1, dtype=np.int64)
@@ -91,12 +92,12 @@ class FrameBuffers:
     def to_frame(self, scene: Scene, draw_offsets: np.ndarray, renderer: str) -> Frame:
         h, w = scene.height, scene.width
         if self.depth_test:
-            depth_win = depth.depth_from_keys(self.key)
+            depth_win = depth.depth_from_keys(self.key, self.variant.depth_format)
         else:  # GL does not write depth while the test is off
             depth_win = np.ones(h * w, F32)
         linear = self.linear.reshape(h, w, 3)
         return Frame(
-            color=output.encode(linear, scene.srgb),
+            color=output.encode(linear, scene.srgb, self.variant.encoder_rounding),
             linear=linear,
             depth=depth_win.reshape(h, w),
             primitive=self.primitive.reshape(h, w),
@@ -145,8 +146,9 @@ class DrawGeometry:
         return out.reshape(idx.shape + (6,))
 
 
-def draw_geometry(scene: Scene, draw: Draw, first_seq: int, timer=NO_TIMER) -> DrawGeometry:
-    """Stages 1-3 of one draw: vertex shader, assembly, clipping, divide/viewport/snap."""
+def draw_geometry(scene: Scene, draw: Draw, first_seq: int, timer=NO_TIMER, variant: Variant = REFERENCE) -> DrawGeometry:
+    """Stages 1-3 of one draw: vertex shader, assembly, clipping, divide/viewport/snap
+    (``variant``: another legal implementation's choices, :mod:`softraster.variants`)."""
     width, height = scene.width, scene.height
     proj_camera_world, normal_matrix = scene.uniforms(draw)
 
@@ -156,13 +158,13 @@ def draw_geometry(scene: Scene, draw: Draw, first_seq: int, timer=NO_TIMER) -> D
         all_tri = vertex.assemble_triangles(draw.mesh)
         all_seq = first_seq + np.arange(all_tri.shape[0], dtype=np.int64)
     with timer("clip and setup"):
-        return _clip_and_window(vs, all_tri, all_seq, width, height)
+        return _clip_and_window(vs, all_tri, all_seq, width, height, variant)
 
 
 def _clip_and_window(vs: vertex.VertexOut, all_tri: np.ndarray, all_seq: np.ndarray, width: int,
-                     height: int) -> DrawGeometry:
+                     height: int, variant: Variant = REFERENCE) -> DrawGeometry:
     # 2. clipping: most triangles pass untouched; crossing ones become new vertices
-    planes = clip.clip_planes(width, height)
+    planes = clip.clip_planes(width, height, variant.clipping)
     inside, crossing = clip.classify(vs.pos_clip, all_tri, planes)
     pos_clip = vs.pos_clip
     tri, seq = (all_tri, all_seq) if inside.all() else (all_tri[inside], all_seq[inside])
@@ -180,7 +182,9 @@ def _clip_and_window(vs: vertex.VertexOut, all_tri: np.ndarray, all_seq: np.ndar
     # 3. divide, viewport, snap
     # without clipping every vertex a triangle uses is inside the clip volume: then only
     # w > 0 is left to check
-    win = setup.to_window(pos_clip, width, height, clip.GUARD_BAND_PX, used_inside=not np.any(crossing) and inside.all())
+    win = setup.to_window(pos_clip, width, height, clip.GUARD_BAND_PX, used_inside=not np.any(crossing) and inside.all(),
+                          subpixel_bits=variant.subpixel_bits, snap_rounding=variant.snap_rounding,
+                          viewport=variant.viewport, clamp_depth=variant.clipping != "homogeneous")
     return DrawGeometry(win, tri, seq, clipped, vs, clip_varyings)
 
 
@@ -213,11 +217,13 @@ def draw_outside_frustum(scene: Scene, draw: Draw, bounds=False) -> bool:
 
 def render_draw(scene: Scene, draw: Draw, first_seq: int, fb: FrameBuffers, timer=NO_TIMER, bounds=False) -> None:
     """Run one draw call through every stage into ``fb`` (``timer``: a :class:`StageTimer`;
-    ``bounds``: :func:`mesh_bounds` of the draw's mesh, if known)."""
+    ``bounds``: :func:`mesh_bounds` of the draw's mesh, if known; ``fb.variant``: the legal
+    implementation to be, :mod:`softraster.variants`)."""
     with timer("clip and setup"):
         if draw_outside_frustum(scene, draw, bounds):
             return
-    geom = draw_geometry(scene, draw, first_seq, timer)
+    variant = fb.variant
+    geom = draw_geometry(scene, draw, first_seq, timer, variant)
     win = geom.win
 
     # 3. (cont.) facing, culling, bounding boxes
@@ -228,12 +234,15 @@ def render_draw(scene: Scene, draw: Draw, first_seq: int, fb: FrameBuffers, time
     shader = fragment_shader(scene, draw)
 
     # 4.-6. coverage and depth, depth test, fragment shading of the survivors
-    for frags in timer.iterate("raster", raster.rasterize(tris, scene.width)):
+    for frags in timer.iterate("raster", raster.rasterize(tris, scene.width, tie_x=variant.tie_x, tie_y=variant.tie_y)):
         with timer("raster"):
             corners = tris.tri[frags.tri]  # (F, 3) vertex indices
-            bary = raster.barycentrics(frags, tris)
-            d24 = raster.depth24(bary, win.z_win[corners])
-            key = depth.fragment_keys(d24, tris.seq[frags.tri], scene.depth_test)
+            if variant.setup_corners == "snapped":
+                bary = raster.barycentrics(frags, tris)
+            else:
+                bary = raster.barycentrics_at(frags, scene.width, win.x_win[corners], scene.height - win.y_win[corners])
+            d24 = raster.depth24(bary, win.z_win[corners], variant.depth_format, variant.clipping == "homogeneous")
+            key = depth.fragment_keys(d24, tris.seq[frags.tri], scene.depth_test, variant.depth_format)
             won = depth.depth_test(fb.key, frags.pix, key)
             if geom.clipped.any():  # pieces of a clipped triangle share a key
                 won = depth.first_of_equals(frags.pix, won)
@@ -241,21 +250,24 @@ def render_draw(scene: Scene, draw: Draw, first_seq: int, fb: FrameBuffers, time
             continue
         with timer("shade"):
             corners, bary = corners[won], bary[won]
-            weights = shade.perspective_weights(bary, win.inv_w[corners])
-            v = shade.interpolate(weights, geom.varyings_at(corners))
+            dtype = np.float64 if variant.shader_precision == "float64" else F32
+            weights = shade.perspective_weights(bary, win.inv_w[corners], dtype)
+            v = shade.interpolate(weights, geom.varyings_at(corners).astype(dtype, copy=False))
             pix = frags.pix[won]
             fb.linear[pix] = output.clamp01(shader(v))
             fb.primitive[pix] = tris.seq[frags.tri[won]]
 
 
-def render_numpy(scene: Scene, progress=None, timer=None, **_options) -> Frame:
+def render_numpy(scene: Scene, progress=None, timer=None, variant: Variant | None = None, **_options) -> Frame:
     """Render ``scene`` with the reference pipeline; ``progress(i, n)`` is called per draw.
 
-    ``timer``, a :class:`StageTimer`, collects the seconds spent in each stage.
+    ``timer``, a :class:`StageTimer`, collects the seconds spent in each stage. ``variant``
+    (:class:`~softraster.variants.Variant`) switches the stages to another legal
+    implementation's choices.
     """
     timer = NO_TIMER if timer is None else timer
     offsets = draw_offsets(scene)
-    fb = FrameBuffers(scene)
+    fb = FrameBuffers(scene, REFERENCE if variant is None else variant)
     bounds = {}  # id(mesh) -> mesh_bounds(mesh): the roll draws one mesh 400 times
     for i, draw in enumerate(scene.draws):
         key = id(draw.mesh)

@@ -45,26 +45,39 @@ class WindowVertices:
     y_win: np.ndarray
 
 
-def to_window(pos_clip: np.ndarray, width: int, height: int, guard_px: int, used_inside: bool = False) -> WindowVertices:
+def to_window(pos_clip: np.ndarray, width: int, height: int, guard_px: int, used_inside: bool = False, *,
+              subpixel_bits: int = SUBPIXEL_BITS, snap_rounding: str = "half-even", viewport: str = "divide",
+              clamp_depth: bool = True) -> WindowVertices:
     """Divide, viewport and snap ``(V, 4) float32`` clip positions.
 
     ``used_inside``: the caller knows that every vertex a triangle uses lies inside every
     clip plane (as :func:`~softraster.pipeline.clip.classify` found); then ``valid`` only
     needs ``w > 0``, and the coordinates of unused vertices may be junk.
+
+    The keywords choose among legal implementations (:mod:`softraster.variants`; the
+    defaults are the reference's): ``subpixel_bits`` (1..8) the snapping grid (kept in
+    the reference's 8-bit fixed point, so a coarser grid's points are exact there),
+    ``snap_rounding`` ``"half-even"`` or ``"half-up"``, ``viewport`` the float formula
+    (:data:`VIEWPORT_FORMULAS`), and ``clamp_depth=False`` keeps window depths outside
+    ``[0, 1]`` (a homogeneous rasterizer clips those per fragment).
     """
     x, y, z, w = (pos_clip[:, i] for i in range(4))
     with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
         inv_w = F32(1.0) / w
-        # (x / w + 1) * W/2, in place (the same float32 operations, fewer temporaries)
-        x_win = np.divide(x, w)
-        x_win += F32(1.0)
-        x_win *= F32(width / 2)
-        y_win = np.divide(y, w)
-        y_win += F32(1.0)
-        y_win *= F32(height / 2)
-        z_win = np.divide(z, w)
-        z_win *= F32(0.5)
-        z_win += F32(0.5)
+        if viewport == "divide":
+            # (x / w + 1) * W/2, in place (the same float32 operations, fewer temporaries)
+            x_win = np.divide(x, w)
+            x_win += F32(1.0)
+            x_win *= F32(width / 2)
+            y_win = np.divide(y, w)
+            y_win += F32(1.0)
+            y_win *= F32(height / 2)
+            z_win = np.divide(z, w)
+            z_win *= F32(0.5)
+            z_win += F32(0.5)
+        else:
+            x_win, y_win, z_win = (_viewport(c, inv_w, half, viewport)
+                                   for c, half in ((x, width / 2), (y, height / 2), (z, 0.5)))
         if used_inside:
             valid = w > 0
             everything = True  # (unused vertices' junk coordinates are never read)
@@ -77,15 +90,47 @@ def to_window(pos_clip: np.ndarray, width: int, height: int, guard_px: int, used
                 & np.isfinite(z_win)
             )
             everything = bool(valid.all())
-        x_fix = _snap(x_win if everything else np.where(valid, x_win, F32(0)))
-        y_fix = height * ONE - _snap(y_win if everything else np.where(valid, y_win, F32(0)))
-    return WindowVertices(x_fix, y_fix, np.clip(z_win, 0, 1).astype(F32), inv_w.astype(F32), valid, x_win, y_win)
+        snap = dict(bits=subpixel_bits, rounding=snap_rounding)
+        x_fix = _snap(x_win if everything else np.where(valid, x_win, F32(0)), **snap)
+        y_fix = height * ONE - _snap(y_win if everything else np.where(valid, y_win, F32(0)), **snap)
+    z_win = np.clip(z_win, 0, 1).astype(F32) if clamp_depth else z_win.astype(F32)
+    return WindowVertices(x_fix, y_fix, z_win, inv_w.astype(F32), valid, x_win, y_win)
 
 
-def _snap(v_win: np.ndarray) -> np.ndarray:
-    """``(V,) float32`` window coordinate -> ``(V,) int64`` fixed point, round to nearest even."""
-    scaled = np.multiply(v_win, F32(ONE))
-    return np.rint(scaled, out=scaled).astype(np.int64)
+#: ``to_window``'s float formulas for ``(c, 1/w) -> c_win`` (``half`` = W/2, H/2 or 1/2):
+#: ``"divide"`` ``(c / w + 1) * half`` (the reference), ``"reciprocal"``
+#: ``c * (1/w) * half + half``, ``"fma"`` the same with one rounding for ``* half + half``.
+VIEWPORT_FORMULAS = ("divide", "reciprocal", "fma")
+
+
+def _viewport(c: np.ndarray, inv_w: np.ndarray, half: float, formula: str) -> np.ndarray:
+    """``(V,) float32`` window coordinate from clip coordinate ``c`` by a non-reference formula."""
+    ndc = c * inv_w
+    if formula == "reciprocal":
+        return ndc * F32(half) + F32(half)
+    if formula == "fma":
+        # the product of two float32 is exact in float64; the sum is rounded (to float64,
+        # then float32: twice, which may differ from one true rounding only at a tie)
+        return (ndc.astype(np.float64) * half + half).astype(F32)
+    raise ValueError(f"viewport formula must be one of {VIEWPORT_FORMULAS}, got {formula!r}")
+
+
+def _snap(v_win: np.ndarray, bits: int = SUBPIXEL_BITS, rounding: str = "half-even") -> np.ndarray:
+    """``(V,) float32`` window coordinate -> ``(V,) int64`` fixed point (:data:`ONE` per pixel),
+    rounded to the nearest point of a ``bits``-bit grid, ties to even (or ``"half-up"``)."""
+    if bits == SUBPIXEL_BITS and rounding == "half-even":
+        scaled = np.multiply(v_win, F32(ONE))
+        return np.rint(scaled, out=scaled).astype(np.int64)
+    if not 1 <= bits <= SUBPIXEL_BITS:
+        raise ValueError(f"subpixel_bits must be in 1..{SUBPIXEL_BITS}, got {bits}")
+    scaled = v_win.astype(np.float64) * (1 << bits)  # exact: a power of two
+    if rounding == "half-even":
+        grid = np.rint(scaled)
+    elif rounding == "half-up":
+        grid = np.floor(scaled + 0.5)
+    else:
+        raise ValueError(f"snap_rounding must be 'half-even' or 'half-up', got {rounding!r}")
+    return grid.astype(np.int64) << (SUBPIXEL_BITS - bits)
 
 
 @dataclass
@@ -177,7 +222,7 @@ def setup_triangles(win: WindowVertices, tri: np.ndarray, seq: np.ndarray, cull_
     return Triangles(tri, seq, x, y, np.abs(area2), pixel_bbox(x, y, width, height))
 
 
-def edge_coefficients(t: Triangles):
+def edge_coefficients(t: Triangles, tie_x: str = "left", tie_y: str = "bottom"):
     """Edge functions ``E_i(P) = a_i Px + b_i Py + c_i`` (int64), edge ``i`` opposite corner ``i``.
 
     ``E_i / area2`` is corner ``i``'s barycentric weight. Returns ``(a, b, c, owns_ties)``,
@@ -188,6 +233,10 @@ def edge_coefficients(t: Triangles):
     means: a centre on a vertical or sloped shared edge belongs to the triangle on its
     right (the edge is that triangle's *left* edge), a centre on a horizontal shared edge
     to the triangle *above* it (the edge is that triangle's *bottom* edge).
+
+    Other implementations legally choose otherwise (:mod:`softraster.variants`):
+    ``tie_x="right"`` gives ties on sloped and vertical edges to right edges, ``tie_y="top"``
+    those on horizontal edges to top edges (both still count rows downwards in the picture).
     """
     # edge i runs from corner i+1 to corner i+2
     xs, ys = np.roll(t.x, -1, axis=1), np.roll(t.y, -1, axis=1)  # start: corners 1, 2, 0
@@ -197,5 +246,9 @@ def edge_coefficients(t: Triangles):
     a, b, c = -dy, dx, dy * xs - dx * ys
     # Positive area in the picture (y down) means clockwise there: a left edge runs up
     # (dy < 0), a bottom edge runs left (dy == 0, dx < 0).
-    owns_ties = (dy < 0) | ((dy == 0) & (dx < 0))
+    if tie_x not in ("left", "right") or tie_y not in ("bottom", "top"):
+        raise ValueError(f"tie rule must be left/right and bottom/top edges, got {tie_x!r}, {tie_y!r}")
+    sloped = (dy < 0) if tie_x == "left" else (dy > 0)
+    flat = (dx < 0) if tie_y == "bottom" else (dx > 0)
+    owns_ties = sloped | ((dy == 0) & flat)
     return a, b, c, owns_ties

@@ -19,10 +19,15 @@ from .vertex import normalize_rows
 F32 = np.float32
 
 
-def perspective_weights(bary: np.ndarray, inv_w: np.ndarray) -> np.ndarray:
+def perspective_weights(bary: np.ndarray, inv_w: np.ndarray, dtype=F32) -> np.ndarray:
     """``(F, 3)`` screen weights (any float), ``(F, 3) float32`` corner ``1/w`` ->
-    ``(F, 3) float32`` perspective-correct weights (summing to 1)."""
-    q = bary.astype(F32) * inv_w
+    ``(F, 3) float32`` perspective-correct weights (summing to 1).
+
+    ``dtype=np.float64``: an implementation that computes with more precision (or fuses
+    multiply-adds) than float32; feed :func:`interpolate` and the shaders float64 values
+    too and they stay in float64 until the output stage's clamp rounds them.
+    """
+    q = bary.astype(dtype) * inv_w
     total = (q[:, 0] + q[:, 1]) + q[:, 2]
     return q / total[:, None]
 
