@@ -49,6 +49,10 @@ ROUNDING_CODES = 1.0
 INTERP_REACH_STEPS = 0.125
 #: extra margin, in pixels, for triangles another implementation may clip differently
 CLIP_SLACK_PX = 1.0 / 64
+#: how far (relative to ``|c_win - W/2| + |c_win|``) two correct float viewport transforms
+#: of one clip position may land apart: each of ``(x/w + 1) W/2``, ``x (1/w) W/2 + W/2`` and
+#: its fused multiply-add is within ``2**-24 (3 |c_win - W/2| + 2 |c_win|)`` of the exact value
+VIEWPORT_ROUNDING = 5.0 * 2.0 ** -24
 #: reference sub-pixel precision (its own rounding is half of one of its steps)
 _OWN_STEP_PX = 1.0 / setup.ONE
 
@@ -218,53 +222,83 @@ def _code_units(colour: np.ndarray, srgb: bool) -> np.ndarray:
     return 255.0 * (output.linear_to_srgb(colour) if srgb else colour.astype(np.float64))
 
 
-def _bary_float(px, py, cx, cy) -> np.ndarray:
-    """``(F, 3) float64`` barycentrics of points ``(F,)`` in triangles with corners ``(F, 3)``."""
-    x0, x1, x2 = cx[:, 0], cx[:, 1], cx[:, 2]
-    y0, y1, y2 = cy[:, 0], cy[:, 1], cy[:, 2]
-    with np.errstate(invalid="ignore", divide="ignore"):
-        area = (x1 - x0) * (y2 - y0) - (y1 - y0) * (x2 - x0)
-        b1 = ((px - x0) * (y2 - y0) - (py - y0) * (x2 - x0)) / area
-        b2 = ((x1 - x0) * (py - y0) - (y1 - y0) * (px - x0)) / area
-    return np.stack([1.0 - b1 - b2, b1, b2], axis=1)
+def _snap_choices(c_win: np.ndarray, half: float, subpixel_bits: int):
+    """Where a correct implementation may snap window coordinates ``(C, 3) float32`` (GL
+    orientation; ``half`` = W/2 or H/2): ``(first, second, both)``, grid points in pixels,
+    ``(C, 3) float64``, and ``(C, 3) bool`` where both are reachable.
+
+    Its own float window position lies within :data:`VIEWPORT_ROUNDING` of the reference's:
+    where that window holds a half-way point of its grid, it may snap to either neighbour
+    (``first`` is the lower one, ``second`` the upper), whatever it does with exact halves;
+    elsewhere only to the nearest (``first``; ``second`` is then unused).
+    """
+    grid = float(1 << subpixel_bits)
+    c = c_win.astype(np.float64)
+    scaled = c * grid
+    below = np.floor(scaled)
+    reach = VIEWPORT_ROUNDING * (np.abs(c - half) + np.abs(c)) * grid
+    both = np.abs(scaled - below - 0.5) <= reach
+    return np.where(both, below, np.rint(scaled)) / grid, (below + 1) / grid, both
 
 
 def _code_range(scene: Scene, batch: _Batch, cand: np.ndarray, subpixel_bits: int):
     """Unrounded codes ``(umin, umax)``, each ``(C, 3) float64``, of the candidate fragments.
 
-    The attributes are evaluated with the barycentrics of the centre in the triangle as the
-    reference snaps it, as unsnapped float corners give it (llvmpipe, like many GPUs, sets
-    up its attribute planes on those), and as snapped to the other implementation's grid;
-    on the reference's triangle also with the sample moved by :data:`INTERP_REACH_STEPS`
-    of a step in x and y (float rounding of the vertex stage; barycentrics are affine in
-    the sample, so the box's corners bound them). That matters on tiny triangles whose
-    corners' normals differ a lot: the Armadillo's creases, the roll's 0.02 px triangles.
+    The attributes are evaluated with the barycentrics of the centre
+
+    * in the triangle as the reference snaps it, also with the sample moved by
+      :data:`INTERP_REACH_STEPS` of a step in x and y (float rounding of the vertex stage;
+      barycentrics are affine in the sample, so the box's corners bound them);
+    * in the triangle of unsnapped float corners (llvmpipe, like many GPUs, sets up its
+      attribute planes on those);
+    * in every triangle the implementation under test may snap (``subpixel_bits``): each
+      corner coordinate on its nearest grid point, or on either neighbour where the float
+      position is within the viewport transform's rounding of a half-way point
+      (:func:`_snap_choices`): up to 2**6 triangles, one per combination.
+
+    That matters on tiny triangles whose corners' normals differ a lot: the Armadillo's
+    creases, the roll's 0.02 px triangles.
     """
     geom, tris = batch.geom, batch.tris
     t = batch.frags.tri[cand]
     corners = tris.tri[t]
     inv_w, varyings = geom.win.inv_w[corners], geom.varyings_at(corners)
     shader = fragment_shader(scene, batch.draw)
+    umin = np.full((t.size, 3), np.inf)
+    umax = np.full((t.size, 3), -np.inf)
+
+    def widen(bary, rows=slice(None)):
+        weights = shade.perspective_weights(np.nan_to_num(bary), inv_w[rows])
+        u = _code_units(output.clamp01(shader(shade.interpolate(weights, varyings[rows]))), scene.srgb)
+        umin[rows] = np.minimum(umin[rows], u)
+        umax[rows] = np.maximum(umax[rows], u)
+
+    # the reference's triangle, the sample jittered
     a, b, reach = (v[cand] for v in batch.jitter)
     area2 = tris.area2[t, None].astype(np.float64)
     edge = batch.frags.edge[cand].astype(np.float64)
-    candidates = [(edge + (a * sx + b * sy) * reach[:, None]) / area2
-                  for sx, sy in ((0, 0), (1, 1), (1, -1), (-1, 1), (-1, -1))]
-    # the centre in pixels, image orientation; corners unsnapped and on the other grid
+    for sx, sy in ((0, 0), (1, 1), (1, -1), (-1, 1), (-1, -1)):
+        widen((edge + (a * sx + b * sy) * reach[:, None]) / area2)
+    # float corners (the centre in pixels, image orientation)
     pix = batch.frags.pix[cand]
     px, py = pix % scene.width + 0.5, pix // scene.width + 0.5
-    xw = geom.win.x_win[corners].astype(np.float64)
-    yw = scene.height - geom.win.y_win[corners].astype(np.float64)
-    candidates.append(_bary_float(px, py, xw, yw))
-    if subpixel_bits != setup.SUBPIXEL_BITS:
-        grid = 2.0 ** subpixel_bits
-        candidates.append(_bary_float(px, py, np.rint(xw * grid) / grid, np.rint(yw * grid) / grid))
-    umin = umax = None
-    for bary in candidates:
-        weights = shade.perspective_weights(np.nan_to_num(bary), inv_w)
-        u = _code_units(output.clamp01(shader(shade.interpolate(weights, varyings))), scene.srgb)
-        umin = u if umin is None else np.minimum(umin, u)
-        umax = u if umax is None else np.maximum(umax, u)
+    x_win, y_win = geom.win.x_win[corners], geom.win.y_win[corners]
+    widen(raster.point_barycentrics(px, py, x_win, scene.height - y_win.astype(np.float64)))
+    # every snapping the implementation under test may reach: combination m takes the
+    # second choice of the coordinates whose bits are set (all of them ambiguous)
+    first_x, second_x, both_x = _snap_choices(x_win, scene.width / 2, subpixel_bits)
+    first_y, second_y, both_y = _snap_choices(y_win, scene.height / 2, subpixel_bits)
+    first = np.concatenate([first_x, scene.height - first_y], axis=1)  # (C, 6): x0 x1 x2 y0 y1 y2, image
+    second = np.concatenate([second_x, scene.height - second_y], axis=1)
+    both = np.concatenate([both_x, both_y], axis=1) @ (1 << np.arange(6))
+    present = int(np.bitwise_or.reduce(both)) if both.size else 0
+    for sub in range(64):
+        if sub & ~present:
+            continue
+        rows = np.flatnonzero((both & sub) == sub)
+        if rows.size:
+            snapped = np.where((sub >> np.arange(6)) & 1 == 1, second[rows], first[rows])
+            widen(raster.point_barycentrics(px[rows], py[rows], snapped[:, :3], snapped[:, 3:]), rows)
     return umin, umax
 
 
