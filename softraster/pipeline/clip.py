@@ -28,10 +28,12 @@ def clip_planes(width: int, height: int, strategy: str = "guard-band") -> np.nda
     """``(6, 4) float32`` planes: near, far, then the x/y guard band (left, right, bottom, top).
 
     ``strategy`` picks another legal implementation's planes: ``"six-plane"`` clips x and y
-    at the viewport itself (no guard band); ``"homogeneous"`` (a rasterizer that needs no
-    geometric clipping) returns only the four guard-band planes, ``(4, 4)``: they cut
-    nothing that reaches the viewport and keep ``w > 0``, and near/far become a per-fragment
-    depth test (``to_window(..., clamp_depth=False)``, ``raster.depth24(..., clip_depth=True)``).
+    at the viewport itself (no guard band); ``"homogeneous"`` stands for a rasterizer that
+    clips nothing geometrically and rejects fragments beyond near/far by their depth
+    (``to_window(..., clamp_depth=False)``, ``raster.depth24(..., clip_depth=True)``): its
+    near/far planes lie at ``z_ndc = -2`` and ``+2``, where every fragment is rejected by
+    depth anyway, so they cut nothing that can be seen; they only keep ``w`` away from 0
+    (the guard band's four planes all meet at ``x = y = w = 0``).
     """
     if strategy not in CLIP_STRATEGIES:
         raise ValueError(f"clipping strategy must be one of {CLIP_STRATEGIES}, got {strategy!r}")
@@ -41,7 +43,12 @@ def clip_planes(width: int, height: int, strategy: str = "guard-band") -> np.nda
     planes = np.array(
         [[0, 0, 1, 1], [0, 0, -1, 1], [1, 0, 0, gx], [-1, 0, 0, gx], [0, 1, 0, gy], [0, -1, 0, gy]], dtype=F32
     )
-    return planes[2:] if strategy == "homogeneous" else planes
+    if strategy == "homogeneous":
+        planes[:2, 3] = 2.0  # z >= -2 w, z <= 2 w
+    return planes
+
+
+_NEAR_FAR = np.array([[0, 0, 1, 1], [0, 0, -1, 1]], dtype=F32)
 
 
 def plane_distances(pos_clip: np.ndarray, planes: np.ndarray) -> np.ndarray:
@@ -57,7 +64,7 @@ def outcodes(pos_clip: np.ndarray, planes: np.ndarray) -> np.ndarray:
     directly (``z + w < 0`` iff ``z < -w``: a rounded sum keeps the exact sum's sign), which
     gives the same bits without forming the (V, P) distances.
     """
-    if planes.shape[0] != 6:  # not near/far/x/y: test the planes as they come
+    if not np.array_equal(planes[:2], _NEAR_FAR):  # other planes: test them as they come
         with np.errstate(invalid="ignore"):
             outside = plane_distances(pos_clip, planes) < 0
         finite = np.all(np.isfinite(pos_clip), axis=1)
