@@ -45,6 +45,13 @@ EDGE, DEPTH, INTERP = 1, 2, 4
 DEPTH_SLACK = 4.0 / (1 << 24)
 #: how far (in 8-bit codes) an encoder may land from the exact, unrounded code
 ROUNDING_CODES = 1.0
+#: how far (in codes) another implementation's exact code may lie beyond the span the
+#: candidates give: its shader arithmetic (float64 or fused operations instead of the
+#: reference's float32) and its own float corners (within the viewport rounding of the
+#: reference's) when it sets up on float corners. The figures need 0.02 (an encoder that
+#: always picks the farther of the two closest codes exposes it); under 1/2, so a pixel
+#: with one certain candidate still admits its code and at most one more each side
+ARITHMETIC_CODES = 0.125
 #: sample jitter (in reference steps) covering float rounding of the attribute set-up
 INTERP_REACH_STEPS = 0.125
 #: extra margin, in pixels, for triangles another implementation may clip differently
@@ -365,8 +372,8 @@ def compute_tolerance(scene: Scene, subpixel_bits: int = 8) -> Tolerance:
     return Tolerance(
         # an encoder may be off by one near a rounding boundary: admit every code within one
         # of the span (an exact pixel then admits its code and at most one more each side)
-        lower=np.clip(np.ceil(lo - ROUNDING_CODES), 0, 255).astype(np.uint8).reshape(h, w, 3),
-        upper=np.clip(np.floor(hi + ROUNDING_CODES), 0, 255).astype(np.uint8).reshape(h, w, 3),
+        lower=np.clip(np.ceil(lo - (ROUNDING_CODES + ARITHMETIC_CODES)), 0, 255).astype(np.uint8).reshape(h, w, 3),
+        upper=np.clip(np.floor(hi + (ROUNDING_CODES + ARITHMETIC_CODES)), 0, 255).astype(np.uint8).reshape(h, w, 3),
         reason=reason.reshape(h, w),
         subpixel_bits=subpixel_bits,
     )
