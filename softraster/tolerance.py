@@ -14,18 +14,26 @@ values a correct implementation could legally put there:
   interpolation rounding, :data:`DEPTH_SLACK`) may swap which one wins.
 * **interpolation** -- an implementation may set up its attribute planes on unsnapped
   corners (llvmpipe does) or on its own snapped ones, so the centre's barycentrics differ;
-  on tiny triangles with very different corner normals that changes the colour.
+  on tiny triangles with very different corner normals that changes the colour. Its
+  snapped corners are any it can reach: each coordinate on the nearest point of its grid,
+  or on either neighbour where its float position may fall on either side of a half-way
+  point (within the viewport transform's float rounding, :data:`VIEWPORT_ROUNDING`).
 * **rounding** -- shader arithmetic and float-to-8-bit (approximate sRGB encoders: llvmpipe
-  is off by one on about 7 % of values), so every admissible colour may be off by one code.
+  is off by one on about 7 % of values; GL allows either of the two closest codes), so
+  every admissible colour may be off by one code (plus :data:`ARITHMETIC_CODES`).
+
+``softraster.variants`` lists the legal behaviours this covers; ``tests/test_legal_variants.py``
+renders the figures and random scenes with the reference switched to each of them.
 
 The method: rasterize every triangle twice over, once with its edges pushed **out** by the
 margin (the centres it *could* cover) and once pulled **in** (the centres it *must* cover).
 A pixel's candidates are the fragments that could be there and are not certainly hidden
 behind a fragment that must be there; the cleared colour is a candidate where nothing must
 be drawn. Each candidate is shaded with the reference's own shaders; the bounds are the
-per-channel span of the candidates' exact (unrounded) codes, widened by one code each side
-(:data:`ROUNDING_CODES`). A pixel with one certain candidate therefore admits at most its
-code +-1 (often only two values: the exact code ``123.3`` admits 123 and 124).
+per-channel span of the candidates' exact (unrounded) codes, widened by one code and a
+sixteenth each side (:data:`ROUNDING_CODES`, :data:`ARITHMETIC_CODES`). A pixel with one
+certain candidate therefore admits at most its code +-1 (often only two values: the exact
+code ``123.3`` admits 123 and 124).
 """
 
 from __future__ import annotations
@@ -49,9 +57,9 @@ ROUNDING_CODES = 1.0
 #: candidates give: its shader arithmetic (float64 or fused operations instead of the
 #: reference's float32) and its own float corners (within the viewport rounding of the
 #: reference's) when it sets up on float corners. The figures need 0.02 (an encoder that
-#: always picks the farther of the two closest codes exposes it); under 1/2, so a pixel
-#: with one certain candidate still admits its code and at most one more each side
-ARITHMETIC_CODES = 0.125
+#: always picks the farther of the two closest codes exposes it); any value under 1/2
+#: keeps a pixel with one certain candidate at its code and at most one more each side
+ARITHMETIC_CODES = 0.0625
 #: sample jitter (in reference steps) covering float rounding of the attribute set-up
 INTERP_REACH_STEPS = 0.125
 #: extra margin, in pixels, for triangles another implementation may clip differently
