@@ -107,10 +107,11 @@ def test_wrong_normal_matrix_is_unexplained(monkeypatch):
 def test_assert_matches_reference_reports(tmp_path):
     scene = _scene("fig2-bottom")
     good = sr.render(scene).color
-    assert assert_matches_reference(good, scene).ok
+    # (in a pytest session each check of one test needs its own name: it names the stored reference)
+    assert assert_matches_reference(good, scene, name="good").ok
     bad = sr.render(scene.replace(srgb=False)).color
-    with pytest.raises(AssertionError, match=r"unexplained [1-9][\d,]*.*\nreport: .*index.html"):
-        assert_matches_reference(bad, scene, report_dir=tmp_path / "r")
+    with pytest.raises(AssertionError, match=r"unexplained [1-9][\d,]*.*\n(likely cause: .*\n)?report: .*index.html"):
+        assert_matches_reference(bad, scene, report_dir=tmp_path / "r", name="bad")
     report = json.loads((tmp_path / "r" / "report.json").read_text())
     assert report["ok"] is False and report["counts"]["unexplained"] > 0
     assert (tmp_path / "r" / "classes.png").exists()
@@ -129,10 +130,10 @@ def test_cli_crosscheck_against_an_image(tmp_path):
     assert "FAIL" in (tmp_path / "b" / "index.html").read_text()
     assert main(args + ["--against", str(tmp_path / "small.png"), "--no-report"]) == 2
     assert main(args + ["--against", str(tmp_path / "missing.png"), "--no-report"]) == 2
-    # an existing report is not replaced without --force
-    before = (tmp_path / "g" / "index.html").read_text()
-    assert main(args + ["--against", str(tmp_path / "bad.png"), "--report", str(tmp_path / "g")]) == 2
-    assert (tmp_path / "g" / "index.html").read_text() == before
+    # the next run replaces softraster's own report (tests/test_cli_outputs.py: the rule in full)
+    assert "OK" in (tmp_path / "g" / "index.html").read_text()
+    assert main(args + ["--against", str(tmp_path / "bad.png"), "--report", str(tmp_path / "g")]) == 1
+    assert "FAIL" in (tmp_path / "g" / "index.html").read_text()
 
 
 # ---- against a real OpenGL: llvmpipe here, the GPU's driver elsewhere -----------------------

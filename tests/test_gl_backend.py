@@ -1,6 +1,6 @@
 """The GL backend against the reference: a real OpenGL (Mesa llvmpipe here) as the oracle.
 
-What must agree exactly, and why (``spec/PIPELINE.md``, ``spec/GL-ORACLE.md``):
+What must agree exactly, and why (``docs/PIPELINE.md``, ``docs/GL-ORACLE.md``):
 
 * coverage (which pixel centres a triangle owns, the tie rule (llvmpipe's: left and bottom edges own their centres, in the picture), 8-bit sub-pixel
   snapping) of every triangle llvmpipe does not clip. llvmpipe clips against all six planes
@@ -31,6 +31,7 @@ from softraster.assets import asset
 from softraster.backends import gl_backend
 from softraster.errors import GLUnavailableError
 from softraster.figures import figure_scene
+from softraster.frame import NoPrimitiveIdsError
 from softraster.mesh import SimpleMeshData, make_cylinder, to_indexed
 from softraster.pipeline import vertex
 from softraster.scene import Draw, OrbitCamera, Scene
@@ -140,7 +141,7 @@ def test_figure_3_matches_reference(gl_ctx, reference, name):
     report(f"{name} float", stats, seconds, gl)
     assert (stats["only_ref"], stats["only_gl"]) == (0, 0)
     # a different winner only where the two surfaces' depths are within 24-bit rounding
-    # (interpolation rounding may swap them: PIPELINE.md, "Where two correct implementations may differ")
+    # (interpolation rounding may swap them: docs/PIPELINE.md, "Where two correct implementations may differ")
     swapped = ref.covered & (ref.primitive != gl.primitive)
     assert np.abs(d24(ref.depth) - d24(gl.depth))[swapped].max(initial=0) <= 2
     assert swapped.sum() <= 20  # seen: 2 to 7 pixels a view
@@ -310,8 +311,11 @@ def test_random_triangles_off_grid(gl_ctx, coords, data, depth_test, cull, shadi
 def test_clear_02_reads_124(gl_ctx, float_target):
     frame = gl_backend.render(Scene([], width=16, height=8), ctx=gl_ctx, float_target=float_target)
     assert np.all(frame.color == 124)
-    assert np.all(frame.depth == 1.0) and np.all(frame.primitive == -1)
+    assert np.all(frame.depth == 1.0) and frame.primitive is None  # not asked for, so not known
     assert frame.extras["primitive_ids"] is False
+    with pytest.raises(NoPrimitiveIdsError, match="primitive_ids=True"):
+        frame.covered
+    assert np.all(gl_backend.render(Scene([], width=16, height=8), ctx=gl_ctx, primitive_ids=True).primitive == -1)
     linear = gl_backend.render(Scene([], width=16, height=8, srgb=False), ctx=gl_ctx, float_target=float_target)
     assert np.all(linear.color == 51)  # round(0.2 * 255), no encoding
 

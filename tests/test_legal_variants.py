@@ -337,5 +337,5 @@ def test_variants_are_checked_and_only_the_numpy_backend_takes_them():
     with pytest.raises(ValueError, match="subpixel_bits"):
         Variant(subpixel_bits=12)
     scene = sr.Scene([], width=8, height=8)
-    with pytest.raises(ValueError, match="NumPy reference only"):
+    with pytest.raises(TypeError, match="backend 'numba' has no option 'variant'"):
         sr.render(scene, "numba", variant=Variant(subpixel_bits=4))

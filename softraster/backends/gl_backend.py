@@ -31,12 +31,13 @@ Two colour modes:
 * ``float_target=True``: an ``RGBA32F`` target holds the shader's output unrounded;
   ``Frame.linear`` is that (clamped to [0, 1]) and ``Frame.color`` is encoded with the
   reference's exactly rounded encoder. This removes llvmpipe's inexact sRGB encoder (off by
-  one on ~7 % of values, ``GL-ORACLE.md``) from a comparison of shading.
+  one on ~7 % of values, ``docs/GL-ORACLE.md``) from a comparison of shading.
 
 GL does not say which primitive won a pixel. ``primitive_ids=True`` renders the scene a
 second time with the same vertex shader and state and a small fragment shader that writes
 ``gl_PrimitiveID`` plus the draw's first submission index into an ``R32I`` target; without
-it ``Frame.primitive`` is all -1 and ``Frame.extras["primitive_ids"]`` is ``False``.
+it ``Frame.primitive`` is ``None`` (so ``Frame.covered`` raises, saying so) and
+``Frame.extras["primitive_ids"]`` is ``False``.
 """
 
 from __future__ import annotations
@@ -64,7 +65,7 @@ GL_TRIANGLES = 0x0004
 GL_FRAMEBUFFER_SRGB = 0x8DB9
 GL_SRGB8_ALPHA8 = 0x8C43
 
-#: The seed's uniform and attribute locations (``SCENES.md``, "Program setup").
+#: The seed's uniform and attribute locations (``docs/SCENES.md``, "Program setup").
 SEED_LOCATIONS = {
     "uProjCameraWorld": 0, "uNormalMatrix": 1, "uLightDir": 2, "uLightDiffuse": 3, "uSceneAmbient": 4,
     "iPosition": 0, "iColor": 1, "iNormal": 2,
@@ -232,6 +233,18 @@ def _program(ctx, fragment_source: str):
     return program
 
 
+def fragment_source(shading: str, renormalize: bool = True) -> str:
+    """The seed's fragment shader for ``shading``; ``renormalize=False`` drops its
+    ``normalize(v2fNormal)`` (the mistake a ``Draw`` may ask for, see :class:`~softraster.scene.Draw`)."""
+    source = asset(FRAGMENT_SHADERS[shading]).read_text()
+    if renormalize:
+        return source
+    call = "normalize(v2fNormal)"
+    if source.count(call) != 1:
+        raise GLCheckError(f"{FRAGMENT_SHADERS[shading]}: expected one {call} to drop, found {source.count(call)}")
+    return source.replace(call, "v2fNormal")
+
+
 def _vertex_array(ctx, program, mesh: GLMesh):
     """A VAO binding ``mesh``'s buffers to attributes 0, 1, 2 of ``program``.
 
@@ -264,7 +277,7 @@ def _read(fbo, components: int, dtype: str, attachment: int = 0) -> np.ndarray:
 def _check_clear(fbo, scene: Scene, float_target: bool) -> None:
     """Raise :class:`GLCheckError` unless the cleared pixel (0, 0) holds the clear colour.
 
-    Catches Mesa's sRGB clear bug (``GL-ORACLE.md``): an sRGB target cleared with
+    Catches Mesa's sRGB clear bug (``docs/GL-ORACLE.md``): an sRGB target cleared with
     ``GL_FRAMEBUFFER_SRGB`` off and later on may store 0.2 as 51 instead of 124.
     """
     clear = output.clamp01(scene.clear_color)
@@ -275,7 +288,7 @@ def _check_clear(fbo, scene: Scene, float_target: bool) -> None:
         return
     got = np.frombuffer(fbo.read(viewport=(0, 0, 1, 1), components=3), np.uint8).astype(int)
     want = output.encode(clear, scene.srgb).astype(int)
-    # llvmpipe's sRGB encoder may be one off (GL-ORACLE.md); an unencoded clear is far off
+    # llvmpipe's sRGB encoder may be one off (docs/GL-ORACLE.md); an unencoded clear is far off
     if np.max(np.abs(got - want)) > 1:
         linear = output.encode(clear, False).astype(int)
         hint = (" (stored unencoded: the sRGB clear bug; GL_FRAMEBUFFER_SRGB must be enabled once, "
@@ -308,7 +321,7 @@ def _draw_all(scene: Scene, programs: dict, vaos: dict, offsets, progress=None, 
     """One draw call per ``Draw``, in order, with the seed's uniforms."""
     light = scene.light
     for k, draw in enumerate(scene.draws):
-        program = programs["id" if id_pass else draw.shading]
+        program = programs["id" if id_pass else (draw.shading, draw.renormalize)]
         proj_camera_world, normal_matrix = scene.uniforms(draw)
         _set(program, "uProjCameraWorld", proj_camera_world.T)  # column-major bytes, see module doc
         _set(program, "uNormalMatrix", normal_matrix.T)
@@ -348,8 +361,8 @@ def render(scene: Scene, progress=None, ctx=None, float_target: bool = False, pr
     -------
     Frame
         ``color (H, W, 3) uint8``, ``linear (H, W, 3) float32``, ``depth (H, W) float32``
-        (read as ``GL_FLOAT`` from the 24-bit buffer), ``primitive (H, W) int64``, row 0 at
-        the top. ``renderer`` is ``GL_RENDERER``. ``extras``: ``primitive_ids``,
+        (read as ``GL_FLOAT`` from the 24-bit buffer), ``primitive (H, W) int64`` with
+        ``primitive_ids=True`` (else ``None``), row 0 at the top. ``renderer`` is ``GL_RENDERER``. ``extras``: ``primitive_ids``,
         ``float_target``, ``attachments`` (what the driver allocated), ``meshes_uploaded``,
         ``draw_seconds`` (wall time from the first clear through ``glFinish``),
         ``readback_seconds``, and with ids ``id_pass_depth_identical`` (the id pass left the
@@ -385,9 +398,9 @@ def _render(ctx, scene, offsets, progress, float_target, primitive_ids, preloade
     previous_fbo = ctx.fbo
     try:
         programs = {}
-        for shading in sorted({d.shading for d in scene.draws}):
-            programs[shading] = _program(ctx, asset(FRAGMENT_SHADERS[shading]).read_text())
-            created.append(programs[shading])
+        for shading, renormalize in sorted({(d.shading, d.renormalize) for d in scene.draws}):
+            programs[shading, renormalize] = _program(ctx, fragment_source(shading, renormalize))
+            created.append(programs[shading, renormalize])
         if primitive_ids:
             programs["id"] = _program(ctx, PRIMITIVE_ID_FRAG)
             created.append(programs["id"])
@@ -406,7 +419,8 @@ def _render(ctx, scene, offsets, progress, float_target, primitive_ids, preloade
                         draw.mesh.is_indexed):
                     raise ValueError("gl_meshes: a GLMesh's counts differ from its SimpleMeshData's")
                 meshes[draw.mesh] = gm
-            for key in ((draw.shading, "id") if primitive_ids else (draw.shading,)):
+            colour_key = (draw.shading, draw.renormalize)
+            for key in ((colour_key, "id") if primitive_ids else (colour_key,)):
                 program = programs[key]
                 if (id(program), draw.mesh) not in vaos:
                     vao = _vertex_array(ctx, program, meshes[draw.mesh])
@@ -464,7 +478,7 @@ def _render(ctx, scene, offsets, progress, float_target, primitive_ids, preloade
             primitive = _read(id_fbo, 1, "i4")[:, :, 0].astype(np.int64)
             extras["id_pass_depth_identical"] = bool(np.array_equal(_read(id_fbo, 1, "f4", -1)[:, :, 0], depth_win))
         else:
-            primitive = np.full((scene.height, scene.width), -1, np.int64)
+            primitive = None  # not known: Frame.covered says so rather than claim "nothing covered"
 
         error = ctx.error
         if error != "GL_NO_ERROR":

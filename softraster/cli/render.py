@@ -6,7 +6,6 @@ import argparse
 import difflib
 import sys
 import time
-from contextlib import ExitStack
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -15,12 +14,13 @@ import numpy as np
 from ..backends import BACKENDS
 from ..figures import FIGURES, MODES, SHEETS, figure_scene
 from ..scene import SHADINGS, Draw, Scene
-from ._args import positive
+from ._args import plural, side
+from ._output import RULE_FILES, check_new_files, exit_status_help
 
 
 HELP = "render a figure (fig2-top), a figure sheet (fig3) or a TOML scene file to PNG"
 
-DESCRIPTION = """\
+DESCRIPTION = f"""\
 Render SCENE and write the framebuffer (sRGB, 8 bits per channel) as a PNG.
 
 SCENE is one of:
@@ -41,9 +41,9 @@ beside it D.png, a picture of it: near is bright, normalised over the covered pi
 uncovered pixels black. --linear L.npy writes the linear colour before encoding,
 (H, W, 3) float32. Both need a single view, not a sheet.
 
-Nothing is overwritten without --force: if any output exists the command stops
-before rendering. Outputs are written atomically, and only once the render has
-succeeded, so a failed or interrupted run leaves no partial files.
+{RULE_FILES}
+They are written only once the render has succeeded; so a second run with the same -o
+stops with exit 3 unless --force is given.
 
 Prints one line: scene, size, draws, triangles, covered pixels, render time, backend.
 
@@ -54,16 +54,19 @@ examples:
   softraster render scenes/cylinder-and-armadillo.toml -o out.png --shading normals
   softraster render fig3-lit-front -o a.png --depth a-depth.npy --linear a-linear.npy
 
-exit status: 0 rendered and written; 2 bad input (unknown scene, invalid scene file,
-an output that exists without --force, a backend that is not available)
+{exit_status_help(
+    ok="rendered and written",
+    bad_input="unknown scene, invalid scene file, an unwritable output, a backend that is not available",
+    exists="an output file exists and --force was not given",
+)}
 """
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("scene", metavar="SCENE", help="figure view, figure sheet (fig1..fig4) or scene.toml")
     parser.add_argument("-o", "--output", metavar="OUT.png", type=Path, required=True, help="the PNG to write")
-    parser.add_argument("--width", type=positive, metavar="W", help="image width in pixels (default: the scene's, 1280 for figures)")
-    parser.add_argument("--height", type=positive, metavar="H", help="image height in pixels (default: the scene's, 720 for figures)")
+    parser.add_argument("--width", type=side, metavar="W", help="image width in pixels (default: the scene's, 1280 for figures)")
+    parser.add_argument("--height", type=side, metavar="H", help="image height in pixels (default: the scene's, 720 for figures)")
     parser.add_argument("--backend", choices=list(BACKENDS), default="numpy",
                         help="numpy: the reference (default); numba: the same pipeline compiled, bit-identical; "
                         "gl: a real OpenGL 4.3 context running the seed's shaders")  # fmt: skip
@@ -127,6 +130,11 @@ def _with_shading(scene: Scene, shading: str) -> Scene:
 # ---- outputs -----------------------------------------------------------------------------
 
 
+#: what each kind of output is called in messages
+OUTPUT_WORDS = {"color": "image (-o)", "depth": "depth array (--depth)", "depth_png": "depth picture (beside --depth)",
+                "linear": "linear colour array (--linear)"}
+
+
 def planned_outputs(args, job: Job) -> list[tuple[Path, str]]:
     """``[(path, kind)]`` of every file this run will write; checked before any rendering."""
     if args.output.suffix.lower() != ".png":
@@ -143,19 +151,7 @@ def planned_outputs(args, job: Job) -> list[tuple[Path, str]]:
         outputs.append((p, kind))
         if kind == "depth":
             outputs.append((p.with_suffix(".png"), "depth_png"))
-    seen = {}
-    for path, kind in outputs:
-        key = path.resolve()
-        if key in seen:
-            raise ValueError(f"two outputs would be the same file, {path} ({seen[key]} and {kind})")
-        seen[key] = kind
-    for path, _ in outputs:
-        if path.exists() and not args.force:
-            raise FileExistsError(f"{path} exists; pass --force to replace it")
-        if path.is_dir():
-            raise IsADirectoryError(f"{path} is a folder, not a file")
-        if not path.parent.is_dir():
-            raise FileNotFoundError(f"cannot write {path}: folder {path.parent} does not exist")
+    check_new_files([(p, OUTPUT_WORDS[k]) for p, k in outputs], args.force)
     return outputs
 
 
@@ -163,10 +159,10 @@ def covered_pixels(frame, scene: Scene):
     """``(H, W) bool`` pixels some triangle wrote, or ``None`` where the frame cannot say.
 
     A backend that does not report primitives (the GL backend without its primitive-id pass
-    leaves ``Frame.primitive`` at -1, ``extras["primitive_ids"] = False``) is judged by depth:
-    with the depth test on, a written pixel has depth < 1 (one exactly at the far plane is missed).
+    leaves ``Frame.primitive`` at ``None``) is judged by depth: with the depth test on, a
+    written pixel has depth < 1 (one exactly at the far plane is missed).
     """
-    if frame.extras.get("primitive_ids", True):
+    if frame.primitive is not None:
         return frame.covered
     if scene.depth_test:
         return frame.depth < 1.0
@@ -176,12 +172,11 @@ def covered_pixels(frame, scene: Scene):
 def write_outputs(outputs, image: np.ndarray, frame, covered, force: bool) -> None:
     """Write every output to a temporary file first; rename them all only if all succeeded."""
     from ..images import depth_to_png
-    from ..fileio import atomic_output
+    from ..fileio import atomic_outputs
     from PIL import Image
 
-    with ExitStack() as stack:
-        for path, kind in outputs:
-            tmp = stack.enter_context(atomic_output(path, overwrite=force))
+    with atomic_outputs([path for path, _ in outputs], overwrite=force) as temps:
+        for tmp, (path, kind) in zip(temps, outputs):
             if kind == "color":
                 Image.fromarray(image).save(tmp, format="PNG")
             elif kind == "depth_png":
@@ -245,8 +240,6 @@ def _check_backend(name: str) -> None:
 
 
 def run(args) -> int:
-    from ..errors import GLUnavailableError
-
     job = resolve_scene(args)
     outputs = planned_outputs(args, job)  # refuse before any work
     _check_backend(args.backend)
@@ -257,11 +250,7 @@ def run(args) -> int:
     for k, (view, scene) in enumerate(job.views):
         show = args.progress if args.progress is not None else (sys.stderr.isatty() and len(scene.draws) > 1)
         prefix = f"{view} ({k + 1}/{len(job.views)}) " if many else ""
-        try:
-            frames.append(_render_one(scene, args.backend, show, prefix))
-        except GLUnavailableError as exc:
-            print(f"softraster render: error: {exc}", file=sys.stderr)
-            return 2
+        frames.append(_render_one(scene, args.backend, show, prefix))  # no GL: main() says so in one line
     seconds = time.perf_counter() - t0
 
     if many:
@@ -281,10 +270,10 @@ def run(args) -> int:
         coverage = "covered pixels unknown (no primitive ids, no depth test)"
     else:
         covered = sum(int(m.sum()) for m in masks)
-        coverage = f"{covered:,} covered pixels ({100.0 * covered / pixels:.1f} %)"
+        coverage = f"{plural(covered, 'covered pixel')} ({100.0 * covered / pixels:.1f} %)"
     size = f"{scenes[0].width}x{scenes[0].height}" + (f" x {len(scenes)} views -> sheet {image.shape[1]}x{image.shape[0]}" if many else "")
     print(
-        f"{job.label}: {size}, {draws:,} draw{'s' if draws != 1 else ''}, {triangles:,} triangles, {coverage}, "
+        f"{job.label}: {size}, {plural(draws, 'draw')}, {plural(triangles, 'triangle')}, {coverage}, "
         f"{seconds:.2f} s, backend {args.backend} -> {', '.join(str(p) for p, _ in outputs)}"
     )
     return 0
