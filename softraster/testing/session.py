@@ -75,9 +75,10 @@ class CheckRecord:
 
 def safe_name(text: str, limit: int = 150) -> str:
     """``text`` as one file name: characters other than letters, digits and ``._-[]=+,`` become
-    ``_``; a long one is cut and given a short hash of the whole, so it stays unique."""
-    s = re.sub(r"[^A-Za-z0-9._\-\[\]=+,]", "_", text).lstrip(".") or "_"
-    if len(s) > limit:
+    ``_``, and then (as for a name cut to ``limit``) a short hash of ``text`` is appended, so
+    that ``a b`` and ``a/b`` stay apart."""
+    s = re.sub(r"[^A-Za-z0-9._\-\[\]=+,]", "_", text).lstrip(".")
+    if s != text or len(s) > limit:
         s = s[: limit - 13] + "-" + hashlib.sha256(text.encode()).hexdigest()[:12]
     return s
 
@@ -112,12 +113,15 @@ class CheckSession:
         self._names: dict[str, set] = {}
         self._kept: dict[str, CheckRecord] = {}  # key -> the record a hypothesis test's examples share
         self._pending: dict[str, tuple] = {}  # key -> the last failing example, reported at the test's end
+        self.written: list[Path] = []  # the summary files, once written
         self._meshes: dict = {}  # mesh hashes by identity (scene_sha256's memo): the Armadillo is hashed once
 
     # ---- the folders ---------------------------------------------------------------------
 
     def start(self) -> None:
         """Remove the results of the previous session; refuse a folder that is not one."""
+        if self.baseline_dir is not None and self.baseline_dir.exists() and not self.baseline_dir.is_dir():
+            raise ValueError(f"--softraster-baseline-dir {self.baseline_dir} is a file, not a folder")
         d = self.results_dir
         if not d.exists():
             return
@@ -203,10 +207,9 @@ class CheckSession:
                 record.diagnosis = likely_causes(result, scene, image)
                 report = write_report(result, folder, overwrite=True)
             record.report = self._link(report)
-        if self.summary:
+        if self._record(record, examples) and self.summary:
             self._thumbnails(record, result)
         record.seconds = time.perf_counter() - t0
-        self._record(record, examples)
         if how == STALE:
             warnings.warn(StaleReferenceWarning(
                 f"the stored reference {stem}.png is stale: {note}; it was rendered afresh. Run pytest with "
@@ -216,19 +219,20 @@ class CheckSession:
             raise ReferenceMismatch(failure_message(label, result, report, causes), result, report)
         return result
 
-    def _record(self, record: CheckRecord, examples: bool) -> None:
-        """Keep ``record``; a hypothesis test's examples share one (the last failing, else the last)."""
+    def _record(self, record: CheckRecord, examples: bool) -> bool:
+        """Keep ``record`` (and say so); a hypothesis test's examples share one: the last failing, else the last."""
         kept = self._kept.get(record.key) if examples else None
         if kept is None:
             self.records.append(record)
             if examples:
                 self._kept[record.key] = record
-            return
+            return True
         record.examples = kept.examples + 1
         if kept.status == "failed" and record.status == "passed":
             kept.examples = record.examples
-            return
+            return False
         self.records[self.records.index(kept)] = self._kept[record.key] = record
+        return True
 
     def end_test(self) -> None:
         """After a test: diagnose and report the last failing example of each of its hypothesis checks."""
@@ -285,14 +289,14 @@ class CheckSession:
     # ---- the session's end ---------------------------------------------------------------
 
     def finish(self) -> list[Path]:
-        """Write the summary files asked for; return their paths (none without checks or formats)."""
-        if not self.summary:
-            return []
-        from .summary import write_summary
+        """Write the summary files asked for; return (and keep in :attr:`written`) their paths."""
+        if self.summary:
+            from .summary import write_summary
 
-        return write_summary(self.records, self._results(), self.summary)
+            self.written = write_summary(self.records, self._results(), self.summary)
+        return self.written
 
-    def terminal_lines(self, written=()) -> list[str]:
+    def terminal_lines(self) -> list[str]:
         """What the plugin prints at the end of the session."""
         if not self.records:
             return []
@@ -317,5 +321,5 @@ class CheckSession:
                 lines += [f"  {line}" for line in r.diagnosis or ()]
         if len(reports) > 10:
             lines.append(f"... and {len(reports) - 10} more failed checks: see {self.results_dir}")
-        lines += [f"summary: {p}" for p in written]
+        lines += [f"summary: {p}" for p in self.written]
         return lines
