@@ -16,7 +16,8 @@ def render(scene: Scene, backend: str = "numpy", progress=None, tolerance=False,
     ``progress(done, total)``, if given, is called after each draw. ``tolerance``: also
     compute :attr:`Frame.tolerance`, the values a correct implementation with 8 sub-pixel
     bits (or ``tolerance`` bits, if an int) could put in each pixel. ``options`` go to the
-    backend: ``timer`` (numpy, numba: seconds per stage), ``ctx``, ``float_target``,
+    backend: ``timer`` (numpy, numba: seconds per stage), ``variant`` (numpy: another legal
+    implementation's choices, a :class:`~softraster.variants.Variant`), ``ctx``, ``float_target``,
     ``primitive_ids``, ``gl_meshes`` (gl). An option the backend does not take is a
     ``TypeError`` naming it, never silently ignored.
     """
