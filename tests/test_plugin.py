@@ -441,3 +441,23 @@ def test_file_names_of_checks_stay_apart():
     assert safe_name("test_view[fig2-top]-lit") == "test_view[fig2-top]-lit"  # clean names are kept
     names = {safe_name(t) for t in ("test_x[a b]", "test_x[a/b]", "test_x[a_b]", "x" * 400, "x" * 401)}
     assert len(names) == 5 and all(len(n) <= 150 and "/" not in n for n in names)
+
+
+def test_under_xdist_the_summary_has_every_workers_checks(suite):
+    pytest.importorskip("xdist")
+    _test_file(suite, f"""
+import pytest
+
+@pytest.mark.parametrize("which", ["good", "bad", "good", "bad"])
+def test_view(softraster_check, which):
+    softraster_check(str(HERE / (which + ".png")), "{VIEW}", width=160, height=90)
+""")
+    result = _run(suite, "-n", "2", "--softraster-summary=json")
+    result.assert_outcomes(passed=2, failed=2)
+    result.stdout.fnmatch_lines(["*4 image checks: 2 passed, 2 failed*"])
+    results = suite.path / ".softraster-results"
+    data = json.loads((results / "summary.json").read_text())
+    assert data["totals"]["checks"] == 4 and sorted({c["test"] for c in data["checks"]}) == [
+        f"test_gpu.py::test_view[{p}]" for p in ("bad0", "bad1", "good0", "good1")]
+    assert sorted(p.name for p in results.iterdir() if p.is_dir()) == [
+        "test_gpu.test_view[bad0]", "test_gpu.test_view[bad1]", "thumbnails"]

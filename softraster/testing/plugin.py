@@ -107,9 +107,22 @@ def pytest_runtest_makereport(item, call):
 
 
 def pytest_sessionfinish(session):
-    checks = session.config.stash.get(_SESSION, None)
-    if checks is not None:
+    config = session.config
+    checks = config.stash.get(_SESSION, None)
+    if checks is None:
+        return
+    if hasattr(config, "workeroutput"):  # a pytest-xdist worker: its records go to the controller
+        config.workeroutput["softraster_records"] = [r.to_dict() for r in checks.records]
+    else:
         checks.finish()
+
+
+@pytest.hookimpl(optionalhook=True)
+def pytest_testnodedown(node, error):
+    """pytest-xdist's controller: take a finished worker's records, for the summary."""
+    checks = node.config.stash.get(_SESSION, None)
+    if checks is not None:
+        checks.add_records(getattr(node, "workeroutput", {}).get("softraster_records", []))
 
 
 def pytest_terminal_summary(terminalreporter, config):

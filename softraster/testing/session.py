@@ -134,7 +134,7 @@ class CheckSession:
 
     def _results(self) -> Path:
         if not self.results_dir.is_dir():
-            self.results_dir.mkdir(parents=True)
+            self.results_dir.mkdir(parents=True, exist_ok=True)  # (pytest-xdist's workers share it)
             (self.results_dir / MARKER).write_text("written by softraster's pytest plugin; replaced at each session\n")
         return self.results_dir
 
@@ -233,6 +233,10 @@ class CheckSession:
             return False
         self.records[self.records.index(kept)] = self._kept[record.key] = record
         return True
+
+    def add_records(self, records: list[dict]) -> None:
+        """Records made elsewhere (by pytest-xdist's workers, as :meth:`CheckRecord.to_dict`)."""
+        self.records += [CheckRecord(**r) for r in records]
 
     def end_test(self) -> None:
         """After a test: diagnose and report the last failing example of each of its hypothesis checks."""
