@@ -60,4 +60,10 @@ def scene_sha256(scene: Scene, memo: dict | None = None) -> str:
         h.update(memo[key][1].encode())
         _array(h, draw.model2world)
         h.update(draw.shading.encode())
+        # the fragment-shader variants and the uploaded normal matrix (diagnose's mistakes) draw other pictures
+        h.update(json.dumps([bool(draw.renormalize), None if draw.output_gamma is None else float(draw.output_gamma)]).encode())
+        if draw.normal_matrix_override is None:
+            h.update(b"normal matrix: inverse transpose;")
+        else:
+            _array(h, draw.normal_matrix_override)
     return h.hexdigest()

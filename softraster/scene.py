@@ -64,9 +64,9 @@ def _short(v) -> str:
 def _short_matrix(m) -> str:
     """``identity``, ``translate(x, y, z)`` or the rows, for a repr."""
     m = np.asarray(m)
-    if np.array_equal(m, np.eye(4)):
+    if np.array_equal(m, np.eye(len(m))):
         return "identity"
-    if np.array_equal(m[:3, :3], np.eye(3)) and np.array_equal(m[3], [0, 0, 0, 1]):
+    if m.shape == (4, 4) and np.array_equal(m[:3, :3], np.eye(3)) and np.array_equal(m[3], [0, 0, 0, 1]):
         return f"translate{_short(m[:3, 3])}"
     return "[" + ", ".join(_short(row) for row in m) + "]"
 
@@ -125,8 +125,13 @@ class Draw:
     def __repr__(self) -> str:
         m = self.mesh
         kind = "indexed" if m.is_indexed else "soup"
+        variants = "".join([  # diagnose's mistakes, shown only when set
+            f", normal_matrix_override={_short_matrix(self.normal_matrix_override)}"
+            if self.normal_matrix_override is not None else "",
+            "" if self.renormalize else ", renormalize=False",
+            "" if self.output_gamma is None else f", output_gamma={_short(self.output_gamma)}"])
         return (f"Draw({kind} mesh of {m.vertex_count:,} vertices, {m.triangle_count:,} triangles, "
-                f"model2world={_short_matrix(self.model2world)}, shading={self.shading!r})")
+                f"model2world={_short_matrix(self.model2world)}, shading={self.shading!r}{variants})")
 
     def normal_matrix(self) -> np.ndarray:
         """``(3, 3) float32`` ``uNormalMatrix``: the override if given, else the normal matrix

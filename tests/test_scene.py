@@ -333,6 +333,9 @@ def test_reprs_show_sizes_and_key_values_not_arrays():
         assert part in text
     assert repr(roll.draws[0]) == ("Draw(indexed mesh of 86,488 vertices, 172,972 triangles, "
                                    "model2world=translate(-23.75, 0, -23.75), shading='lit')")
+    odd = sr.Draw(roll.draws[0].mesh, renormalize=False, output_gamma=2.2, normal_matrix_override=2 * np.eye(3))
+    assert repr(odd).endswith("model2world=identity, shading='lit', normal_matrix_override=[(2, 0, 0), (0, 2, 0), "
+                              "(0, 0, 2)], renormalize=False, output_gamma=2.2)")
     flat = sr.Scene([], camera=np.eye(4), projection=np.eye(4), depth_test=False, srgb=False)
     assert "camera=matrix identity, projection=identity" in repr(flat) and "no depth test, culling, no sRGB" in repr(flat)
     small = figure_scene("fig2-top", width=160, height=90)
