@@ -20,13 +20,35 @@ F32 = np.float32
 GUARD_BAND_PX = 16384
 
 
-def clip_planes(width: int, height: int) -> np.ndarray:
-    """``(6, 4) float32`` planes: near, far, then the x/y guard band (left, right, bottom, top)."""
-    gx = F32(1.0 + 2.0 * GUARD_BAND_PX / width)  # |x_ndc| <= gx  <=>  window x within the band
-    gy = F32(1.0 + 2.0 * GUARD_BAND_PX / height)
-    return np.array(
+#: clipping strategies a correct implementation may use (:func:`clip_planes`)
+CLIP_STRATEGIES = ("guard-band", "six-plane", "homogeneous")
+
+
+def clip_planes(width: int, height: int, strategy: str = "guard-band") -> np.ndarray:
+    """``(6, 4) float32`` planes: near, far, then the x/y guard band (left, right, bottom, top).
+
+    ``strategy`` picks another legal implementation's planes: ``"six-plane"`` clips x and y
+    at the viewport itself (no guard band); ``"homogeneous"`` stands for a rasterizer that
+    clips nothing geometrically and rejects fragments beyond near/far by their depth
+    (``to_window(..., clamp_depth=False)``, ``raster.depth24(..., clip_depth=True)``): its
+    near/far planes lie at ``z_ndc = -2`` and ``+2``, where every fragment is rejected by
+    depth anyway, so they cut nothing that can be seen; they only keep ``w`` away from 0
+    (the guard band's four planes all meet at ``x = y = w = 0``).
+    """
+    if strategy not in CLIP_STRATEGIES:
+        raise ValueError(f"clipping strategy must be one of {CLIP_STRATEGIES}, got {strategy!r}")
+    band = 0 if strategy == "six-plane" else GUARD_BAND_PX
+    gx = F32(1.0 + 2.0 * band / width)  # |x_ndc| <= gx  <=>  window x within the band
+    gy = F32(1.0 + 2.0 * band / height)
+    planes = np.array(
         [[0, 0, 1, 1], [0, 0, -1, 1], [1, 0, 0, gx], [-1, 0, 0, gx], [0, 1, 0, gy], [0, -1, 0, gy]], dtype=F32
     )
+    if strategy == "homogeneous":
+        planes[:2, 3] = 2.0  # z >= -2 w, z <= 2 w
+    return planes
+
+
+_NEAR_FAR = np.array([[0, 0, 1, 1], [0, 0, -1, 1]], dtype=F32)
 
 
 def plane_distances(pos_clip: np.ndarray, planes: np.ndarray) -> np.ndarray:
@@ -42,6 +64,12 @@ def outcodes(pos_clip: np.ndarray, planes: np.ndarray) -> np.ndarray:
     directly (``z + w < 0`` iff ``z < -w``: a rounded sum keeps the exact sum's sign), which
     gives the same bits without forming the (V, P) distances.
     """
+    if not np.array_equal(planes[:2], _NEAR_FAR):  # other planes: test them as they come
+        with np.errstate(invalid="ignore"):
+            outside = plane_distances(pos_clip, planes) < 0
+        finite = np.all(np.isfinite(pos_clip), axis=1)
+        weights = (1 << np.arange(planes.shape[0])).astype(np.uint8)
+        return (outside.astype(np.uint8) @ weights).astype(np.uint8) | ((~finite).view(np.uint8) << np.uint8(7))
     x, y, z, w = (pos_clip[:, i] for i in range(4))
     gx_w, gy_w = planes[2, 3] * w, planes[4, 3] * w
     code = np.zeros(pos_clip.shape[0], dtype=np.uint8)
