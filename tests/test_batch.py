@@ -215,6 +215,29 @@ def test_a_folder_that_is_not_a_batch_folder_is_left_alone(tmp_path, capsys):
     assert (tmp_path / "out" / "fig1-top_8x8.png").read_bytes() == b"mine"
 
 
+def test_a_worker_builds_each_base_once_and_a_figure_travels_as_its_recipe(tmp_path):
+    import pickle
+
+    from softraster.batch.corpus import load_bases, scene_digests
+    from softraster.batch.task import render_entry
+
+    write(tmp_path, (REPO / "scenes" / "cylinder-and-armadillo.toml").read_text(), "scene.toml")
+    m = parse_manifest('[[sweep]]\nscenes = ["fig3-lit-front", "scene.toml"]\nsize = "32x18"\nphi_degrees = [0, 90]\n',
+                       tmp_path)  # fmt: skip
+    bases = load_bases(m)
+    digests = scene_digests(m, bases)
+    assert len(m.entries) == 4 and len(bases) == 2  # one base per (scene, size, mode), not per entry
+    assert len(pickle.dumps(bases[m.entries[0].source])) < 1000  # a figure travels as its recipe, no Armadillo
+    shipped = pickle.loads(pickle.dumps(bases))  # what a worker receives, once
+    figure, file = shipped[m.entries[0].source], shipped[m.entries[2].source]
+    assert figure._scene is None and file._scene is not None  # a scene file's scene travels with its meshes
+    one = render_entry(shipped, m.entries[0], NUMPY, digests[m.entries[0].id])
+    built = figure._scene
+    two = render_entry(shipped, m.entries[1], NUMPY, digests[m.entries[1].id])
+    assert built is not None and figure._scene is built  # the second entry reused the scene built for the first
+    assert one.files["png"] != two.files["png"]  # ... with its own camera
+
+
 # ---- resuming ----------------------------------------------------------------------------
 
 

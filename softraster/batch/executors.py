@@ -50,8 +50,8 @@ def _call_local(fn, args):
 class LocalExecutor:
     """``workers`` worker processes on this machine (default: :func:`usable_cores`).
 
-    Processes start with ``forkserver``: a fresh interpreter, safe whatever threads
-    (Numba's, OpenMP's) the client has started. Each Numba render uses ``cores // workers``
+    Processes start with ``forkserver`` (``spawn`` where there is none): a fresh interpreter,
+    safe whatever threads (Numba's, OpenMP's) the client has started. Each Numba render uses ``cores // workers``
     threads, so the workers together use the cores once.
     """
 
@@ -67,7 +67,8 @@ class LocalExecutor:
 
         pending = dict(enumerate(tasks))  # index -> args, not yet returned
         losses = dict.fromkeys(pending, 0)
-        context = multiprocessing.get_context("forkserver")
+        methods = multiprocessing.get_all_start_methods()
+        context = multiprocessing.get_context("forkserver" if "forkserver" in methods else "spawn")
         while pending:
             pool = ProcessPoolExecutor(min(self.workers, len(pending)), mp_context=context,
                                        initializer=_init_worker, initargs=(bases,))
