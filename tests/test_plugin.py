@@ -400,6 +400,8 @@ def test_examples(softraster_check, which):
 def test_load_baseline_names_what_is_wrong(tmp_path):
     from softraster.testing.baseline import StaleBaseline, baseline_files, load_baseline, save_baseline
 
+    baseline = sys.modules[load_baseline.__module__]  # (pytester's runs above may have re-imported it)
+
     frame = softraster.render(figure_scene(VIEW, **SIZE), tolerance=True)
     stem = tmp_path / "deep" / "check"
     png, npz = save_baseline(stem, frame.color, frame.covered, frame.tolerance, scene_hash="ab" * 32, version="1.0",
@@ -414,6 +416,10 @@ def test_load_baseline_names_what_is_wrong(tmp_path):
     assert load_baseline(tmp_path / "none", scene_hash="ab" * 32, version="1.0", subpixel_bits=8) is None
     with pytest.raises(StaleBaseline, match="its bounds are for 8 sub-pixel bits, the check asks for 4"):
         load_baseline(stem, scene_hash="ab" * 32, version="1.0", subpixel_bits=4)
+    with pytest.MonkeyPatch.context() as m:  # the pipeline or the tolerance model edited, the version not bumped
+        m.setattr(baseline, "reference_code_sha256", lambda: "cd" * 32)
+        with pytest.raises(StaleBaseline, match="the reference's code changed since it was stored"):
+            load_baseline(stem, scene_hash="ab" * 32, version="1.0", subpixel_bits=8)
     npz.write_bytes(b"not a zip")
     with pytest.raises(StaleBaseline, match=r"check.npz is not a readable baseline"):
         load_baseline(stem, scene_hash="ab" * 32, version="1.0", subpixel_bits=8)

@@ -5,17 +5,19 @@ One check's baseline is two files with a common stem::
     STEM.png    the reference's framebuffer, (H, W, 3) uint8 sRGB, row 0 at the top
     STEM.npz    compressed: lower, upper (H, W, 3) uint8 (the admissible colours), reason
                 (H, W) uint8 (why a pixel admits more), covered (H, W) bool, and meta, a JSON
-                string: the scene's content hash, the softraster version, the sub-pixel
-                bits of the bounds, the scene's label, the renderer, the size and the
-                SHA-256 of the PNG's pixels
+                string: the scene's content hash, the softraster version, the hash of the
+                reference's code (:data:`REFERENCE_CODE`), the sub-pixel bits of the
+                bounds, the scene's label, the renderer, the size and the SHA-256 of the
+                PNG's pixels
 
-A stored reference is *used* only while the scene's hash, the softraster version and the
-sub-pixel bits all match and the PNG still holds the pixels it was written with; otherwise
+A stored reference is *used* only while the scene's hash, the softraster version, the
+reference's code and the sub-pixel bits all match and the PNG still holds the pixels it was written with; otherwise
 :func:`load_baseline` says why it is stale, and the caller renders afresh.
 """
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 from dataclasses import dataclass
@@ -27,6 +29,24 @@ from ..tolerance import Tolerance
 
 #: Bumped when the files' layout changes; an older baseline is then stale.
 BASELINE_FORMAT = 1
+#: The modules that make a reference and its bounds (relative to the package): a stored
+#: reference records their hash, so a change of the pipeline or the tolerance model between
+#: two releases (a development checkout) makes it stale as a new version does.
+REFERENCE_CODE = ("pipeline", "tolerance.py", "variants.py", "render.py", "backends/numpy_backend.py", "scene.py",
+                  "vmlib.py", "mesh.py")
+
+
+@functools.lru_cache(maxsize=1)
+def reference_code_sha256() -> str:
+    """SHA-256 of the source of :data:`REFERENCE_CODE` (files in name order)."""
+    root = Path(__file__).resolve().parents[1]
+    h = hashlib.sha256()
+    for name in REFERENCE_CODE:
+        path = root / name
+        for f in sorted(path.rglob("*.py")) if path.is_dir() else [path]:
+            if f.is_file():
+                h.update(f.relative_to(root).as_posix().encode() + b"\0" + f.read_bytes())
+    return h.hexdigest()
 
 
 @dataclass
@@ -67,6 +87,7 @@ def bounds_npz(color, covered, tolerance: Tolerance, *, scene_hash: str, version
         "format": BASELINE_FORMAT, "scene_hash": scene_hash, "softraster_version": version,
         "subpixel_bits": int(tolerance.subpixel_bits), "label": label, "renderer": renderer,
         "width": int(color.shape[1]), "height": int(color.shape[0]), "pixels_sha256": _pixels_sha256(color),
+        "reference_code_sha256": reference_code_sha256(),
     }
     return npz_bytes({"lower": tolerance.lower, "upper": tolerance.upper, "reason": tolerance.reason,
                       "covered": np.asarray(covered, dtype=bool), "meta": np.array(json.dumps(meta, sort_keys=True))})
@@ -143,6 +164,9 @@ def _stale_reason(meta: dict, scene_hash: str, version: str, subpixel_bits: int)
                 f"the scene's is {scene_hash[:12]}...)")
     if meta.get("softraster_version") != version:
         return f"it was made by softraster {meta.get('softraster_version')}, this is {version}"
+    if meta.get("reference_code_sha256") != reference_code_sha256():
+        return ("the reference's code changed since it was stored (softraster's pipeline or tolerance model, "
+                "within one version)")
     if meta.get("subpixel_bits") != subpixel_bits:
         return f"its bounds are for {meta.get('subpixel_bits')} sub-pixel bits, the check asks for {subpixel_bits}"
     return ""
