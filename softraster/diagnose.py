@@ -219,6 +219,11 @@ def _same_direction(a: np.ndarray, b: np.ndarray) -> bool:
     return np.allclose(a / np.linalg.norm(a), b / np.linalg.norm(b), rtol=0, atol=1e-7)
 
 
+def _every_draw(scene: Scene, **changes) -> Scene:
+    """``scene`` with the same ``Draw`` fields changed in every draw."""
+    return scene.replace(draws=[dataclasses.replace(d, **changes) for d in scene.draws])
+
+
 def _with_normal_matrices(scene: Scene, wrong: Callable) -> Scene | None:
     """Every draw uploads ``wrong(draw)`` as uNormalMatrix; None if that changes no draw."""
     draws = [dataclasses.replace(d, normal_matrix_override=wrong(d)) for d in scene.draws]
@@ -245,16 +250,14 @@ def _normal_transpose(scene):
           "the fragment shader does not renormalise the interpolated normal",
           "normalize(v2fNormal) in the fragment shader")
 def _not_renormalized(scene):
-    return scene.replace(draws=[dataclasses.replace(d, renormalize=False) for d in scene.draws]) if scene.draws else None
+    return _every_draw(scene, renormalize=False) if scene.draws else None
 
 
 @_mistake("program", "shader-gamma",
           "the fragment shader gamma-encodes its output (pow(c, 1/2.2)) and the sRGB framebuffer encodes it again",
           "drop the pow: GL_FRAMEBUFFER_SRGB does the encoding")
 def _shader_gamma(scene):
-    if not (scene.srgb and scene.draws):
-        return None
-    return scene.replace(draws=[dataclasses.replace(d, output_gamma=2.2) for d in scene.draws])
+    return _every_draw(scene, output_gamma=2.2) if scene.srgb and scene.draws else None
 
 
 def _with_light(scene: Scene, direction, normalize: bool) -> Scene | None:
