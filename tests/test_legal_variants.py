@@ -311,6 +311,10 @@ def test_float64_shading_keeps_float64_until_the_output_clamp():
     assert shade.perspective_weights(bary, inv_w).dtype == np.float32
     w64 = shade.perspective_weights(bary, inv_w, np.float64)
     assert w64.dtype == np.float64 and abs(w64.sum() - 1) < 1e-15
+    corners = np.float32([[[0.2, 0.4, 0.6, 0, 0, 1], [0.9, 0.1, 0.3, 0, 1, 0], [0.5, 0.5, 0.5, 1, 0, 0]]])
+    v = shade.interpolate(w64, corners.astype(np.float64))
+    lit = shade.shade_lit(v[:, :3], v[:, 3:], sr.DirectionalLight())
+    assert v.dtype == lit.dtype == np.float64 and output.clamp01(lit).dtype == np.float32
 
 
 def test_set_up_corners_float_uses_the_unsnapped_corners():
