@@ -79,7 +79,7 @@ class Draw:
     (``glDrawArrays``). ``shading`` is ``"lit"`` (``default.frag``) or ``"normals"`` (the
     exercise's debug shader, section 1.2).
 
-    Two fields describe a program that differs from the seed's, for
+    Three fields describe a program that differs from the seed's, for
     :mod:`softraster.diagnose` to render a known mistake; their defaults are the seed's:
     ``normal_matrix_override`` (3, 3) is uploaded as ``uNormalMatrix`` instead of the inverse
     transpose of ``model2world``'s upper 3x3; ``renormalize=False`` drops the fragment
