@@ -284,6 +284,35 @@ def test_an_interrupted_run_keeps_what_it_wrote_and_the_next_finishes_the_rest(c
     assert folder_bytes(out) == folder_bytes(first)
 
 
+def test_ctrl_c_keeps_what_was_written_and_exits_130(tmp_path):
+    """A real SIGINT to the command's process group (as a terminal's Ctrl-C) mid-run."""
+    import subprocess
+    import sys
+
+    path = write(tmp_path, '[[sweep]]\nscenes = ["fig3-lit-front"]\nsize = "320x180"\nphi_degrees = '
+                           + str(list(range(0, 360, 15))) + '\n')
+    out = tmp_path / "out"
+    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+    proc = subprocess.Popen([sys.executable, "-m", "softraster", "batch", str(path), "-o", str(out), "--backend", "numpy",
+                             "--workers", "2"], stderr=subprocess.PIPE, text=True, env=env, start_new_session=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))  # fmt: skip
+    lines = []
+    for line in proc.stderr:  # the first entry has come back: the run is under way
+        lines.append(line)
+        if line.startswith("[1/24]"):
+            os.killpg(proc.pid, signal.SIGINT)
+            break
+    rest = proc.stderr.read()
+    assert proc.wait(timeout=120) == 130, "".join(lines) + rest
+    assert "softraster: interrupted" in rest
+    recorded = [r["id"] for r in json.loads((out / "index.json").read_text())["entries"]]
+    assert 1 <= len(recorded) < 24
+    names = {p.name for p in out.iterdir()}
+    assert {f"{i}.png" for i in recorded} <= names and not [n for n in names if n.startswith(".")]  # no partial file
+    outcome = render_corpus(load_manifest(path), out, LocalExecutor(2), NUMPY)
+    assert sorted(outcome.skipped) == sorted(recorded) and len(outcome.rendered) == 24 - len(recorded)
+
+
 def test_an_edited_scene_file_makes_its_entries_stale(tmp_path):
     scene = write(tmp_path, (REPO / "scenes" / "cylinder-and-armadillo.toml").read_text(), "scene.toml")
     path = write(tmp_path, '[[sweep]]\nscenes = ["scene.toml", "fig1-top"]\nsize = "48x27"\n')

@@ -5,9 +5,10 @@ An executor runs ``fn(bases, *args)`` for every ``args`` of a list and yields
 exception it raised. ``bases`` goes to each worker once and stays there. Both call the
 same task functions (:mod:`softraster.batch.task`), so their outputs are byte-identical.
 
-A worker lost mid-run (killed, out of memory) costs only the tasks it held: they run
-again elsewhere (Dask's scheduler does it; the local executor starts a fresh pool and
-resubmits what had not come back), up to :data:`MAX_LOSSES` times per task.
+A worker lost mid-run (killed, out of memory) costs only unfinished tasks, which run
+again: on Dask those the worker held (the scheduler reruns them elsewhere); locally those
+running or queued when it died, since a dead worker breaks Python's process pool (a fresh
+pool takes them). A task lost :data:`MAX_LOSSES` times is reported as failed.
 """
 
 from __future__ import annotations
