@@ -30,11 +30,6 @@ REQUIRED_BY = {"gl": REQUIRE_GL, "browser": REQUIRE_BROWSER, "dask": REQUIRE_DAS
 REQUIRED_IN_CI = ("dask",)
 
 
-def gl_required() -> bool:
-    """``SOFTRASTER_REQUIRE_GL=1``: GL tests may not skip (CI sets it)."""
-    return os.environ.get(REQUIRE_GL) == "1"
-
-
 def required(marker: str) -> bool:
     """May a test marked ``marker`` not skip here? (see the module docs)"""
     return os.environ.get(REQUIRED_BY[marker]) == "1" or (marker in REQUIRED_IN_CI and os.environ.get("CI", "").lower() == "true")
