@@ -476,7 +476,7 @@ def _unsnapped_codes(scene: Scene, bt, idx: np.ndarray) -> np.ndarray:
     xw = win.x_win[corners].astype(np.float64)
     yw = scene.height - win.y_win[corners].astype(np.float64)
     pix = bt.frags.pix[idx]
-    bary = tol._bary_float(pix % scene.width + 0.5, pix // scene.width + 0.5, xw, yw)
+    bary = raster.point_barycentrics(pix % scene.width + 0.5, pix // scene.width + 0.5, xw, yw)
     v = shade.interpolate(shade.perspective_weights(np.nan_to_num(bary), win.inv_w[corners]),
                           bt.geom.varyings_at(corners))
     return tol._code_units(output.clamp01(fragment_shader(scene, bt.draw)(v)), scene.srgb)
