@@ -113,8 +113,9 @@ class Candidate:
         reference's sub-pixel steps (1/256 px), positive inside: a near miss is negative
     depth_lo, depth_hi : the window depths a correct implementation may give it
     code_lo, code_hi : per channel, the unrounded 8-bit codes its colour spans over the
-        attribute set-up variants (snapped corners with sample jitter, unsnapped corners,
-        the other grid's corners)
+        attribute set-up variants :func:`~softraster.tolerance._code_range` evaluates
+        (snapped corners with sample jitter, unsnapped corners, every snapping the
+        implementation under test may reach)
     code_unsnapped : the code with the attributes set up on the unsnapped corners (as
         llvmpipe does), for comparison with the reference's
     """
