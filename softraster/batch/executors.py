@@ -17,6 +17,8 @@ import warnings
 
 #: A task whose worker dies this many times is reported as failed, not retried again.
 MAX_LOSSES = 3
+#: How long to wait for a Dask scheduler to answer.
+CONNECT_TIMEOUT_S = 10
 
 
 def usable_cores() -> int:
@@ -48,8 +50,8 @@ def _call_local(fn, args):
 class LocalExecutor:
     """``workers`` worker processes on this machine (default: :func:`usable_cores`).
 
-    Processes start with ``forkserver``: a fresh interpreter, safe whatever threads
-    (Numba's, OpenMP's) the client has started. Each Numba render uses ``cores // workers``
+    Processes start with ``forkserver`` (``spawn`` where there is none): a fresh interpreter,
+    safe whatever threads (Numba's, OpenMP's) the client has started. Each Numba render uses ``cores // workers``
     threads, so the workers together use the cores once.
     """
 
@@ -65,7 +67,8 @@ class LocalExecutor:
 
         pending = dict(enumerate(tasks))  # index -> args, not yet returned
         losses = dict.fromkeys(pending, 0)
-        context = multiprocessing.get_context("forkserver")
+        methods = multiprocessing.get_all_start_methods()
+        context = multiprocessing.get_context("forkserver" if "forkserver" in methods else "spawn")
         while pending:
             pool = ProcessPoolExecutor(min(self.workers, len(pending)), mp_context=context,
                                        initializer=_init_worker, initargs=(bases,))
@@ -127,8 +130,11 @@ class DaskExecutor:
             self.client = Client(self._cluster)
             self.description = f"a local Dask cluster of {n} worker process{'es' if n != 1 else ''}"
         else:
+            if workers:
+                raise ValueError(f"--workers sets a local cluster's size; the cluster at {address} has the workers "
+                                 "its 'dask worker' commands started")
             try:
-                self.client = Client(address, timeout=30)
+                self.client = Client(address, timeout=CONNECT_TIMEOUT_S)
             except OSError as exc:
                 raise ValueError(f"cannot reach the Dask scheduler at {address}: {exc}") from None
             self.description = f"the Dask cluster at {address}"
