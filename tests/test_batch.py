@@ -215,6 +215,29 @@ def test_a_folder_that_is_not_a_batch_folder_is_left_alone(tmp_path, capsys):
     assert (tmp_path / "out" / "fig1-top_8x8.png").read_bytes() == b"mine"
 
 
+def test_a_worker_builds_each_base_once_and_a_figure_travels_as_its_recipe(tmp_path):
+    import pickle
+
+    from softraster.batch.corpus import load_bases, scene_digests
+    from softraster.batch.task import render_entry
+
+    write(tmp_path, (REPO / "scenes" / "cylinder-and-armadillo.toml").read_text(), "scene.toml")
+    m = parse_manifest('[[sweep]]\nscenes = ["fig3-lit-front", "scene.toml"]\nsize = "32x18"\nphi_degrees = [0, 90]\n',
+                       tmp_path)  # fmt: skip
+    bases = load_bases(m)
+    digests = scene_digests(m, bases)
+    assert len(m.entries) == 4 and len(bases) == 2  # one base per (scene, size, mode), not per entry
+    assert len(pickle.dumps(bases[m.entries[0].source])) < 1000  # a figure travels as its recipe, no Armadillo
+    shipped = pickle.loads(pickle.dumps(bases))  # what a worker receives, once
+    figure, file = shipped[m.entries[0].source], shipped[m.entries[2].source]
+    assert figure._scene is None and file._scene is not None  # a scene file's scene travels with its meshes
+    one = render_entry(shipped, m.entries[0], NUMPY, digests[m.entries[0].id])
+    built = figure._scene
+    two = render_entry(shipped, m.entries[1], NUMPY, digests[m.entries[1].id])
+    assert built is not None and figure._scene is built  # the second entry reused the scene built for the first
+    assert one.files["png"] != two.files["png"]  # ... with its own camera
+
+
 # ---- resuming ----------------------------------------------------------------------------
 
 
@@ -259,6 +282,35 @@ def test_an_interrupted_run_keeps_what_it_wrote_and_the_next_finishes_the_rest(c
     outcome = render_corpus(load_manifest(path), out, LocalExecutor(2), NUMPY)
     assert sorted(outcome.skipped) == sorted(recorded) and sorted(outcome.rendered + recorded) == sorted(IDS)
     assert folder_bytes(out) == folder_bytes(first)
+
+
+def test_ctrl_c_keeps_what_was_written_and_exits_130(tmp_path):
+    """A real SIGINT to the command's process group (as a terminal's Ctrl-C) mid-run."""
+    import subprocess
+    import sys
+
+    path = write(tmp_path, '[[sweep]]\nscenes = ["fig3-lit-front"]\nsize = "320x180"\nphi_degrees = '
+                           + str(list(range(0, 360, 15))) + '\n')
+    out = tmp_path / "out"
+    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+    proc = subprocess.Popen([sys.executable, "-m", "softraster", "batch", str(path), "-o", str(out), "--backend", "numpy",
+                             "--workers", "2"], stderr=subprocess.PIPE, text=True, env=env, start_new_session=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))  # fmt: skip
+    lines = []
+    for line in proc.stderr:  # the first entry has come back: the run is under way
+        lines.append(line)
+        if line.startswith("[1/24]"):
+            os.killpg(proc.pid, signal.SIGINT)
+            break
+    rest = proc.stderr.read()
+    assert proc.wait(timeout=120) == 130, "".join(lines) + rest
+    assert "softraster: interrupted" in rest
+    recorded = [r["id"] for r in json.loads((out / "index.json").read_text())["entries"]]
+    assert 1 <= len(recorded) < 24
+    names = {p.name for p in out.iterdir()}
+    assert {f"{i}.png" for i in recorded} <= names and not [n for n in names if n.startswith(".")]  # no partial file
+    outcome = render_corpus(load_manifest(path), out, LocalExecutor(2), NUMPY)
+    assert sorted(outcome.skipped) == sorted(recorded) and len(outcome.rendered) == 24 - len(recorded)
 
 
 def test_an_edited_scene_file_makes_its_entries_stale(tmp_path):

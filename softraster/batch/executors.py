@@ -5,9 +5,10 @@ An executor runs ``fn(bases, *args)`` for every ``args`` of a list and yields
 exception it raised. ``bases`` goes to each worker once and stays there. Both call the
 same task functions (:mod:`softraster.batch.task`), so their outputs are byte-identical.
 
-A worker lost mid-run (killed, out of memory) costs only the tasks it held: they run
-again elsewhere (Dask's scheduler does it; the local executor starts a fresh pool and
-resubmits what had not come back), up to :data:`MAX_LOSSES` times per task.
+A worker lost mid-run (killed, out of memory) costs only unfinished tasks, which run
+again: on Dask those the worker held (the scheduler reruns them elsewhere); locally those
+running or queued when it died, since a dead worker breaks Python's process pool (a fresh
+pool takes them). A task lost :data:`MAX_LOSSES` times is reported as failed.
 """
 
 from __future__ import annotations
@@ -50,8 +51,8 @@ def _call_local(fn, args):
 class LocalExecutor:
     """``workers`` worker processes on this machine (default: :func:`usable_cores`).
 
-    Processes start with ``forkserver``: a fresh interpreter, safe whatever threads
-    (Numba's, OpenMP's) the client has started. Each Numba render uses ``cores // workers``
+    Processes start with ``forkserver`` (``spawn`` where there is none): a fresh interpreter,
+    safe whatever threads (Numba's, OpenMP's) the client has started. Each Numba render uses ``cores // workers``
     threads, so the workers together use the cores once.
     """
 
@@ -67,7 +68,8 @@ class LocalExecutor:
 
         pending = dict(enumerate(tasks))  # index -> args, not yet returned
         losses = dict.fromkeys(pending, 0)
-        context = multiprocessing.get_context("forkserver")
+        methods = multiprocessing.get_all_start_methods()
+        context = multiprocessing.get_context("forkserver" if "forkserver" in methods else "spawn")
         while pending:
             pool = ProcessPoolExecutor(min(self.workers, len(pending)), mp_context=context,
                                        initializer=_init_worker, initargs=(bases,))
