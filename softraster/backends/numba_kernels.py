@@ -42,7 +42,9 @@ matrices; draw ``b``'s vertex ``v`` is entry ``b V + v`` of ``xy`` and ``key``).
 does one range of its work items (its first two arguments) and releases the GIL
 (``nogil``): :mod:`~softraster.backends.numba_backend` calls it from several threads at once
 on disjoint ranges. (Numba's ``parallel=True`` would do the same with twice the compile
-time, and its threads spin while they wait, which costs a loaded machine dearly.) The
+time, and its threads spin while they wait, which costs a loaded machine dearly.) The small
+helpers are inlined by Numba (``inline="always"``): left to LLVM, the raster and shade loops
+run 3-5 times slower. The
 results are deterministic: vertices and triangles are split into fixed ranges that write
 disjoint outputs, and pixels into interleaved horizontal bands, each band visiting the
 draws in order and each draw's triangles in submission order. The depth
@@ -57,8 +59,11 @@ kernel has one signature.
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 from numba import njit
+from numba.core.errors import NumbaPerformanceWarning
 
 from ..pipeline.depth import SEQ_BITS, SEQ_LIMIT
 from ..pipeline.raster import DEPTH_MAX
@@ -89,6 +94,13 @@ REC_COLUMNS = 5
 #: and ``to_window``'s validity limits ``width / 2 + guard_px + 1`` (exact in float32).
 VIEW_GX, VIEW_GY, VIEW_HALF_W, VIEW_HALF_H, VIEW_LIM_X, VIEW_LIM_Y = range(6)
 
+#: ``parallel=True`` on the raster and shade kernels, for Numba's loop passes only (their loops
+#: are serial ``range``s; the threads are the backend's): with them these loops run about 3
+#: times faster. Numba warns that nothing was parallelised; that is the intent.
+_LOOP_PASSES = True
+warnings.filterwarnings("ignore", message=r"\s*The keyword argument 'parallel=True' was specified but no transformation",
+                        category=NumbaPerformanceWarning)
+
 _SEQ_SHIFT = np.uint64(SEQ_BITS)
 _SEQ_TOP = np.uint64(SEQ_LIMIT - 1)
 _DEPTH_MAX_F = float(DEPTH_MAX)
@@ -97,7 +109,7 @@ _DEPTH_MAX_F = float(DEPTH_MAX)
 # ---- scalar helpers with NumPy's exact semantics ------------------------------------------
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def np_maximum(a, b):
     """``np.maximum(a, b)`` for scalars: NaN propagates, ``maximum(0, -0.0)`` is ``-0.0``."""
     if a > b or a != a:
@@ -105,7 +117,7 @@ def np_maximum(a, b):
     return b
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def np_clip(x, lo, hi):
     """``np.clip(x, lo, hi)`` for scalars: NaN passes through, ``clip(-0.0, 0, 1)`` is ``-0.0``."""
     if x < lo:
@@ -115,7 +127,7 @@ def np_clip(x, lo, hi):
     return x
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def clamp01(c):
     """Twin of ``output.clamp01`` for one float32: NaN becomes +0, then clip to [0, 1]."""
     if c != c:
@@ -123,7 +135,7 @@ def clamp01(c):
     return np_clip(c, np.float32(0.0), np.float32(1.0))
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _chunk(i, n_items, n_chunks):
     """``[lo, hi)`` of chunk ``i`` when ``n_items`` are cut into ``n_chunks`` even ranges."""
     return (i * n_items) // n_chunks, ((i + 1) * n_items) // n_chunks
@@ -132,7 +144,7 @@ def _chunk(i, n_items, n_chunks):
 # ---- stage 1-3, per vertex -----------------------------------------------------------------
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _clip_position(x, y, z, m, r):
     """Row ``r`` of ``vertex.transform_positions``: ``((m0 x + m1 y) + m2 z) + m3``, float32."""
     return ((m[r, 0] * x + m[r, 1] * y) + m[r, 2] * z) + m[r, 3]
@@ -241,7 +253,7 @@ def vertex_flags(v, px, py, pz, m, view):
     return flags
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def window_depth(v, n_vert, px, py, pz, mats, extra_depth):
     """``(z_win, inv_w)`` float32 of batch vertex ``v`` (draw ``v // V``'s vertex ``v % V``):
     twin of ``setup.to_window``'s ``np.clip(z_win, 0, 1)`` and ``1 / w``. Vertices that
@@ -259,13 +271,13 @@ def window_depth(v, n_vert, px, py, pz, mats, extra_depth):
 # ---- stage 2-3, per triangle ---------------------------------------------------------------
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _corners(indices, t, base):
     """Primitive assembly (``vertex.assemble_triangles``): batch vertices of triangle ``t``."""
     return base + np.int64(indices[3 * t]), base + np.int64(indices[3 * t + 1]), base + np.int64(indices[3 * t + 2])
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _box(p0, p1, p2, width, height):
     """Twin of ``setup.pixel_bbox`` (``centre_range`` of the corners' min and max) from the
     corners' ``xy`` words: ``(x0, x1, y0, y1)``, inclusive, empty where ``x0 > x1``."""
@@ -408,7 +420,7 @@ def setup_pieces(corners, xy, width, height, cull_back_faces, pieces):
 # ---- stage 4-5: coverage, depth, depth test ------------------------------------------------
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _edge(xs, ys, xe, ye):
     """The edge from corner ``(xs, ys)`` to ``(xe, ye)`` as ``(a, b, c, bias)``, int64: twin of
     ``setup.edge_coefficients`` (``E = a Px + b Py + c``; llvmpipe's tie rule: an edge that runs
@@ -419,13 +431,13 @@ def _edge(xs, ys, xe, ye):
     return -dy, dx, dy * xs - dx * ys, bias
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _doubled_area(xa, ya, xb, yb, xc, yc):
     """Twin of ``setup.doubled_area`` for one triangle (int64)."""
     return (xb - xa) * (yc - ya) - (yb - ya) * (xc - xa)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _record(s, n_mesh_rec, n_tri, rec, indices, n_vert, pieces):
     """Corners (swapped as set up), draw in the batch and triangle index of record ``s``: a
     mesh triangle (``s < B T``, entry ``s`` of ``rec``) or a piece (``pieces[s - B T]``)."""
@@ -442,7 +454,7 @@ def _record(s, n_mesh_rec, n_tri, rec, indices, n_vert, pieces):
             np.int64(pieces[j, REC_DRAW]), np.int64(pieces[j, REC_TRI]))
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(cache=True, nogil=True, parallel=_LOOP_PASSES, error_model="numpy")
 def rasterize(lo_group, hi_group, indices, n_tri, xy, rec, rec_count, pieces, piece_start, px, py, pz, mats, extra_depth,
               first_seq, depth_test, width, height, band_shift, batch_id, clear_key, key, winner, stamp, won, won_start,
               won_count, touched, touched_start, touched_count):
@@ -552,14 +564,14 @@ def rasterize(lo_group, hi_group, indices, n_tri, xy, rec, rec_count, pieces, pi
 # ---- stage 6: fragment shading of the pixels a batch won -----------------------------------
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _normalize3(x, y, z):
     """Twin of ``vertex.normalize_rows`` for one float32 row."""
     length = np.sqrt((x * x + y * y) + z * z)
     return x / length, y / length, z / length
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _varyings(v, n_vert, n_batch_vert, b, colors, normals, nms, extra_var):
     """v2fColor and v2fNormal of batch vertex ``v`` (of draw ``b``): a mesh vertex (``colors``
     as is, and the twin of ``vertex.transform_normals``) or one that clipping made."""
@@ -576,7 +588,7 @@ def _varyings(v, n_vert, n_batch_vert, b, colors, normals, nms, extra_var):
     return extra_var[e, 0], extra_var[e, 1], extra_var[e, 2], extra_var[e, 3], extra_var[e, 4], extra_var[e, 5]
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(cache=True, nogil=True, parallel=_LOOP_PASSES, error_model="numpy")
 def shade_pixels(lo_group, hi_group, indices, n_tri, xy, rec, pieces, winner, won, won_start, won_count, px, py, pz, mats,
                  extra_depth, first_seq, width, colors, normals, nms, extra_var, lit, light_dir, diffuse, ambient,
                  linear, primitive):
