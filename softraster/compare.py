@@ -114,8 +114,8 @@ def _read_npy(path: Path, f) -> np.ndarray:
         if version not in _NPY_HEADER_READERS:
             raise ValueError(f"unsupported .npy format version {version[0]}.{version[1]}")
         shape, fortran, dtype = _NPY_HEADER_READERS[version](f)  # headers of at most 10,000 bytes
-    except (ValueError, OSError, EOFError, SyntaxError, TypeError) as exc:
-        raise ImageFormatError(f"{path}: not a readable .npy file ({exc})") from None
+    except Exception as exc:  # numpy parses the header as Python literals: tokenize, ast, ... errors
+        raise ImageFormatError(f"{path}: not a readable .npy file ({type(exc).__name__}: {exc})") from None
     if dtype != np.uint8:
         raise ImageFormatError(f"{path}: expected uint8 pixels, got dtype {dtype} with shape {shape}")
     if len(shape) in (2, 3):
@@ -155,7 +155,7 @@ def _read_picture(path: Path, f) -> np.ndarray:
 
     head = f.read(26)
     f.seek(0)
-    if head[:8] == b"\x89PNG\r\n\x1a\n" and head[12:16] == b"IHDR":
+    if len(head) == 26 and head[:8] == b"\x89PNG\r\n\x1a\n" and head[12:16] == b"IHDR":
         _png_header(path, head)
     try:
         with warnings.catch_warnings():
@@ -236,32 +236,192 @@ def position_deviation_compare(a, b, threshold: int = 0, deviation: int = 0) -> 
         Largest accepted per-channel difference (a difference equal to it passes).
     deviation : int >= 0
         Chebyshev search radius in pixels; 0 compares each pixel with its own position only.
+        Any size is allowed: a radius beyond the image is the whole image in that direction.
 
     Returns
     -------
     unmatched_a, unmatched_b : (H, W) bool ndarrays
         Pixels of ``a`` with no match in ``b``, and pixels of ``b`` with no match in ``a``.
         dEQP's failing pixels are ``unmatched_a | unmatched_b``.
+
+    Notes
+    -----
+    dEQP searches each pixel's whole window, ``(2D + 1)**2`` comparisons a pixel. Here the
+    answer is the same but most pixels are settled without a search: a pixel equal within
+    ``threshold`` at its own position is matched; a pixel with a channel outside the range
+    (minimum and maximum, less and plus ``threshold``) of the other image's window is
+    unmatched, and those ranges are sliding-window minima and maxima computed separably in
+    time independent of ``D`` (van Herk / Gil-Werman). Only the remaining pixels are searched,
+    nearest offsets first, each until its first match.
     """
     a, b = _check_pair(a, b)
     threshold = _non_negative_int(threshold, "threshold")
     deviation = _non_negative_int(deviation, "deviation")
     h, w = a.shape[:2]
-    # a radius beyond the image adds no candidates; clipping it only saves work
-    deviation = min(deviation, max(h, w) - 1)
+    # a radius beyond the image adds no candidates: clip it per axis
+    ry, rx = min(deviation, h - 1), min(deviation, w - 1)
     a16, b16 = a.astype(np.int16), b.astype(np.int16)
-    matched_a = np.zeros((h, w), dtype=bool)
-    matched_b = np.zeros((h, w), dtype=bool)
-    # Loop over offsets only. |a[p] - b[p + o]| is symmetric, so one comparison per offset
-    # marks a[p] as matched (via b[p + o]) and b[p + o] as matched (via a[p]).
-    for dy in range(-deviation, deviation + 1):
-        for dx in range(-deviation, deviation + 1):
-            ya, yb = slice(max(0, -dy), h - max(0, dy)), slice(max(0, dy), h + min(0, dy))
-            xa, xb = slice(max(0, -dx), w - max(0, dx)), slice(max(0, dx), w + min(0, dx))
-            close = (np.abs(a16[ya, xa] - b16[yb, xb]) <= threshold).all(axis=2)
-            matched_a[ya, xa] |= close
-            matched_b[yb, xb] |= close
-    return ~matched_a, ~matched_b
+    return _unmatched(a16, b16, threshold, ry, rx), _unmatched(b16, a16, threshold, ry, rx)
+
+
+# comparisons per step of the sparse search (bounds its temporary arrays, about 10 MB)
+_SEARCH_BATCH = 1 << 20
+# rings of offsets every pending pixel tries before the search picks its cheaper way
+_NEAR_RINGS = 3
+
+
+def _ring_offsets(ry: int, rx: int) -> tuple[np.ndarray, np.ndarray]:
+    """``(dy, dx)``: the window's offsets but ``(0, 0)``, ring by ring (Chebyshev distance 1, 2, ...)."""
+    dy, dx = np.meshgrid(np.arange(-ry, ry + 1), np.arange(-rx, rx + 1), indexing="ij")
+    dy, dx = dy.ravel(), dx.ravel()
+    order = np.argsort(np.maximum(np.abs(dy), np.abs(dx)), kind="stable")[1:]
+    return dy[order], dx[order]
+
+
+def _shifted(h: int, w: int, oy: int, ox: int):
+    """Slices ``(rows of p, cols of p, rows of p + o, cols of p + o)`` for offset ``o`` inside the image."""
+    return (slice(max(0, -oy), h - max(0, oy)), slice(max(0, -ox), w - max(0, ox)),
+            slice(max(0, oy), h + min(0, oy)), slice(max(0, ox), w + min(0, ox)))  # fmt: skip
+
+
+def _unmatched(a16: np.ndarray, b16: np.ndarray, threshold: int, ry: int, rx: int) -> np.ndarray:
+    """``(H, W) bool``: pixels of ``a16`` with no pixel of ``b16`` within the window and threshold.
+
+    ``a16, b16 : (H, W, 3) int16``; the window is ``ry`` rows and ``rx`` columns either way.
+    """
+    h, w = a16.shape[:2]
+    unmatched = ~(np.abs(a16 - b16) <= threshold).all(axis=2)
+    if not (ry or rx) or not unmatched.any():
+        return unmatched
+    lo = _window_extreme(_window_extreme(b16, ry, 0, np.minimum, 255), rx, 1, np.minimum, 255)
+    hi = _window_extreme(_window_extreme(b16, ry, 0, np.maximum, 0), rx, 1, np.maximum, 0)
+    searched = unmatched & ((a16 >= lo - threshold) & (a16 <= hi + threshold)).all(axis=2)
+    pending = searched.copy()
+    k, count = 0, int(pending.sum())
+    if count * 16 > h * w:  # many pending: compare whole shifted images, nearest offsets first
+        dy, dx = _ring_offsets(ry, rx)
+        while count * 16 > h * w and k < dy.size:
+            ya, xa, yb, xb = _shifted(h, w, int(dy[k]), int(dx[k]))
+            pending[ya, xa] &= ~(np.abs(a16[ya, xa] - b16[yb, xb]) <= threshold).all(axis=2)
+            k, count = k + 1, int(pending.sum())
+    # few pending: only they are searched; first the nearest rings, where most find their match,
+    # then each the cheaper way: the remaining offsets, or the pixels of a similar colour
+    ys, xs = np.nonzero(pending)
+    near_y, near_x = _ring_offsets(min(ry, _NEAR_RINGS), min(rx, _NEAR_RINGS))
+    if k < near_y.size:  # (the whole-image phase may have tried some, in another order within a ring)
+        ys, xs = _scan_offsets(a16, b16, threshold, pending, ys, xs, near_y, near_x)
+        k = near_y.size  # the first k offsets of _ring_offsets(ry, rx) are these, as a set
+    offsets = (2 * ry + 1) * (2 * rx + 1) - 1
+    if ys.size and k < offsets:
+        counts, starts, lengths, order = _similar_counts(b16, a16[ys, xs], threshold)
+        by_colour = counts <= offsets - k
+        cy, cx = ys[by_colour], xs[by_colour]
+        found = _match_by_colour(b16, cy, cx, a16[cy, cx], threshold, ry, rx, starts[by_colour], lengths[by_colour], order)
+        pending[cy[found], cx[found]] = False
+        if not by_colour.all():
+            dy, dx = _ring_offsets(ry, rx)  # the same nearest rings first: skip the k already tried
+            _scan_offsets(a16, b16, threshold, pending, ys[~by_colour], xs[~by_colour], dy[k:], dx[k:])
+    return unmatched & ~(searched & ~pending)  # a searched pixel no longer pending found its match
+
+
+def _scan_offsets(a16, b16, threshold, pending, ys, xs, dy, dx):
+    """Look for matches of the pixels ``(ys, xs)`` of ``a16`` at the offsets ``(dy, dx)`` in order;
+    clear ``pending`` where found. Returns the pixels still unmatched."""
+    h, w = a16.shape[:2]
+    colours = a16[ys, xs]
+    k = 0
+    while ys.size and k < dy.size:
+        n = max(1, _SEARCH_BATCH // ys.size)  # offsets this step, for every pending pixel
+        yy, xx = ys + dy[k : k + n, None], xs + dx[k : k + n, None]  # (n, P)
+        inside = (yy >= 0) & (yy < h) & (xx >= 0) & (xx < w)
+        near = b16[np.clip(yy, 0, h - 1), np.clip(xx, 0, w - 1)]  # (n, P, 3)
+        found = ((np.abs(near - colours) <= threshold).all(axis=2) & inside).any(axis=0)
+        pending[ys[found], xs[found]] = False
+        ys, xs, colours = ys[~found], xs[~found], colours[~found]
+        k += n
+    return ys, xs
+
+
+def _colour_cells(c16: np.ndarray, threshold: int) -> np.ndarray:
+    """Cell coordinates ``(..., 3) int64`` of colours in a grid of side ``threshold + 1``: a colour
+    within ``threshold`` of another lies in the same cell or a neighbouring one on each channel."""
+    return c16.astype(np.int64) // (threshold + 1)
+
+
+def _similar_counts(b16: np.ndarray, colours: np.ndarray, threshold: int):
+    """How many pixels of ``b16`` lie in the 27 colour cells around each of ``colours`` ``(P, 3)``.
+
+    Returns ``(counts (P,), starts (P, 27), lengths (P, 27), order (N,))``: ``order`` sorts the
+    pixels of ``b16`` (flat indices) by cell; cell ``j`` around colour ``p`` is
+    ``order[starts[p, j] : starts[p, j] + lengths[p, j]]``.
+    """
+    side = 256 // (threshold + 1) + 2  # cells per channel, with room for the -1 / +1 neighbours
+    cells = _colour_cells(b16.reshape(-1, 3), threshold) + 1
+    key = (cells[:, 0] * side + cells[:, 1]) * side + cells[:, 2]
+    order = np.argsort(key, kind="stable")
+    sorted_key = key[order]
+    steps = np.array([(i, j, l) for i in (-1, 0, 1) for j in (-1, 0, 1) for l in (-1, 0, 1)])  # (27, 3)
+    around = _colour_cells(colours, threshold)[:, None, :] + 1 + steps  # (P, 27, 3)
+    near_key = (around[..., 0] * side + around[..., 1]) * side + around[..., 2]
+    starts = np.searchsorted(sorted_key, near_key, side="left")
+    lengths = np.searchsorted(sorted_key, near_key, side="right") - starts
+    return lengths.sum(axis=1), starts, lengths, order
+
+
+def _match_by_colour(b16, ys, xs, colours, threshold, ry, rx, starts, lengths, order) -> np.ndarray:
+    """``(P,) bool``: some pixel of ``b16`` of a colour near ``colours[p]`` lies in ``p``'s window.
+
+    Checks every pixel of ``b16`` in the 27 colour cells around each colour (``starts``,
+    ``lengths``, ``order`` from :func:`_similar_counts`), in batches of bounded size.
+    """
+    w = b16.shape[1]
+    found = np.zeros(ys.size, dtype=bool)
+    flat_b = b16.reshape(-1, 3)
+    cum = np.cumsum(lengths.sum(axis=1))
+    first = 0
+    while first < ys.size:
+        done = int(cum[first - 1]) if first else 0
+        last = max(first + 1, int(np.searchsorted(cum, done + _SEARCH_BATCH, side="right")))
+        l, st = lengths[first:last].ravel(), starts[first:last].ravel()
+        owner = np.repeat(np.repeat(np.arange(first, last), 27), l)
+        # every index st_j, st_j + 1, ..., st_j + l_j - 1 of the pairs, flattened
+        q = order[np.repeat(st - np.cumsum(l) + l, l) + np.arange(int(l.sum()))]
+        qy, qx = q // w, q % w
+        ok = ((np.abs(flat_b[q] - colours[owner]) <= threshold).all(axis=1)
+              & (np.abs(qy - ys[owner]) <= ry) & (np.abs(qx - xs[owner]) <= rx))  # fmt: skip
+        found[owner[ok]] = True
+        first = last
+    return found
+
+
+def _window_extreme(x: np.ndarray, r: int, axis: int, op, neutral: int) -> np.ndarray:
+    """``op`` (``np.minimum`` / ``np.maximum``) over ``[i - r, i + r]`` along ``axis``, clipped.
+
+    van Herk / Gil-Werman: pad with ``neutral`` (no effect on ``op``), cut into blocks of the
+    window's length ``k = 2r + 1``, and take running extremes forwards and backwards inside each
+    block; any window spans at most two blocks, the suffix of one and the prefix of the next.
+    Three passes over the data whatever ``r``.
+    """
+    if r == 0:
+        return x
+    if r <= 2:  # a short window: the extreme of a few shifted copies is cheaper
+        out = x.copy()
+        for o in range(1, r + 1):
+            head, tail = [slice(None)] * x.ndim, [slice(None)] * x.ndim
+            head[axis], tail[axis] = slice(None, -o), slice(o, None)
+            out[tuple(head)] = op(out[tuple(head)], x[tuple(tail)])
+            out[tuple(tail)] = op(out[tuple(tail)], x[tuple(head)])
+        return out
+    k, n = 2 * r + 1, x.shape[axis]
+    x = np.moveaxis(x, axis, 0)
+    m = -(-(n + 2 * r) // k) * k
+    padded = np.full((m,) + x.shape[1:], neutral, dtype=x.dtype)
+    padded[r : r + n] = x
+    blocks = padded.reshape((m // k, k) + x.shape[1:])
+    prefix = op.accumulate(blocks, axis=1).reshape(padded.shape)
+    suffix = op.accumulate(blocks[:, ::-1], axis=1)[:, ::-1].reshape(padded.shape)
+    # output i's window is padded[i : i + k]: the suffix from i, the prefix up to i + k - 1
+    return np.moveaxis(op(suffix[:n], prefix[k - 1 : k - 1 + n]), 0, axis)
 
 
 @dataclass(frozen=True)

@@ -22,6 +22,12 @@ import os
 import pytest
 
 REQUIRE_GL = "SOFTRASTER_REQUIRE_GL"
+
+
+def pytest_addoption(parser):
+    parser.addoption("--fuzz-minutes", type=float, default=0.0, metavar="N",
+                     help="tests/test_fuzz.py: the long mode, N minutes over all targets (at least 10,000 inputs each), "
+                          "printing the counts of every outcome; default: a short deterministic sample")  # fmt: skip
 REQUIRE_BROWSER = "SOFTRASTER_REQUIRE_BROWSER"
 REQUIRE_DASK = "SOFTRASTER_REQUIRE_DASK"
 #: marker -> the variable that, set to 1, makes a skip of a test so marked a failure

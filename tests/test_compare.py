@@ -332,3 +332,43 @@ def test_cli_help_explains_exit_codes(capsys):
     assert "exit status" in text and "deviation" in text and "--force" in text
     for status in ("0", "1", "2", "3", "130", "141"):
         assert f"\n  {status} " in text
+
+
+# ---- the deviation search against the definition -----------------------------------------
+
+
+def _unmatched_by_definition(a, b, threshold, deviation):
+    """dEQP's loop, pixel by pixel over the clipped window: the oracle for the fast search."""
+    h, w = a.shape[:2]
+    out = np.ones((h, w), bool)
+    for y in range(h):
+        for x in range(w):
+            win = b[max(0, y - deviation) : y + deviation + 1, max(0, x - deviation) : x + deviation + 1].astype(int)
+            out[y, x] = not (np.abs(win - a[y, x].astype(int)) <= threshold).all(axis=2).any()
+    return out
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_deviation_search_equals_the_definition(seed):
+    rng = np.random.default_rng(seed)
+    h, w = rng.integers(1, 12, size=2)
+    # few levels, so that matches within the threshold and window are neither rare nor certain
+    levels = rng.integers(2, 7)
+    a = (rng.integers(0, levels, size=(h, w, 3)) * (255 // (levels - 1))).astype(np.uint8)
+    b = a.copy()
+    flip = rng.random((h, w)) < 0.4
+    b[flip] = rng.integers(0, 256, size=(int(flip.sum()), 3))
+    for threshold in (0, 3, 60):
+        for deviation in (0, 1, 2, 5, max(h, w), 40):  # at and far beyond the image's sides
+            ua, ub = position_deviation_compare(a, b, threshold, deviation)
+            assert_array_equal(ua, _unmatched_by_definition(a, b, threshold, deviation))
+            assert_array_equal(ub, _unmatched_by_definition(b, a, threshold, deviation))
+
+
+def test_deviation_at_or_beyond_the_shorter_side():
+    a = np.zeros((3, 40, 3), np.uint8)
+    b = a.copy()
+    b[0, 0] = 200  # b's one bright pixel has no match in a; every pixel of a has black ones near
+    for deviation in (3, 39, 40, 1000):
+        ua, ub = position_deviation_compare(a, b, 0, deviation)
+        assert not ua.any() and np.flatnonzero(ub).tolist() == [0]
