@@ -48,7 +48,7 @@ A complete example (every key, most at their default)::
     [[mesh]]
     name = "cylinder"
     cylinder = { capped = true, subdivs = 128, color = [0.4, 0.4, 0.4], pre_transform = [
-        { scale = [8, 2, 2] }, { rotate_z = 90 } ] }   # make_cylinder(...); defaults True, 16, white, identity
+        { scale = [8, 2, 2] }, { rotate_z = 90 } ] }   # make_cylinder(...); defaults True, 16, white, identity; subdivs 3..65536
 
     [[draw]]
     mesh = "cylinder"
