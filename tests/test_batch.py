@@ -25,6 +25,7 @@ from PIL import Image
 
 from softraster import __version__
 from softraster.batch import LocalExecutor, Options, check_corpus, load_manifest, parse_manifest, render_corpus
+from softraster.batch.executors import LostWorkerError
 from softraster.batch.progress import Progress
 from softraster.cli import main
 from softraster.digest import scene_sha256
@@ -342,6 +343,19 @@ def test_a_lost_local_worker_costs_only_its_tasks(corpus, tmp_path):
     outcome = render_corpus(load_manifest(path), tmp_path / "out", LocalExecutor(2), NUMPY, progress=KillOne)
     assert killed and sorted(outcome.rendered) == sorted(IDS) and not outcome.failed
     assert folder_bytes(tmp_path / "out") == folder_bytes(first)
+
+
+def _dies_on_2(bases, n, threads):
+    """A task that kills its worker process on n == 2, every time."""
+    if n == 2:
+        os._exit(1)
+    return n * 10
+
+
+def test_a_task_that_kills_its_worker_fails_alone():
+    results = dict(LocalExecutor(2).run(_dies_on_2, None, [(n,) for n in range(6)]))
+    assert {i: v for i, v in results.items() if i != 2} == {0: 0, 1: 10, 3: 30, 4: 40, 5: 50}
+    assert isinstance(results[2], LostWorkerError) and "3 times" in str(results[2])
 
 
 # ---- cross-checking a folder of GPU images -----------------------------------------------

@@ -7,8 +7,9 @@ same task functions (:mod:`softraster.batch.task`), so their outputs are byte-id
 
 A worker lost mid-run (killed, out of memory) costs only unfinished tasks, which run
 again: on Dask those the worker held (the scheduler reruns them elsewhere); locally those
-running or queued when it died, since a dead worker breaks Python's process pool (a fresh
-pool takes them). A task lost :data:`MAX_LOSSES` times is reported as failed.
+running in any worker when it died, since a dead worker breaks Python's process pool (a
+fresh pool takes them, and the queued ones). A task whose worker dies under it
+:data:`MAX_LOSSES` times is reported as failed.
 """
 
 from __future__ import annotations
@@ -37,14 +38,16 @@ class LostWorkerError(RuntimeError):
 # ---- local processes ---------------------------------------------------------------------
 
 _WORKER_BASES = None  # set in each worker process by _init_worker: that process's bases
+_WORKER_STARTED = None  # ... and the queue on which it says which task it starts
 
 
-def _init_worker(bases) -> None:
-    global _WORKER_BASES
-    _WORKER_BASES = bases
+def _init_worker(bases, started) -> None:
+    global _WORKER_BASES, _WORKER_STARTED
+    _WORKER_BASES, _WORKER_STARTED = bases, started
 
 
-def _call_local(fn, args):
+def _call_local(fn, index, args):
+    _WORKER_STARTED.put(index)  # so that a worker's death is charged to the tasks it was running
     return fn(_WORKER_BASES, *args)
 
 
@@ -70,11 +73,15 @@ class LocalExecutor:
         losses = dict.fromkeys(pending, 0)
         methods = multiprocessing.get_all_start_methods()
         context = multiprocessing.get_context("forkserver" if "forkserver" in methods else "spawn")
+        started = context.SimpleQueue()
         while pending:
-            pool = ProcessPoolExecutor(min(self.workers, len(pending)), mp_context=context,
-                                       initializer=_init_worker, initargs=(bases,))
+            # tasks that were running when a worker died go first, one at a time, so that only
+            # the one that kills its worker is charged again, not those that ran beside it
+            suspects = {i: args for i, args in pending.items() if losses[i]}
+            batch, workers = (suspects, 1) if suspects else (pending, min(self.workers, len(pending)))
+            pool = ProcessPoolExecutor(workers, mp_context=context, initializer=_init_worker, initargs=(bases, started))
             try:
-                futures = {pool.submit(_call_local, fn, args + (self.threads,)): i for i, args in pending.items()}
+                futures = {pool.submit(_call_local, fn, i, args + (self.threads,)): i for i, args in batch.items()}
                 broken = False
                 while futures and not broken:
                     done, _ = wait(futures, return_when=FIRST_COMPLETED)
@@ -91,12 +98,16 @@ class LocalExecutor:
                         yield i, value
             finally:
                 pool.shutdown(wait=True, cancel_futures=True)
-            # a pool cannot say which task killed its worker: every unfinished one counts a loss
-            for i in list(pending):
+            # the dead worker took the pool with it: the tasks under way in any worker are lost
+            # (a loss each); those still queued are simply submitted again
+            running = set()
+            while not started.empty():
+                running.add(started.get())
+            for i in sorted(running & set(pending)):
                 losses[i] += 1
                 if losses[i] >= MAX_LOSSES:
                     del pending[i]
-                    yield i, LostWorkerError(f"worker processes died {MAX_LOSSES} times while it was queued or running")
+                    yield i, LostWorkerError(f"a worker process died while running it, {MAX_LOSSES} times")
 
 
 # ---- dask.distributed ---------------------------------------------------------------------
