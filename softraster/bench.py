@@ -307,12 +307,12 @@ class _GLDrawLoop:
         self.offsets = draw_offsets(scene)
         self.created = []
         self.programs = {}
-        for shading, renormalize in sorted({(d.shading, d.renormalize) for d in scene.draws}):
-            program = self.programs[shading, renormalize] = G._program(ctx, G.fragment_source(shading, renormalize))
+        for key in dict.fromkeys(d.shader_key for d in scene.draws):  # (as the GL backend keys its programs)
+            program = self.programs[key] = G._program(ctx, G.fragment_source(*key))
             self.created.append(program)
         self.vaos = {}
         for d in scene.draws:
-            program = self.programs[d.shading, d.renormalize]
+            program = self.programs[d.shader_key]
             if (id(program), d.mesh) not in self.vaos:
                 vao = G._vertex_array(ctx, program, meshes[d.mesh])
                 self.created.append(vao)

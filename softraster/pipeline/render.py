@@ -91,14 +91,21 @@ class FrameBuffers:
 
     def to_frame(self, scene: Scene, draw_offsets: np.ndarray, renderer: str) -> Frame:
         h, w = scene.height, scene.width
+        rounding, depth_format = self.variant.encoder_rounding, self.variant.depth_format
+        # the pixels no fragment wrote hold the clear values: encode (and convert) the others
+        written = self.primitive >= 0
+        clear = output.encode(output.clamp01(scene.clear_color), scene.srgb, rounding)
+        color = np.repeat(clear[None], h * w, axis=0)
+        color[written] = output.encode(self.linear[written], scene.srgb, rounding)
         if self.depth_test:
-            depth_win = depth.depth_from_keys(self.key, self.variant.depth_format)
+            cleared = depth.depth_from_keys(depth.clear_keys(1, True, depth_format), depth_format)[0]
+            depth_win = np.full(h * w, cleared, F32)
+            depth_win[written] = depth.depth_from_keys(self.key[written], depth_format)
         else:  # GL does not write depth while the test is off
             depth_win = np.ones(h * w, F32)
-        linear = self.linear.reshape(h, w, 3)
         return Frame(
-            color=output.encode(linear, scene.srgb, self.variant.encoder_rounding),
-            linear=linear,
+            color=color.reshape(h, w, 3),
+            linear=self.linear.reshape(h, w, 3),
             depth=depth_win.reshape(h, w),
             primitive=self.primitive.reshape(h, w),
             draw_offsets=draw_offsets,
