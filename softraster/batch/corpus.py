@@ -307,7 +307,7 @@ def _summary_html(doc: dict) -> str:
         f"<td>{cell(r, 'unexplained')}</td><td>{cell(r, 'differing')}</td>"
         f"<td>{'%.3f %%' % (100 * r['loose_fraction']) if 'loose_fraction' in r else ''}</td>"
         f"<td>{'<a href=%s>report</a>' % html.escape(r['report'], quote=True) if 'report' in r else ''}</td>"
-        f"<td>{html.escape(r.get('message', ''))}</td></tr>"
+        f"<td>{html.escape(r.get('message', ''))}</td><td>{html.escape(r.get('reference', ''))}</td></tr>"
         for r in doc["entries"]
     )
     totals = ", ".join(f"{n} {s}" for s, n in doc["counts"].items() if n)
@@ -317,5 +317,5 @@ tr.ok td:nth-child(2){{color:#080}}</style></head><body>
 <h1>softraster batch crosscheck: {html.escape(doc['manifest'])} against {html.escape(doc['against'])}</h1>
 <p>{len(doc['entries'])} entries: {totals}; sub-pixel bits {doc['subpixel_bits']}; exit status {doc['exit_status']}.
 Worst first: unexplained pixels, then images that could not be checked, then the differing pixels of the rest.</p>
-<table><tr><th>id</th><th>status</th><th>unexplained</th><th>differing pixels</th><th>admit &gt; &plusmn;1</th><th>report</th><th>summary</th></tr>
+<table><tr><th>id</th><th>status</th><th>unexplained</th><th>differing pixels</th><th>admit &gt; &plusmn;1</th><th>report</th><th>summary</th><th>reference</th></tr>
 {rows}</table></body></html>"""
