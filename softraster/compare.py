@@ -65,7 +65,7 @@ def as_rgb8(img, name: str = "image") -> np.ndarray:
     return arr[:, :, :3]
 
 
-def load_image(path) -> np.ndarray:
+def load_image(path, alpha: bool = False) -> np.ndarray:
     """Read an image file as ``(H, W, 3) uint8`` sRGB, row 0 at the top.
 
     Parameters
@@ -76,10 +76,13 @@ def load_image(path) -> np.ndarray:
         with or without alpha, grayscale or palette). Alpha is dropped, not composited.
         At most :data:`~softraster.scene.MAX_PIXELS` pixels (the largest frame softraster
         renders), checked from the file's header before anything is decoded.
+    alpha : bool
+        Keep an alpha channel the file has (a transparent palette entry counts): the
+        result is then ``(H, W, 4)`` for such a file, ``(H, W, 3)`` for the others.
 
     Returns
     -------
-    (H, W, 3) uint8 ndarray
+    (H, W, 3) uint8 ndarray (``(H, W, 4)`` with ``alpha`` for a file with alpha)
 
     Raises
     ------
@@ -97,8 +100,11 @@ def load_image(path) -> np.ndarray:
     path = Path(path)
     with open_input(path, "image") as f:
         if path.suffix.lower() == ".npy":
-            return np.ascontiguousarray(as_rgb8(_read_npy(path, f), name=str(path)))
-        return _read_picture(path, f)
+            arr = _read_npy(path, f)
+            if alpha and arr.ndim == 3 and arr.shape[2] == 4:
+                return np.ascontiguousarray(arr)
+            return np.ascontiguousarray(as_rgb8(arr, name=str(path)))
+        return _read_picture(path, f, alpha)
 
 
 def _check_pixels(path: Path, width: int, height: int) -> None:
@@ -150,7 +156,7 @@ def _png_header(path: Path, head: bytes) -> None:
         )
 
 
-def _read_picture(path: Path, f) -> np.ndarray:
+def _read_picture(path: Path, f, alpha: bool = False) -> np.ndarray:
     from PIL import Image, UnidentifiedImageError  # Pillow only when a picture is read
 
     head = f.read(26)
@@ -167,7 +173,9 @@ def _read_picture(path: Path, f) -> np.ndarray:
                         f"{path}: image mode {im.mode!r} is not 8 bits per channel; "
                         "expected an 8-bit RGB, RGBA, grayscale or palette image"
                     )
-                rgb = np.asarray(im.convert("RGB"), dtype=np.uint8)
+                if alpha and ("A" in im.getbands() or "transparency" in im.info):
+                    return np.asarray(im.convert("RGBA"), dtype=np.uint8)
+                rgb = np.asarray(im if im.mode == "RGB" else im.convert("RGB"), dtype=np.uint8)
     except UnidentifiedImageError:
         raise ImageFormatError(f"{path}: not an image file Pillow can read") from None
     except Image.DecompressionBombError as exc:

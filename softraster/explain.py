@@ -25,6 +25,7 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 from . import tolerance as tol
+from .crosscheck import CLASSES, classify
 from .pipeline import clip, depth, output, raster, setup, shade, vertex
 from .pipeline.render import draw_geometry, draw_offsets, fragment_shader
 from .scene import Scene
@@ -61,8 +62,10 @@ class Fragment:
     color, normal : the interpolated (perspective-correct) v2fColor and v2fNormal
     shader_output : the fragment shader's oColor (float32, before the colour buffer clamps)
     code : the 8-bit value it would store (clamped, sRGB-encoded when sRGB is on)
-    depth_test : "passed" or "failed"; ``held`` what the buffer held when it was tested:
-        ``[draw, triangle]`` or ``None`` for the cleared buffer
+    depth_test : "passed", "failed", or "off" (GL_DEPTH_TEST off: every fragment is
+        written); ``held`` what the pixel held when the fragment arrived: ``[draw,
+        triangle]`` or ``None`` for the clear; ``held_depth24`` the depth buffer's value
+        then (``2**24 - 1`` cleared; ``None`` with the test off)
     """
 
     draw: int
@@ -78,6 +81,7 @@ class Fragment:
     code: list
     depth_test: str
     held: list | None
+    held_depth24: int | None
 
 
 @dataclass
@@ -109,8 +113,9 @@ class Candidate:
         reference's sub-pixel steps (1/256 px), positive inside: a near miss is negative
     depth_lo, depth_hi : the window depths a correct implementation may give it
     code_lo, code_hi : per channel, the unrounded 8-bit codes its colour spans over the
-        attribute set-up variants (snapped corners with sample jitter, unsnapped corners,
-        the other grid's corners)
+        attribute set-up variants :func:`~softraster.tolerance._code_range` evaluates
+        (snapped corners with sample jitter, unsnapped corners, every snapping the
+        implementation under test may reach)
     code_unsnapped : the code with the attributes set up on the unsnapped corners (as
         llvmpipe does), for comparison with the reference's
     """
@@ -206,8 +211,7 @@ def explain_pixels(scene: Scene, pixels, against=None, against_name: str = "imag
     the box around the pixels. Returns one :class:`PixelHistory` per pixel, in order.
     """
     w, h = scene.width, scene.height
-    pixels = [_check_pixel(v, name, size) for x, y in pixels for v, name, size in ((x, "x", w), (y, "y", h))]
-    pixels = list(zip(pixels[0::2], pixels[1::2]))
+    pixels = [(_check_pixel(x, "x", w), _check_pixel(y, "y", h)) for x, y in pixels]
     if not pixels:
         return []
     if against is not None:
@@ -223,8 +227,11 @@ def explain_pixels(scene: Scene, pixels, against=None, against_name: str = "imag
     offsets = draw_offsets(scene)
     clear = _codes(output.encode(output.clamp01(scene.clear_color), scene.srgb))
     out = [PixelHistory(x, y, w, h, clear) for x, y in pixels]
-    for d, draw in enumerate(scene.draws):  # one draw's geometry in memory at a time
-        at = _DrawAtPixels(scene, d, draw, int(offsets[d]))
+    # a draw whose bounding box cannot reach the pixels' box needs no geometry (most of the
+    # roll's 400, for one pixel); a pixel more than the box covers rounding
+    near = tol.draws_near_window(scene, window, setup.ONE)
+    for d in sorted(near):  # one draw's geometry in memory at a time
+        at = _DrawAtPixels(scene, d, scene.draws[d], int(offsets[d]))
         for hist in out:
             frags, skipped = at.history(hist.x, hist.y)
             hist.fragments += frags
@@ -233,7 +240,7 @@ def explain_pixels(scene: Scene, pixels, against=None, against_name: str = "imag
     for hist in out:
         x, y = hist.x, hist.y
         _depth_test(scene, hist.fragments)
-        winners = [f for f in hist.fragments if f.depth_test == "passed"]
+        winners = [f for f in hist.fragments if f.depth_test != "failed"]
         hist.final_code = winners[-1].code if winners else hist.clear_code
         hist.final_from = [winners[-1].draw, winners[-1].triangle] if winners else None
         j, i = y - origin[1], x - origin[0]
@@ -247,7 +254,9 @@ def explain_pixels(scene: Scene, pixels, against=None, against_name: str = "imag
 
 
 def _check_pixel(v, name: str, size: int) -> int:
-    if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or not 0 <= v < size:
+    if isinstance(v, bool) or not isinstance(v, (int, np.integer)):
+        raise TypeError(f"explain: {name} = {v!r}: a pixel index is a whole number")
+    if not 0 <= v < size:
         raise ValueError(f"explain: {name} = {v!r} is outside the image (0 <= {name} < {size})")
     return int(v)
 
@@ -360,7 +369,7 @@ class _DrawAtPixels:
             seq = int(geom.seq[r])
             out.append(Fragment(self.d, seq - self.first_seq, seq, bool(geom.clipped[r]), cs, float(z[i]),
                                 int(d24[i]), _floats(v[i, :3]), _floats(v[i, 3:]), _floats(shaded[i]),
-                                _codes(codes[i]), "", None))
+                                _codes(codes[i]), "", None, None))
         return out
 
     def _clipped_away(self, x: int, y: int) -> list:
@@ -396,8 +405,10 @@ def _depth_test(scene: Scene, fragments: list) -> None:
     for f in fragments:
         key = depth.fragment_keys(np.array([f.depth24]), np.array([f.seq]), scene.depth_test)
         f.held = held
+        if scene.depth_test:
+            f.held_depth24 = int(buffer[0] >> np.uint64(depth.SEQ_BITS))
         if depth.depth_test(buffer, at, key)[0]:
-            f.depth_test, held = "passed", [f.draw, f.triangle]
+            f.depth_test, held = ("passed" if scene.depth_test else "off"), [f.draw, f.triangle]
         else:
             f.depth_test = "failed"
 
@@ -466,7 +477,7 @@ def _unsnapped_codes(scene: Scene, bt, idx: np.ndarray) -> np.ndarray:
     xw = win.x_win[corners].astype(np.float64)
     yw = scene.height - win.y_win[corners].astype(np.float64)
     pix = bt.frags.pix[idx]
-    bary = tol._bary_float(pix % scene.width + 0.5, pix // scene.width + 0.5, xw, yw)
+    bary = raster.point_barycentrics(pix % scene.width + 0.5, pix // scene.width + 0.5, xw, yw)
     v = shade.interpolate(shade.perspective_weights(np.nan_to_num(bary), win.inv_w[corners]),
                           bt.geom.varyings_at(corners))
     return tol._code_units(output.clamp01(fragment_shader(scene, bt.draw)(v)), scene.srgb)
@@ -503,8 +514,6 @@ def _side(steps: float) -> str:
 
 def _against(hist: PixelHistory, one: tol.Tolerance, other: np.ndarray, name: str, x: int, y: int) -> Against:
     """The cross-check's verdict on ``other``'s value at the pixel (``one``: its bounds, (1, 1))."""
-    from .crosscheck import CLASSES, classify
-
     reference = np.array(hist.final_code, dtype=np.uint8)[None, None]
     cls = CLASSES[int(classify(reference, other[y:y + 1, x:x + 1], one)[0, 0])]
     value = _codes(other[y, x])
@@ -539,8 +548,14 @@ def _text_lines(h: PixelHistory):
         yield "  no triangle covers the pixel centre"
     for f in h.fragments:
         piece = ", a piece left by clipping" if f.piece else ""
-        held = "the cleared buffer" if f.held is None else f"draw {f.held[0]} triangle {f.held[1]}"
-        yield f"  draw {f.draw} triangle {f.triangle}{piece}: depth test {f.depth_test} against {held}"
+        held = "the clear" if f.held is None else f"draw {f.held[0]} triangle {f.held[1]}"
+        if f.held == [f.draw, f.triangle]:
+            held += " (an earlier piece of it: equal depth, GL_LESS keeps the first)"
+        if f.depth_test == "off":
+            test = f"no depth test (GL_DEPTH_TEST off): written over {held}"
+        else:
+            test = f"depth test {f.depth_test} against {held} (buffer {f.held_depth24})"
+        yield f"  draw {f.draw} triangle {f.triangle}{piece}: {test}"
         yield "    corners (px, y down): " + "  ".join(f"v{c.vertex} ({c.x:.4f}, {c.y:.4f}) z {c.z:.7f}" for c in f.corners)
         yield "    barycentrics " + _vec([c.bary for c in f.corners]) + f"  depth {f.depth:.7f} = {f.depth24} / 2^24-1"
         yield f"    colour {_vec(f.color)}  normal {_vec(f.normal)}"

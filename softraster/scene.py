@@ -51,6 +51,26 @@ def _vec3(value, what: str) -> np.ndarray:
     return v
 
 
+def _short(v) -> str:
+    """Numbers for a repr: 4 significant digits, no array syntax."""
+    a = np.asarray(v, dtype=np.float64)
+    if a.ndim == 0:
+        return f"{float(a):.4g}"
+    if a.ndim == 1 and a.size == 3 and np.all(a == a[0]):  # a grey
+        return _short(a[0])
+    return "(" + ", ".join(_short(x) for x in a) + ")"
+
+
+def _short_matrix(m) -> str:
+    """``identity``, ``translate(x, y, z)`` or the rows, for a repr."""
+    m = np.asarray(m)
+    if np.array_equal(m, np.eye(len(m))):
+        return "identity"
+    if m.shape == (4, 4) and np.array_equal(m[:3, :3], np.eye(3)) and np.array_equal(m[3], [0, 0, 0, 1]):
+        return f"translate{_short(m[:3, 3])}"
+    return "[" + ", ".join(_short(row) for row in m) + "]"
+
+
 @dataclass(frozen=True, eq=False)
 class Draw:
     """One draw call: a mesh, its ``model2world`` (4, 4) float32, and its fragment shader.
@@ -59,11 +79,12 @@ class Draw:
     (``glDrawArrays``). ``shading`` is ``"lit"`` (``default.frag``) or ``"normals"`` (the
     exercise's debug shader, section 1.2).
 
-    Two fields describe a program that differs from the seed's, for
+    Three fields describe a program that differs from the seed's, for
     :mod:`softraster.diagnose` to render a known mistake; their defaults are the seed's:
     ``normal_matrix_override`` (3, 3) is uploaded as ``uNormalMatrix`` instead of the inverse
     transpose of ``model2world``'s upper 3x3; ``renormalize=False`` drops the fragment
-    shader's ``normalize(v2fNormal)``.
+    shader's ``normalize(v2fNormal)``; ``output_gamma`` (a float) ends the fragment shader
+    with ``oColor = pow(oColor, vec3(1 / output_gamma))``.
     """
 
     mesh: SimpleMeshData
@@ -71,6 +92,7 @@ class Draw:
     shading: str = "lit"
     normal_matrix_override: np.ndarray | None = None
     renormalize: bool = True
+    output_gamma: float | None = None
 
     def __post_init__(self):
         if not isinstance(self.mesh, SimpleMeshData):
@@ -85,6 +107,31 @@ class Draw:
             object.__setattr__(self, "normal_matrix_override", np.ascontiguousarray(m))
         if not isinstance(self.renormalize, (bool, np.bool_)):
             raise SceneError(f"Draw.renormalize: expected true or false, got {self.renormalize!r}")
+        g = self.output_gamma
+        if g is not None and (isinstance(g, bool) or not isinstance(g, (int, float, np.integer, np.floating))
+                              or not 0 < g < float("inf")):
+            raise SceneError(f"Draw.output_gamma: expected None or a positive number, got {g!r}")
+
+    @property
+    def shader_key(self) -> tuple:
+        """``(shading, renormalize, output_gamma)``: which fragment shader the draw runs."""
+        return self.shading, self.renormalize, self.output_gamma
+
+    @property
+    def seed_shader(self) -> bool:
+        """The draw runs one of the seed's fragment shaders unchanged."""
+        return self.renormalize and self.output_gamma is None
+
+    def __repr__(self) -> str:
+        m = self.mesh
+        kind = "indexed" if m.is_indexed else "soup"
+        variants = "".join([  # diagnose's mistakes, shown only when set
+            f", normal_matrix_override={_short_matrix(self.normal_matrix_override)}"
+            if self.normal_matrix_override is not None else "",
+            "" if self.renormalize else ", renormalize=False",
+            "" if self.output_gamma is None else f", output_gamma={_short(self.output_gamma)}"])
+        return (f"Draw({kind} mesh of {m.vertex_count:,} vertices, {m.triangle_count:,} triangles, "
+                f"model2world={_short_matrix(self.model2world)}, shading={self.shading!r}{variants})")
 
     def normal_matrix(self) -> np.ndarray:
         """``(3, 3) float32`` ``uNormalMatrix``: the override if given, else the normal matrix
@@ -137,6 +184,9 @@ class OrbitCamera:
                 warnings.warn(f"OrbitCamera: {hint}; for {v:g} degrees pass np.radians({v:g}) = {math.radians(v):.6g}",
                               AngleWarning, stacklevel=3)
 
+    def __repr__(self) -> str:
+        return f"OrbitCamera(phi={_short(self.phi)}, theta={_short(self.theta)}, radius={_short(self.radius)})"
+
     @property
     def world2camera(self) -> np.ndarray:
         return (
@@ -179,6 +229,9 @@ class DirectionalLight:
         # squared length neither overflows nor underflows
         scale = np.ldexp(1.0, -int(np.frexp(np.abs(d).max())[1]))
         object.__setattr__(self, "direction", vmlib.normalize((d.astype(np.float64) * scale).astype(F32)))
+
+    def __repr__(self) -> str:
+        return f"DirectionalLight({_short(self.direction)}, diffuse={_short(self.diffuse)}, ambient={_short(self.ambient)})"
 
 
 @dataclass(frozen=True, eq=False)
@@ -261,6 +314,21 @@ class Scene:
         """``(uProjCameraWorld (4, 4), uNormalMatrix (3, 3))`` for one draw, float32, row-major."""
         proj_camera_world = self.projection_matrix @ self.world2camera @ draw.model2world
         return proj_camera_world.astype(F32), draw.normal_matrix()
+
+    def __repr__(self) -> str:
+        """Sizes and key values, never arrays: short enough to read in a test failure."""
+        meshes = len({id(d.mesh) for d in self.draws})
+        shadings = ", ".join(f"{sum(d.shading == s for d in self.draws)} {s}" for s in SHADINGS
+                             if any(d.shading == s for d in self.draws))
+        triangles = sum(d.mesh.triangle_count for d in self.draws)
+        draws = f"{len(self.draws):,} draw{'s' if len(self.draws) != 1 else ''}" + (f" ({shadings})" if shadings else "")
+        camera = repr(self.camera) if isinstance(self.camera, OrbitCamera) else f"matrix {_short_matrix(self.camera)}"
+        projection = "default" if self.projection is None else _short_matrix(self.projection)
+        state = ", ".join(("" if getattr(self, k) else "no ") + what for k, what in
+                          (("depth_test", "depth test"), ("cull_back_faces", "culling"), ("srgb", "sRGB")))
+        return (f"Scene({self.width}x{self.height}, {draws} of {meshes} mesh{'es' if meshes != 1 else ''}, "
+                f"{triangles:,} triangles, camera={camera}, projection={projection}, light={self.light!r}, "
+                f"clear={_short(self.clear_color)}, {state})")
 
     def replace(self, **changes) -> "Scene":
         """A copy with some fields changed (validated again)."""

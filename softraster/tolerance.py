@@ -14,18 +14,26 @@ values a correct implementation could legally put there:
   interpolation rounding, :data:`DEPTH_SLACK`) may swap which one wins.
 * **interpolation** -- an implementation may set up its attribute planes on unsnapped
   corners (llvmpipe does) or on its own snapped ones, so the centre's barycentrics differ;
-  on tiny triangles with very different corner normals that changes the colour.
+  on tiny triangles with very different corner normals that changes the colour. Its
+  snapped corners are any it can reach: each coordinate on the nearest point of its grid,
+  or on either neighbour where its float position may fall on either side of a half-way
+  point (within the viewport transform's float rounding, :data:`VIEWPORT_ROUNDING`).
 * **rounding** -- shader arithmetic and float-to-8-bit (approximate sRGB encoders: llvmpipe
-  is off by one on about 7 % of values), so every admissible colour may be off by one code.
+  is off by one on about 7 % of values; GL allows either of the two closest codes), so
+  every admissible colour may be off by one code (plus :data:`ARITHMETIC_CODES`).
+
+``softraster.variants`` lists the legal behaviours this covers; ``tests/test_legal_variants.py``
+renders the figures and random scenes with the reference switched to each of them.
 
 The method: rasterize every triangle twice over, once with its edges pushed **out** by the
 margin (the centres it *could* cover) and once pulled **in** (the centres it *must* cover).
 A pixel's candidates are the fragments that could be there and are not certainly hidden
 behind a fragment that must be there; the cleared colour is a candidate where nothing must
 be drawn. Each candidate is shaded with the reference's own shaders; the bounds are the
-per-channel span of the candidates' exact (unrounded) codes, widened by one code each side
-(:data:`ROUNDING_CODES`). A pixel with one certain candidate therefore admits at most its
-code +-1 (often only two values: the exact code ``123.3`` admits 123 and 124).
+per-channel span of the candidates' exact (unrounded) codes, widened by one code and a
+sixteenth each side (:data:`ROUNDING_CODES`, :data:`ARITHMETIC_CODES`). A pixel with one
+certain candidate therefore admits at most its code +-1 (often only two values: the exact
+code ``123.3`` admits 123 and 124).
 """
 
 from __future__ import annotations
@@ -34,8 +42,8 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from .pipeline import output, raster, setup, shade
-from .pipeline.render import draw_geometry, draw_offsets, fragment_shader
+from .pipeline import clip, output, raster, setup, shade
+from .pipeline.render import draw_geometry, draw_offsets, fragment_shader, mesh_bounds
 from .scene import Scene
 
 #: reason flags of :attr:`Tolerance.reason`
@@ -45,10 +53,21 @@ EDGE, DEPTH, INTERP = 1, 2, 4
 DEPTH_SLACK = 4.0 / (1 << 24)
 #: how far (in 8-bit codes) an encoder may land from the exact, unrounded code
 ROUNDING_CODES = 1.0
+#: how far (in codes) another implementation's exact code may lie beyond the span the
+#: candidates give: its shader arithmetic (float64 or fused operations instead of the
+#: reference's float32) and its own float corners (within the viewport rounding of the
+#: reference's) when it sets up on float corners. The figures need 0.02 (an encoder that
+#: always picks the farther of the two closest codes exposes it); any value under 1/2
+#: keeps a pixel with one certain candidate at its code and at most one more each side
+ARITHMETIC_CODES = 0.0625
 #: sample jitter (in reference steps) covering float rounding of the attribute set-up
 INTERP_REACH_STEPS = 0.125
 #: extra margin, in pixels, for triangles another implementation may clip differently
 CLIP_SLACK_PX = 1.0 / 64
+#: how far (relative to ``|c_win - W/2| + |c_win|``) two correct float viewport transforms
+#: of one clip position may land apart: each of ``(x/w + 1) W/2``, ``x (1/w) W/2 + W/2`` and
+#: its fused multiply-add is within ``2**-24 (3 |c_win - W/2| + 2 |c_win|)`` of the exact value
+VIEWPORT_ROUNDING = 5.0 * 2.0 ** -24
 #: reference sub-pixel precision (its own rounding is half of one of its steps)
 _OWN_STEP_PX = 1.0 / setup.ONE
 
@@ -177,15 +196,47 @@ class _Batch:
     jitter: np.ndarray
 
 
+def _window_pad(margin_px: float) -> int:
+    """How far (fixed point) beyond a window a triangle may lie and still matter to its
+    pixels: a widened box reaches 3 deltas beyond the corners, an edge near a centre lies
+    within 3 (|a| + |b|) / |(a, b)| <= 3 sqrt(2) deltas of it; a pixel more covers float slop."""
+    return int(np.ceil(5 * (margin_px + CLIP_SLACK_PX) * setup.ONE)) + setup.ONE
+
+
+def window_planes(scene: Scene, window, pad: int) -> np.ndarray:
+    """``(4, 4) float32`` clip-space planes (inside: ``p . (x, y, z, w) >= 0``) around the
+    centres of ``window`` (``x0, x1, y0, y1``, inclusive pixels, row 0 at the top) widened by
+    ``pad`` (fixed point). A draw whose bounding box lies outside one of them
+    (:func:`~softraster.pipeline.clip.bounds_outside_frustum`) reaches no pixel of the
+    window: every point the rasterizer sees has ``w > 0``, where ``x - x_ndc w < 0`` means
+    left of ``x_ndc``."""
+    x0, x1, y0, y1 = window
+    w, h, pad_px = scene.width, scene.height, pad / setup.ONE
+    left, right = 2 * (x0 + 0.5 - pad_px) / w - 1, 2 * (x1 + 0.5 + pad_px) / w - 1
+    bottom, top = 1 - 2 * (y1 + 0.5 + pad_px) / h, 1 - 2 * (y0 + 0.5 - pad_px) / h  # GL's y points up
+    return np.array([[1, 0, 0, -left], [-1, 0, 0, right], [0, 1, 0, -bottom], [0, -1, 0, top]], np.float32)
+
+
+def draws_near_window(scene: Scene, window, pad: int) -> set:
+    """Indices of the draws whose bounding box may reach :func:`window_planes` (``window``
+    widened by ``pad``, fixed point); the others cannot cover a centre there."""
+    planes, bounds, near = window_planes(scene, window, pad), {}, set()
+    for d, draw in enumerate(scene.draws):
+        if id(draw.mesh) not in bounds:  # (the roll draws one mesh 400 times)
+            bounds[id(draw.mesh)] = mesh_bounds(draw.mesh)
+        box = bounds[id(draw.mesh)]
+        if box is not None and not clip.bounds_outside_frustum(*box, scene.uniforms(draw)[0], planes):
+            near.add(d)
+    return near
+
+
 def _near_window(geom, window, margin_px: float):
     """``geom`` with only the triangles whose snapped corners come near ``window`` (``x0, x1,
     y0, y1``, inclusive pixels): every triangle whose widened box reaches a centre inside
     it, and every neighbour across an edge that passes that close (so that
     :func:`_shared_edges` finds the same pairs there as on the whole draw)."""
     x0, x1, y0, y1 = window
-    # a widened box reaches 3 deltas beyond the corners, an edge near a centre lies within
-    # 3 (|a| + |b|) / |(a, b)| <= 3 sqrt(2) deltas of it; a pixel more covers float slop
-    pad = int(np.ceil(5 * (margin_px + CLIP_SLACK_PX) * setup.ONE)) + setup.ONE
+    pad = _window_pad(margin_px)
     near = np.ones(geom.tri.shape[0], dtype=bool)
     for v, lo, hi in ((geom.win.x_fix, x0, x1), (geom.win.y_fix, y0, y1)):
         a, b, c = v[geom.tri[:, 0]], v[geom.tri[:, 1]], v[geom.tri[:, 2]]
@@ -211,7 +262,10 @@ def _fragments(scene: Scene, subpixel_bits: int, window=None):
     pixel centres inside ``window``, ``x0, x1, y0, y1`` inclusive, if given)."""
     margin_px = _margin_px(subpixel_bits)
     offsets = draw_offsets(scene)
+    reaching = None if window is None else draws_near_window(scene, window, _window_pad(margin_px))
     for d, draw in enumerate(scene.draws):
+        if reaching is not None and d not in reaching:  # it cannot reach the window: no geometry needed
+            continue
         geom = draw_geometry(scene, draw, int(offsets[d]))
         if window is not None:
             geom = _near_window(geom, window, margin_px)
@@ -252,53 +306,83 @@ def _code_units(colour: np.ndarray, srgb: bool) -> np.ndarray:
     return 255.0 * (output.linear_to_srgb(colour) if srgb else colour.astype(np.float64))
 
 
-def _bary_float(px, py, cx, cy) -> np.ndarray:
-    """``(F, 3) float64`` barycentrics of points ``(F,)`` in triangles with corners ``(F, 3)``."""
-    x0, x1, x2 = cx[:, 0], cx[:, 1], cx[:, 2]
-    y0, y1, y2 = cy[:, 0], cy[:, 1], cy[:, 2]
-    with np.errstate(invalid="ignore", divide="ignore"):
-        area = (x1 - x0) * (y2 - y0) - (y1 - y0) * (x2 - x0)
-        b1 = ((px - x0) * (y2 - y0) - (py - y0) * (x2 - x0)) / area
-        b2 = ((x1 - x0) * (py - y0) - (y1 - y0) * (px - x0)) / area
-    return np.stack([1.0 - b1 - b2, b1, b2], axis=1)
+def _snap_choices(c_win: np.ndarray, half: float, subpixel_bits: int):
+    """Where a correct implementation may snap window coordinates ``(C, 3) float32`` (GL
+    orientation; ``half`` = W/2 or H/2): ``(first, second, both)``, grid points in pixels,
+    ``(C, 3) float64``, and ``(C, 3) bool`` where both are reachable.
+
+    Its own float window position lies within :data:`VIEWPORT_ROUNDING` of the reference's:
+    where that window holds a half-way point of its grid, it may snap to either neighbour
+    (``first`` is the lower one, ``second`` the upper), whatever it does with exact halves;
+    elsewhere only to the nearest (``first``; ``second`` is then unused).
+    """
+    grid = float(1 << subpixel_bits)
+    c = c_win.astype(np.float64)
+    scaled = c * grid
+    below = np.floor(scaled)
+    reach = VIEWPORT_ROUNDING * (np.abs(c - half) + np.abs(c)) * grid
+    both = np.abs(scaled - below - 0.5) <= reach
+    return np.where(both, below, np.rint(scaled)) / grid, (below + 1) / grid, both
 
 
 def _code_range(scene: Scene, batch: _Batch, cand: np.ndarray, subpixel_bits: int):
     """Unrounded codes ``(umin, umax)``, each ``(C, 3) float64``, of the candidate fragments.
 
-    The attributes are evaluated with the barycentrics of the centre in the triangle as the
-    reference snaps it, as unsnapped float corners give it (llvmpipe, like many GPUs, sets
-    up its attribute planes on those), and as snapped to the other implementation's grid;
-    on the reference's triangle also with the sample moved by :data:`INTERP_REACH_STEPS`
-    of a step in x and y (float rounding of the vertex stage; barycentrics are affine in
-    the sample, so the box's corners bound them). That matters on tiny triangles whose
-    corners' normals differ a lot: the Armadillo's creases, the roll's 0.02 px triangles.
+    The attributes are evaluated with the barycentrics of the centre
+
+    * in the triangle as the reference snaps it, also with the sample moved by
+      :data:`INTERP_REACH_STEPS` of a step in x and y (float rounding of the vertex stage;
+      barycentrics are affine in the sample, so the box's corners bound them);
+    * in the triangle of unsnapped float corners (llvmpipe, like many GPUs, sets up its
+      attribute planes on those);
+    * in every triangle the implementation under test may snap (``subpixel_bits``): each
+      corner coordinate on its nearest grid point, or on either neighbour where the float
+      position is within the viewport transform's rounding of a half-way point
+      (:func:`_snap_choices`): up to 2**6 triangles, one per combination.
+
+    That matters on tiny triangles whose corners' normals differ a lot: the Armadillo's
+    creases, the roll's 0.02 px triangles.
     """
     geom, tris = batch.geom, batch.tris
     t = batch.frags.tri[cand]
     corners = tris.tri[t]
     inv_w, varyings = geom.win.inv_w[corners], geom.varyings_at(corners)
     shader = fragment_shader(scene, batch.draw)
+    umin = np.full((t.size, 3), np.inf)
+    umax = np.full((t.size, 3), -np.inf)
+
+    def widen(bary, rows=slice(None)):
+        weights = shade.perspective_weights(np.nan_to_num(bary), inv_w[rows])
+        u = _code_units(output.clamp01(shader(shade.interpolate(weights, varyings[rows]))), scene.srgb)
+        umin[rows] = np.minimum(umin[rows], u)
+        umax[rows] = np.maximum(umax[rows], u)
+
+    # the reference's triangle, the sample jittered
     a, b, reach = (v[cand] for v in batch.jitter)
     area2 = tris.area2[t, None].astype(np.float64)
     edge = batch.frags.edge[cand].astype(np.float64)
-    candidates = [(edge + (a * sx + b * sy) * reach[:, None]) / area2
-                  for sx, sy in ((0, 0), (1, 1), (1, -1), (-1, 1), (-1, -1))]
-    # the centre in pixels, image orientation; corners unsnapped and on the other grid
+    for sx, sy in ((0, 0), (1, 1), (1, -1), (-1, 1), (-1, -1)):
+        widen((edge + (a * sx + b * sy) * reach[:, None]) / area2)
+    # float corners (the centre in pixels, image orientation)
     pix = batch.frags.pix[cand]
     px, py = pix % scene.width + 0.5, pix // scene.width + 0.5
-    xw = geom.win.x_win[corners].astype(np.float64)
-    yw = scene.height - geom.win.y_win[corners].astype(np.float64)
-    candidates.append(_bary_float(px, py, xw, yw))
-    if subpixel_bits != setup.SUBPIXEL_BITS:
-        grid = 2.0 ** subpixel_bits
-        candidates.append(_bary_float(px, py, np.rint(xw * grid) / grid, np.rint(yw * grid) / grid))
-    umin = umax = None
-    for bary in candidates:
-        weights = shade.perspective_weights(np.nan_to_num(bary), inv_w)
-        u = _code_units(output.clamp01(shader(shade.interpolate(weights, varyings))), scene.srgb)
-        umin = u if umin is None else np.minimum(umin, u)
-        umax = u if umax is None else np.maximum(umax, u)
+    x_win, y_win = geom.win.x_win[corners], geom.win.y_win[corners]
+    widen(raster.point_barycentrics(px, py, x_win, scene.height - y_win.astype(np.float64)))
+    # every snapping the implementation under test may reach: combination m takes the
+    # second choice of the coordinates whose bits are set (all of them ambiguous)
+    first_x, second_x, both_x = _snap_choices(x_win, scene.width / 2, subpixel_bits)
+    first_y, second_y, both_y = _snap_choices(y_win, scene.height / 2, subpixel_bits)
+    first = np.concatenate([first_x, scene.height - first_y], axis=1)  # (C, 6): x0 x1 x2 y0 y1 y2, image
+    second = np.concatenate([second_x, scene.height - second_y], axis=1)
+    both = np.concatenate([both_x, both_y], axis=1) @ (1 << np.arange(6))
+    present = int(np.bitwise_or.reduce(both)) if both.size else 0
+    for sub in range(64):
+        if sub & ~present:
+            continue
+        rows = np.flatnonzero((both & sub) == sub)
+        if rows.size:
+            snapped = np.where((sub >> np.arange(6)) & 1 == 1, second[rows], first[rows])
+            widen(raster.point_barycentrics(px[rows], py[rows], snapped[:, :3], snapped[:, 3:]), rows)
     return umin, umax
 
 
@@ -386,8 +470,8 @@ def compute_tolerance(scene: Scene, subpixel_bits: int = 8, *, window=None) -> T
     return Tolerance(
         # an encoder may be off by one near a rounding boundary: admit every code within one
         # of the span (an exact pixel then admits its code and at most one more each side)
-        lower=np.clip(np.ceil(lo - ROUNDING_CODES), 0, 255).astype(np.uint8).reshape(h, w, 3),
-        upper=np.clip(np.floor(hi + ROUNDING_CODES), 0, 255).astype(np.uint8).reshape(h, w, 3),
+        lower=np.clip(np.ceil(lo - (ROUNDING_CODES + ARITHMETIC_CODES)), 0, 255).astype(np.uint8).reshape(h, w, 3),
+        upper=np.clip(np.floor(hi + (ROUNDING_CODES + ARITHMETIC_CODES)), 0, 255).astype(np.uint8).reshape(h, w, 3),
         reason=reason.reshape(h, w),
         subpixel_bits=subpixel_bits,
     )

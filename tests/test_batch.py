@@ -13,6 +13,7 @@ import json
 import multiprocessing
 import os
 import signal
+import socket
 import textwrap
 import warnings
 from pathlib import Path
@@ -24,12 +25,15 @@ from PIL import Image
 
 from softraster import __version__
 from softraster.batch import LocalExecutor, Options, check_corpus, load_manifest, parse_manifest, render_corpus
+from softraster.batch.executors import LostWorkerError
 from softraster.batch.progress import Progress
 from softraster.cli import main
+from softraster.digest import scene_sha256
 from softraster.errors import SceneError
 from softraster.figures import figure_scene
 from softraster.render import render
 from softraster.scene import OrbitCamera
+from softraster.testing.baseline import load_baseline
 
 REPO = Path(__file__).resolve().parents[1]
 NUMPY = Options(backend="numpy")
@@ -184,18 +188,21 @@ def test_the_corpus_holds_each_entrys_render_and_an_index_of_hashes(corpus):
     assert_array_equal(png_pixels(out / "fig3-lit-front_96x54_normals_soup.png"), render(soup).color)
 
 
-def test_bounds_are_written_compressed_and_reproducibly(tmp_path):
+def test_bounds_are_a_stored_reference_written_reproducibly(tmp_path):
     path = write(tmp_path, '[[sweep]]\nscenes = ["fig2-top"]\nsize = "64x36"\n')
     options = Options(backend="numpy", bounds=True, subpixel_bits=4)
     render_corpus(load_manifest(path), tmp_path / "a", LocalExecutor(1), options)
     record = json.loads((tmp_path / "a" / "index.json").read_text())["entries"][0]
-    assert record["outputs"]["bounds"]["file"] == "fig2-top_64x36.bounds.npz"
+    assert record["outputs"]["bounds"]["file"] == "fig2-top_64x36.npz"
     assert record["outputs"]["bounds"]["subpixel_bits"] == 4
-    with np.load(tmp_path / "a" / "fig2-top_64x36.bounds.npz") as npz:
-        frame = render(figure_scene("fig2-top", width=64, height=36), tolerance=4)
-        for name in ("lower", "upper", "reason"):
-            assert_array_equal(npz[name], getattr(frame.tolerance, name))
-        assert int(npz["subpixel_bits"]) == 4
+    # the pytest plugin's loader takes <id>.png + <id>.npz as an up-to-date stored reference
+    stored = load_baseline(tmp_path / "a" / "fig2-top_64x36", scene_hash=record["scene_sha256"], version=__version__,
+                           subpixel_bits=4)
+    frame = render(figure_scene("fig2-top", width=64, height=36), tolerance=4)
+    for name in ("lower", "upper", "reason"):
+        assert_array_equal(getattr(stored.tolerance, name), getattr(frame.tolerance, name))
+    assert_array_equal(stored.color, frame.color) and assert_array_equal(stored.covered, frame.covered)
+    assert record["scene_sha256"] == scene_sha256(figure_scene("fig2-top", width=64, height=36))
     render_corpus(load_manifest(path), tmp_path / "b", LocalExecutor(1), options)
     assert folder_bytes(tmp_path / "a") == folder_bytes(tmp_path / "b")  # no time stamps in the .npz
 
@@ -207,6 +214,29 @@ def test_a_folder_that_is_not_a_batch_folder_is_left_alone(tmp_path, capsys):
     assert main(["batch", str(path), "-o", str(tmp_path / "out"), "--backend", "numpy"]) == 3
     assert "holds files but no index.json" in capsys.readouterr().err
     assert (tmp_path / "out" / "fig1-top_8x8.png").read_bytes() == b"mine"
+
+
+def test_a_worker_builds_each_base_once_and_a_figure_travels_as_its_recipe(tmp_path):
+    import pickle
+
+    from softraster.batch.corpus import load_bases, scene_digests
+    from softraster.batch.task import render_entry
+
+    write(tmp_path, (REPO / "scenes" / "cylinder-and-armadillo.toml").read_text(), "scene.toml")
+    m = parse_manifest('[[sweep]]\nscenes = ["fig3-lit-front", "scene.toml"]\nsize = "32x18"\nphi_degrees = [0, 90]\n',
+                       tmp_path)  # fmt: skip
+    bases = load_bases(m)
+    digests = scene_digests(m, bases)
+    assert len(m.entries) == 4 and len(bases) == 2  # one base per (scene, size, mode), not per entry
+    assert len(pickle.dumps(bases[m.entries[0].source])) < 1000  # a figure travels as its recipe, no Armadillo
+    shipped = pickle.loads(pickle.dumps(bases))  # what a worker receives, once
+    figure, file = shipped[m.entries[0].source], shipped[m.entries[2].source]
+    assert figure._scene is None and file._scene is not None  # a scene file's scene travels with its meshes
+    one = render_entry(shipped, m.entries[0], NUMPY, digests[m.entries[0].id])
+    built = figure._scene
+    two = render_entry(shipped, m.entries[1], NUMPY, digests[m.entries[1].id])
+    assert built is not None and figure._scene is built  # the second entry reused the scene built for the first
+    assert one.files["png"] != two.files["png"]  # ... with its own camera
 
 
 # ---- resuming ----------------------------------------------------------------------------
@@ -255,6 +285,35 @@ def test_an_interrupted_run_keeps_what_it_wrote_and_the_next_finishes_the_rest(c
     assert folder_bytes(out) == folder_bytes(first)
 
 
+def test_ctrl_c_keeps_what_was_written_and_exits_130(tmp_path):
+    """A real SIGINT to the command's process group (as a terminal's Ctrl-C) mid-run."""
+    import subprocess
+    import sys
+
+    path = write(tmp_path, '[[sweep]]\nscenes = ["fig3-lit-front"]\nsize = "320x180"\nphi_degrees = '
+                           + str(list(range(0, 360, 15))) + '\n')
+    out = tmp_path / "out"
+    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+    proc = subprocess.Popen([sys.executable, "-m", "softraster", "batch", str(path), "-o", str(out), "--backend", "numpy",
+                             "--workers", "2"], stderr=subprocess.PIPE, text=True, env=env, start_new_session=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))  # fmt: skip
+    lines = []
+    for line in proc.stderr:  # the first entry has come back: the run is under way
+        lines.append(line)
+        if line.startswith("[1/24]"):
+            os.killpg(proc.pid, signal.SIGINT)
+            break
+    rest = proc.stderr.read()
+    assert proc.wait(timeout=120) == 130, "".join(lines) + rest
+    assert "softraster: interrupted" in rest
+    recorded = [r["id"] for r in json.loads((out / "index.json").read_text())["entries"]]
+    assert 1 <= len(recorded) < 24
+    names = {p.name for p in out.iterdir()}
+    assert {f"{i}.png" for i in recorded} <= names and not [n for n in names if n.startswith(".")]  # no partial file
+    outcome = render_corpus(load_manifest(path), out, LocalExecutor(2), NUMPY)
+    assert sorted(outcome.skipped) == sorted(recorded) and len(outcome.rendered) == 24 - len(recorded)
+
+
 def test_an_edited_scene_file_makes_its_entries_stale(tmp_path):
     scene = write(tmp_path, (REPO / "scenes" / "cylinder-and-armadillo.toml").read_text(), "scene.toml")
     path = write(tmp_path, '[[sweep]]\nscenes = ["scene.toml", "fig1-top"]\nsize = "48x27"\n')
@@ -284,6 +343,19 @@ def test_a_lost_local_worker_costs_only_its_tasks(corpus, tmp_path):
     outcome = render_corpus(load_manifest(path), tmp_path / "out", LocalExecutor(2), NUMPY, progress=KillOne)
     assert killed and sorted(outcome.rendered) == sorted(IDS) and not outcome.failed
     assert folder_bytes(tmp_path / "out") == folder_bytes(first)
+
+
+def _dies_on_2(bases, n, threads):
+    """A task that kills its worker process on n == 2, every time."""
+    if n == 2:
+        os._exit(1)
+    return n * 10
+
+
+def test_a_task_that_kills_its_worker_fails_alone():
+    results = dict(LocalExecutor(2).run(_dies_on_2, None, [(n,) for n in range(6)]))
+    assert {i: v for i, v in results.items() if i != 2} == {0: 0, 1: 10, 3: 30, 4: 40, 5: 50}
+    assert isinstance(results[2], LostWorkerError) and "3 times" in str(results[2])
 
 
 # ---- cross-checking a folder of GPU images -----------------------------------------------
@@ -346,6 +418,25 @@ def test_against_exit_codes(cylinders, tmp_path, capsys):
     assert f"{IDS[1]}.png is 10x10, the entry is 96x54" in capsys.readouterr().out
 
 
+def test_against_takes_the_references_a_corpus_stored(cylinders, tmp_path, capsys):
+    path, first = cylinders
+    gpu = _gpu_folder(first, tmp_path / "gpu")
+    stored = tmp_path / "stored"
+    render_corpus(load_manifest(path), stored, LocalExecutor(2), Options(backend="numpy", bounds=True))
+    (stored / f"{IDS[1]}.npz").write_bytes(b"PK damaged")
+    rendered = check_corpus(load_manifest(path), gpu, tmp_path / "r1", LocalExecutor(2), NUMPY)
+    reused = check_corpus(load_manifest(path), gpu, tmp_path / "r2", LocalExecutor(2), NUMPY, corpus=stored)
+    how = {r["id"]: r.get("reference") for r in reused.rows}
+    assert how[IDS[0]] == how[IDS[2]] == "stored" and how[IDS[3]] is None  # IDS[3] is missing from gpu/
+    assert how[IDS[1]].startswith("rendered (the stored one is stale: ") and "not a readable baseline" in how[IDS[1]]
+    strip = lambda rows: [{k: v for k, v in r.items() if k != "reference"} for r in rows]  # noqa: E731
+    assert strip(reused.rows) == strip(rendered.rows)  # the same verdicts, counts and order
+    args = ["batch", str(path), "--against", str(gpu), "--backend", "numpy", "--corpus", str(stored)]
+    assert main(args + ["--report", str(tmp_path / "r3")]) == 2
+    assert main(["batch", str(path), "-o", str(tmp_path / "x"), "--corpus", str(stored)]) == 2
+    assert "--corpus goes with --against" in capsys.readouterr().err
+
+
 # ---- progress ----------------------------------------------------------------------------
 
 
@@ -383,6 +474,23 @@ def dask_cluster():
 
     with DaskExecutor("local", workers=2) as executor:
         yield executor
+
+
+@pytest.mark.dask
+def test_a_scheduler_that_does_not_answer_is_bad_input(tmp_path, capsys, monkeypatch):
+    pytest.importorskip("distributed", reason="dask.distributed is not installed (pip install 'softraster[dask]')")
+    from softraster.batch import executors
+
+    monkeypatch.setattr(executors, "CONNECT_TIMEOUT_S", 1)
+    path = write(tmp_path, '[[sweep]]\nscenes = ["fig1-top"]\nsize = "8x8"\n')
+    with socket.socket() as s:  # a port nobody listens on: bound, never listening
+        s.bind(("127.0.0.1", 0))
+        address = f"tcp://127.0.0.1:{s.getsockname()[1]}"
+        assert main(["batch", str(path), "-o", str(tmp_path / "out"), "--dask", address]) == 2
+    assert f"cannot reach the Dask scheduler at {address}" in capsys.readouterr().err
+    assert main(["batch", str(path), "-o", str(tmp_path / "out"), "--dask", address, "--workers", "2"]) == 2
+    assert "--workers sets a local cluster's size" in capsys.readouterr().err
+    assert not (tmp_path / "out").exists()
 
 
 @pytest.mark.dask

@@ -82,10 +82,35 @@ def test_no_known_mistake_is_said_when_none_fits():
     image[40:60, 100:140] = (255, 0, 255)  # paint a patch: no registered mistake does that
     d = _diagnosis(scene, image)
     assert d.likely == []
-    assert d.lines()[0].startswith("no known mistake explains the differences")
+    assert d.lines() == ["no known mistake explains the differences (tested: 8 image mistakes, 25 pairs of them, "
+                         "11 program mistakes that apply here)"]
+
+
+@pytest.mark.parametrize("painted, reported", [(20, True), (80, False)])
+def test_a_mistake_is_reported_only_when_it_leaves_at_most_1_percent(painted, reported):
+    scene = figure_scene("fig2-top", **SMALL)
+    image = np.ascontiguousarray(sr.render(scene).color[::-1])
+    image[:4, :painted // 4] = (255, 0, 255)  # no admissible value anywhere: unexplained however flipped
+    d = _diagnosis(scene, image)
+    flipped = next(f for f in d.tested if f.mistake.name == "rows-flipped")
+    assert flipped.leftover == painted and d.unexplained > 4000
+    assert flipped.share(d.unexplained) == 1 - painted / d.unexplained
+    assert (d.likely[:1] == [flipped]) == reported == (painted <= REPORT_LEFTOVER * d.unexplained)
 
 
 # ---- whole-image mistakes -----------------------------------------------------------------
+
+
+@pytest.mark.gl
+@pytest.mark.parametrize("mistakes, plant", [
+    ("rows-flipped+bgr", lambda im: im[::-1, :, ::-1]),  # glReadPixels(GL_BGR), not flipped
+    ("shifted-right+shifted-down", lambda im: np.pad(im, ((1, 0), (1, 0), (0, 0)), mode="edge")[:-1, :-1]),
+])
+def test_two_image_mistakes_at_once_are_named(fig2, mistakes, plant):
+    scene, image = fig2
+    d = _diagnosis(scene, np.ascontiguousarray(plant(image)))
+    assert d.likely[0].mistake.name == mistakes and not d.programs_tested
+    assert all(f.leftover > REPORT_LEFTOVER * d.unexplained for f in d.tested if "+" not in f.mistake.name)
 
 
 @pytest.mark.gl
@@ -182,6 +207,18 @@ def test_normals_in_camera_space_are_named(gl_ctx, monkeypatch):
 
 
 @pytest.mark.gl
+def test_gamma_in_the_shader_on_an_srgb_framebuffer_is_named(fig2, gl_ctx, monkeypatch):
+    scene, _ = fig2
+    source = gl_backend.asset("shaders/default.frag").read_text()
+    gamma = source.replace("* v2fColor;", "* v2fColor;\n\toColor = pow(oColor, vec3(1.0 / 2.2));")
+    assert gamma != source
+    with monkeypatch.context() as m:
+        m.setattr(gl_backend, "fragment_source", lambda *a: gamma)
+        image = _gl(scene, gl_ctx)
+    assert _top(scene, image) == "shader-gamma"
+
+
+@pytest.mark.gl
 def test_normals_not_renormalised_are_named(gl_ctx, monkeypatch):
     # a coarse cylinder: interpolated normals fall well short of unit length
     scene = _cylinder_scene(make_cylinder(True, 6, (0.4, 0.4, 0.4), vmlib.make_rotation_z(np.pi / 2) @ vmlib.make_scaling(8, 2, 2)))
@@ -266,7 +303,26 @@ def test_depth_func_greater_is_named(gl_ctx, monkeypatch):
         m.setattr(gl_backend, "_set_state", greater)
         image = _gl(scene, gl_ctx)
     assert _top(scene, image) == "depth-hides-everything"
-    assert "the depth buffer not cleared" in MISTAKES["depth-hides-everything"].cause
+    assert "GL_GREATER" in MISTAKES["depth-hides-everything"].cause
+
+
+@pytest.mark.gl
+def test_depth_not_cleared_is_named(gl_ctx, monkeypatch):
+    scene = _two_cylinders()
+    real_draw_all = gl_backend._draw_all
+
+    def second_frame(s, *args, **kw):  # a frame, then the next one with only the colour cleared
+        real_draw_all(s, *args, **kw)
+        fbo = gl_ctx.fbo
+        fbo.depth_mask = False  # glClear honours the depth mask: GL_COLOR_BUFFER_BIT alone
+        fbo.clear(*(float(c) for c in s.clear_color), 1.0)
+        fbo.depth_mask = True
+        real_draw_all(s, *args, **kw)
+
+    with monkeypatch.context() as m:
+        m.setattr(gl_backend, "_draw_all", second_frame)
+        image = _gl(scene, gl_ctx)
+    assert _top(scene, image) == "depth-hides-everything"
 
 
 @pytest.mark.gl
@@ -337,13 +393,18 @@ def test_scene_hooks_default_to_the_seed_and_validate():
         sr.Draw(draw.mesh, normal_matrix_override=np.eye(4))
     with pytest.raises(sr.SceneError, match="renormalize"):
         sr.Draw(draw.mesh, renormalize="no")
+    for bad in (0, -2.2, float("nan"), "2.2", True):
+        with pytest.raises(sr.SceneError, match="output_gamma"):
+            sr.Draw(draw.mesh, output_gamma=bad)
 
 
 @pytest.mark.gl
-def test_unrenormalised_draws_render_alike_in_every_backend(gl_ctx):
+@pytest.mark.parametrize("variant", [dict(renormalize=False), dict(output_gamma=2.2),
+                                     dict(renormalize=False, output_gamma=1.8)])
+def test_shader_variants_render_alike_in_every_backend(gl_ctx, variant):
     coarse = make_cylinder(True, 6, (0.4, 0.4, 0.4), vmlib.make_rotation_z(np.pi / 2) @ vmlib.make_scaling(8, 2, 2))
     for shading in ("lit", "normals"):
-        scene = sr.Scene([sr.Draw(coarse, shading=shading, renormalize=False)], camera=TOP, **SMALL)
+        scene = sr.Scene([sr.Draw(coarse, shading=shading, **variant)], camera=TOP, **SMALL)
         reference = sr.render(scene)
         assert not np.array_equal(reference.color, sr.render(scene.replace(draws=[sr.Draw(coarse, shading=shading)])).color)
         assert np.array_equal(sr.render(scene, "numba").color, reference.color)
@@ -355,5 +416,16 @@ def test_assert_matches_reference_names_the_likely_mistake(tmp_path):
 
     scene = figure_scene("fig2-bottom", **SMALL)
     linear = sr.render(scene.replace(srgb=False)).color
-    with pytest.raises(AssertionError, match=r"\nreport: .*index.html\nlikely cause: the sRGB encode is missing"):
+    with pytest.raises(AssertionError, match=r"\nlikely cause: the sRGB encode is missing.*\nreport: .*index.html$"):
         assert_matches_reference(linear, scene, report_dir=tmp_path / "r")
+
+
+def test_numba_renders_the_program_mistakes_alike():
+    scene = _squashed()
+    wrong = scene.replace(draws=[sr.Draw(d.mesh, d.model2world, normal_matrix_override=vmlib.mat44_to_mat33(d.model2world))
+                                 for d in scene.draws])
+    result = crosscheck(scene, sr.render(wrong).color)
+    by_numpy, by_numba = diagnose(scene, result, backend="numpy"), diagnose(scene, result, backend="numba")
+    assert by_numpy.lines() == by_numba.lines()
+    assert by_numpy.likely[0].mistake.name == "normal-matrix-no-inverse"
+    assert [(f.mistake.name, f.leftover) for f in by_numpy.tested] == [(f.mistake.name, f.leftover) for f in by_numba.tested]

@@ -5,9 +5,11 @@ An executor runs ``fn(bases, *args)`` for every ``args`` of a list and yields
 exception it raised. ``bases`` goes to each worker once and stays there. Both call the
 same task functions (:mod:`softraster.batch.task`), so their outputs are byte-identical.
 
-A worker lost mid-run (killed, out of memory) costs only the tasks it held: they run
-again elsewhere (Dask's scheduler does it; the local executor starts a fresh pool and
-resubmits what had not come back), up to :data:`MAX_LOSSES` times per task.
+A worker lost mid-run (killed, out of memory) costs only unfinished tasks, which run
+again: on Dask those the worker held (the scheduler reruns them elsewhere); locally those
+running in any worker when it died, since a dead worker breaks Python's process pool (a
+fresh pool takes them, and the queued ones). A task whose worker dies under it
+:data:`MAX_LOSSES` times is reported as failed.
 """
 
 from __future__ import annotations
@@ -17,6 +19,8 @@ import warnings
 
 #: A task whose worker dies this many times is reported as failed, not retried again.
 MAX_LOSSES = 3
+#: How long to wait for a Dask scheduler to answer.
+CONNECT_TIMEOUT_S = 10
 
 
 def usable_cores() -> int:
@@ -34,22 +38,24 @@ class LostWorkerError(RuntimeError):
 # ---- local processes ---------------------------------------------------------------------
 
 _WORKER_BASES = None  # set in each worker process by _init_worker: that process's bases
+_WORKER_STARTED = None  # ... and the queue on which it says which task it starts
 
 
-def _init_worker(bases) -> None:
-    global _WORKER_BASES
-    _WORKER_BASES = bases
+def _init_worker(bases, started) -> None:
+    global _WORKER_BASES, _WORKER_STARTED
+    _WORKER_BASES, _WORKER_STARTED = bases, started
 
 
-def _call_local(fn, args):
+def _call_local(fn, index, args):
+    _WORKER_STARTED.put(index)  # so that a worker's death is charged to the tasks it was running
     return fn(_WORKER_BASES, *args)
 
 
 class LocalExecutor:
     """``workers`` worker processes on this machine (default: :func:`usable_cores`).
 
-    Processes start with ``forkserver``: a fresh interpreter, safe whatever threads
-    (Numba's, OpenMP's) the client has started. Each Numba render uses ``cores // workers``
+    Processes start with ``forkserver`` (``spawn`` where there is none): a fresh interpreter,
+    safe whatever threads (Numba's, OpenMP's) the client has started. Each Numba render uses ``cores // workers``
     threads, so the workers together use the cores once.
     """
 
@@ -65,12 +71,17 @@ class LocalExecutor:
 
         pending = dict(enumerate(tasks))  # index -> args, not yet returned
         losses = dict.fromkeys(pending, 0)
-        context = multiprocessing.get_context("forkserver")
+        methods = multiprocessing.get_all_start_methods()
+        context = multiprocessing.get_context("forkserver" if "forkserver" in methods else "spawn")
+        started = context.SimpleQueue()
         while pending:
-            pool = ProcessPoolExecutor(min(self.workers, len(pending)), mp_context=context,
-                                       initializer=_init_worker, initargs=(bases,))
+            # tasks that were running when a worker died go first, one at a time, so that only
+            # the one that kills its worker is charged again, not those that ran beside it
+            suspects = {i: args for i, args in pending.items() if losses[i]}
+            batch, workers = (suspects, 1) if suspects else (pending, min(self.workers, len(pending)))
+            pool = ProcessPoolExecutor(workers, mp_context=context, initializer=_init_worker, initargs=(bases, started))
             try:
-                futures = {pool.submit(_call_local, fn, args + (self.threads,)): i for i, args in pending.items()}
+                futures = {pool.submit(_call_local, fn, i, args + (self.threads,)): i for i, args in batch.items()}
                 broken = False
                 while futures and not broken:
                     done, _ = wait(futures, return_when=FIRST_COMPLETED)
@@ -87,12 +98,16 @@ class LocalExecutor:
                         yield i, value
             finally:
                 pool.shutdown(wait=True, cancel_futures=True)
-            # a pool cannot say which task killed its worker: every unfinished one counts a loss
-            for i in list(pending):
+            # the dead worker took the pool with it: the tasks under way in any worker are lost
+            # (a loss each); those still queued are simply submitted again
+            running = set()
+            while not started.empty():
+                running.add(started.get())
+            for i in sorted(running & set(pending)):
                 losses[i] += 1
                 if losses[i] >= MAX_LOSSES:
                     del pending[i]
-                    yield i, LostWorkerError(f"worker processes died {MAX_LOSSES} times while it was queued or running")
+                    yield i, LostWorkerError(f"a worker process died while running it, {MAX_LOSSES} times")
 
 
 # ---- dask.distributed ---------------------------------------------------------------------
@@ -127,8 +142,11 @@ class DaskExecutor:
             self.client = Client(self._cluster)
             self.description = f"a local Dask cluster of {n} worker process{'es' if n != 1 else ''}"
         else:
+            if workers:
+                raise ValueError(f"--workers sets a local cluster's size; the cluster at {address} has the workers "
+                                 "its 'dask worker' commands started")
             try:
-                self.client = Client(address, timeout=30)
+                self.client = Client(address, timeout=CONNECT_TIMEOUT_S)
             except OSError as exc:
                 raise ValueError(f"cannot reach the Dask scheduler at {address}: {exc}") from None
             self.description = f"the Dask cluster at {address}"

@@ -29,6 +29,7 @@ FAILED = 1  # the check ran and failed (images differ, unexplained pixels)
 BAD_INPUT = 2  # also argparse's status for a bad command line
 OUTPUT_EXISTS = 3
 INTERRUPTED = 130  # Ctrl-C, as a shell reports SIGINT
+TERMINATED = 143  # SIGTERM (kill, a job scheduler), as a shell reports it
 CLOSED_PIPE = 141  # the reader of stdout went away (``| head``), as a shell reports SIGPIPE
 
 #: the file that marks a folder as a softraster report (replaced by the next run)
@@ -52,6 +53,7 @@ def exit_status_help(ok: str, failed: str | None = None, bad_input: str = "", ex
             (BAD_INPUT, "bad input: " + (bad_input or "a wrong option or value") + "; the message says what"),
             (OUTPUT_EXISTS, exists and f"not written: {exists}"),
             (INTERRUPTED, "interrupted (Ctrl-C); nothing half-written is left"),
+            (TERMINATED, "terminated (SIGTERM); nothing half-written is left"),
             (CLOSED_PIPE, "the reader of the output went away (e.g. '| head'); ends quietly")]
     lines = ["exit status:"]
     for status, text in rows:
@@ -100,6 +102,9 @@ def check_report_folder(folder: Path) -> None:
                          "go to stdout; name a folder, or pass --no-report to print only the verdict")
     if folder.exists() and not folder.is_dir():
         raise OutputExistsError(f"report folder {folder} is a file; name a folder")
+    if Path.cwd().resolve().is_relative_to(folder.resolve()):
+        raise ValueError(f"report folder {folder} is the current folder (or holds it): the next run replaces "
+                         "the whole folder, so name a folder of its own, e.g. --report crosscheck-report")
     if folder.is_dir() and any(folder.iterdir()) and not is_report_folder(folder):
         raise OutputExistsError(
             f"report folder {folder} is not empty and is not a softraster report (no {REPORT_MARKER} file): "
@@ -118,6 +123,7 @@ def report_folder(folder: Path, what: str):
     """
     folder = Path(folder)
     check_report_folder(folder)
+    folder = folder.resolve()  # '..' and the like have no name of their own to rename
     tmp = Path(tempfile.mkdtemp(prefix=f".{folder.name}.", suffix=".partial", dir=folder.parent))
     try:
         (tmp / REPORT_MARKER).write_text(f"softraster {what}: this folder is replaced by the next run\n",
@@ -128,7 +134,11 @@ def report_folder(folder: Path, what: str):
             check_report_folder(folder)  # still ours (nothing moved in while we worked)
             old = folder.with_name(f".{folder.name}.old-{os.getpid()}")
             folder.rename(old)
-            tmp.rename(folder)
+            try:
+                tmp.rename(folder)
+            except BaseException:
+                old.rename(folder)  # put the previous report back
+                raise
             shutil.rmtree(old, ignore_errors=True)
         else:
             tmp.rename(folder)

@@ -8,7 +8,7 @@ from pathlib import Path
 
 from ..figures import MODES
 from ..scene import SHADINGS
-from ._args import positive
+from ._args import side
 from ._output import RULE_REPORT, check_report_folder, exit_status_help, report_folder
 from .render import resolve_scene
 
@@ -28,14 +28,16 @@ or read IMAGE.png), and sort every pixel where the two differ:
   unexplained  no correct implementation puts that value there: a real error
 
 When pixels are unexplained, the known mistakes are tested one by one (rows flipped, BGR,
-sRGB missing or doubled, a one-pixel shift, a JPEG, alpha; the normal matrix, normals not
-renormalised, the light, untransposed matrices, culling, winding, depth test, aspect ratio,
-the clear colour's encoding) and those that explain (nearly) every unexplained pixel are
-named, best first, with what to change.
+sRGB missing or doubled, a one-pixel shift, a JPEG, alpha, two of these at once; the normal
+matrix, normals not renormalised, the light, untransposed matrices, culling, winding, depth
+test, aspect ratio, the clear colour's encoding). Those that, assumed, leave at most 1 % of
+the unexplained pixels unexplained are named, best first, with what to change.
 
 Writes an HTML report (index.html: the reference, the other image, the difference, a map
-of the classes and the diagnosis, with report.json) into --report DIR (default: ./crosscheck-SCENE);
-for a sheet, one subfolder per view. --no-report writes nothing and only prints.
+of the classes and the diagnosis, with report.json) into --report DIR (default:
+./crosscheck-SCENE); for a sheet, one subfolder per view. --no-report writes nothing and
+only prints. The page holds the pixel history ('softraster explain') of the first
+unexplained, then other differing, pixels: click a pixel of the class map to see it.
 
 {RULE_REPORT}
 So a second cross-check of the same SCENE in the same folder replaces the first's report.
@@ -69,8 +71,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="the report's folder (default: ./crosscheck-SCENE), replaced by the next run; "
                         "one subfolder per view of a sheet")  # fmt: skip
     parser.add_argument("--no-report", action="store_true", help="write no report, only print the verdict")
-    parser.add_argument("--width", type=positive, metavar="W", help="image width (default: the scene's)")
-    parser.add_argument("--height", type=positive, metavar="H", help="image height (default: the scene's)")
+    parser.add_argument("--width", type=side, metavar="W", help="image width (default: the scene's)")
+    parser.add_argument("--height", type=side, metavar="H", help="image height (default: the scene's)")
     parser.add_argument("--mode", choices=MODES, help="draw meshes indexed or as a triangle soup (same image)")
     parser.add_argument("--shading", choices=SHADINGS, help="override every draw's shading")
 
@@ -129,5 +131,6 @@ def _check_views(args, job, building) -> int:
             write_report(result, building if len(job.views) == 1 else building / view)
         failed += not result.ok
     if failed:
-        print(f"{failed} of {len(job.views)} views have unexplained pixels", file=sys.stderr)
+        print(f"{failed} of {len(job.views)} {'view has' if len(job.views) == 1 else 'views have'} unexplained pixels",
+              file=sys.stderr)
     return 1 if failed else 0

@@ -19,10 +19,15 @@ from .vertex import normalize_rows
 F32 = np.float32
 
 
-def perspective_weights(bary: np.ndarray, inv_w: np.ndarray) -> np.ndarray:
+def perspective_weights(bary: np.ndarray, inv_w: np.ndarray, dtype=F32) -> np.ndarray:
     """``(F, 3)`` screen weights (any float), ``(F, 3) float32`` corner ``1/w`` ->
-    ``(F, 3) float32`` perspective-correct weights (summing to 1)."""
-    q = bary.astype(F32) * inv_w
+    ``(F, 3) float32`` perspective-correct weights (summing to 1).
+
+    ``dtype=np.float64``: an implementation that computes with more precision (or fuses
+    multiply-adds) than float32; feed :func:`interpolate` and the shaders float64 values
+    too and they stay in float64 until the output stage's clamp rounds them.
+    """
+    q = bary.astype(dtype) * inv_w
     total = (q[:, 0] + q[:, 1]) + q[:, 2]
     return q / total[:, None]
 
@@ -41,6 +46,13 @@ def shade_lit(color: np.ndarray, normal: np.ndarray, light, renormalize: bool = 
     ld = light.direction
     n_dot_l = np.maximum(F32(0.0), (n[:, 0] * ld[0] + n[:, 1] * ld[1]) + n[:, 2] * ld[2])
     return (light.ambient + n_dot_l[:, None] * light.diffuse) * color
+
+
+def gamma_encode(color: np.ndarray, gamma: float) -> np.ndarray:
+    """``pow(oColor, vec3(1 / gamma))`` at a fragment shader's end, ``(F, 3) float32`` (a mistake
+    on an sRGB framebuffer, which encodes again); negative values (undefined in GLSL) give 0."""
+    with np.errstate(invalid="ignore"):
+        return np.power(np.maximum(color, F32(0.0)), F32(1.0 / gamma))
 
 
 def shade_normals(normal: np.ndarray, renormalize: bool = True) -> np.ndarray:
