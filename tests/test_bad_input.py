@@ -114,6 +114,14 @@ def test_binary_triangles_are_read_without_a_loop_over_rows(tmp_path, monkeypatc
     assert_array_equal(mesh.positions, np.eye(3))
 
 
+def test_binary_quads_are_read_without_a_loop_over_rows(tmp_path, monkeypatch):
+    rows = b"\x04" + struct.pack("<4i", 0, 1, 2, 3) + b"\x04" + struct.pack("<4i", 3, 2, 1, 0)
+    path = tmp_path / "quads.ply"
+    path.write_bytes(ply_header(4, 2) + np.zeros((4, 3), "<f4").tobytes() + rows)
+    monkeypatch.setattr(plyfile.PlyElement, "_read_bin", lambda *a, **k: pytest.fail("read row by row"))
+    assert_array_equal(read_ply(path).triangles, [[0, 1, 2], [0, 2, 3], [3, 2, 1], [3, 1, 0]])
+
+
 def test_binary_polygons_of_mixed_sizes_still_read(tmp_path):
     rows = b"\x03" + struct.pack("<3i", 0, 1, 2) + b"\x04" + struct.pack("<4i", 0, 1, 2, 3)
     path = tmp_path / "mixed.ply"

@@ -86,8 +86,8 @@ def read_ply(path) -> PlyMesh:
     path = Path(path)
     with open_input(path, "PLY file") as f:
         # plyfile allocates every element up front: no huge counts in a tiny file
-        known = _check_header(path, os.fstat(f.fileno()).st_size, f.read(_MAX_HEADER))
-        ply = _parse(path, f, known)
+        face_list = _check_header(path, os.fstat(f.fileno()).st_size, f.read(_MAX_HEADER))
+        ply = _parse(path, f, face_list)
 
     vertex = _element(ply, path, "vertex")
     positions = _vec3(path, vertex, ("x", "y", "z"), required=True)
@@ -97,22 +97,23 @@ def read_ply(path) -> PlyMesh:
     return PlyMesh(positions, triangles, normals, colors)
 
 
-def _parse(path: Path, f, known: dict):
+def _parse(path: Path, f, face_list: str | None):
     """plyfile's parse of the open file ``f``, its errors as :class:`MeshFormatError`.
 
-    ``known`` (binary files with a face list) first asks plyfile to read every face as a
-    triangle, a memory map and one comparison instead of a Python loop over the rows; a file
-    with other polygons is read again row by row.
+    ``face_list`` (binary files with a face index list) first asks plyfile to read every face
+    as a triangle, then as a quad: a memory map and one comparison instead of a Python loop
+    over the rows; a file with other polygons, or a mix, is read again row by row.
     """
-    for attempt in ([known] if known else []) + [{}]:
+    attempts = [{"face": {face_list: n}} for n in (3, 4)] if face_list else []
+    for attempt in attempts + [{}]:
         f.seek(0)
         try:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")  # loadtxt's "input contained no data", and the like
                 return plyfile.PlyData.read(f, known_list_len=attempt)
         except plyfile.PlyElementParseError as exc:
-            if attempt and "unexpected list length" in str(exc):
-                continue  # not all triangles: the general reader
+            if attempt:  # not all of that length (or not that many bytes): the next reader
+                continue
             raise MeshFormatError(f"{path}: not a readable PLY file: {type(exc).__name__}: {exc}") from None
         except (plyfile.PlyParseError, ValueError, TypeError, IndexError, KeyError, EOFError, OverflowError,
                 MemoryError, UnicodeDecodeError) as exc:  # fmt: skip
@@ -120,7 +121,7 @@ def _parse(path: Path, f, known: dict):
             raise MeshFormatError(f"{path}: not a readable PLY file: {type(exc).__name__}: {exc}") from None
 
 
-def _check_header(path: Path, size: int, head: bytes) -> dict:
+def _check_header(path: Path, size: int, head: bytes) -> str | None:
     """Check the header's element counts against the limits and the file's ``size``.
 
     Every ``element`` line needs a count of decimal digits. Each binary row needs at least
@@ -130,14 +131,13 @@ def _check_header(path: Path, size: int, head: bytes) -> dict:
     Files plyfile would reject anyway (no ``ply`` line, no ``end_header``) are left to
     plyfile's message.
 
-    Returns the ``known_list_len`` that reads a binary file's faces as triangles (``{}`` for
-    ASCII or no face list).
+    Returns the name of a binary file's face index list (``None`` for ASCII, or no face list).
     """
     end = re.search(rb"^end_header[ \t]*\r?\n", head, re.MULTILINE)
     if not head.startswith(b"ply") or end is None:
         if head.startswith(b"ply") and size > _MAX_HEADER:
             raise MeshFormatError(f"{path}: header: no end_header in the first {_MAX_HEADER} bytes")
-        return {}
+        return None
     ascii_ = re.search(rb"^format[ \t]+ascii", head[: end.start()], re.MULTILINE) is not None
     elements = []  # [name, count, least bytes per row, face index list or None]
     for words in (line.split() for line in head[: end.start()].splitlines()):
@@ -171,7 +171,7 @@ def _check_header(path: Path, size: int, head: bytes) -> dict:
     counts = {name: count for name, count, _, _ in elements}  # a file as large as its counts, but too large
     check_mesh_size(str(path), counts.get("vertex", 0), counts.get("face", 0), what="faces")
     face_list = next((prop for name, _, _, prop in elements if name == "face" and prop), None)
-    return {} if ascii_ or face_list is None else {"face": {face_list: 3}}
+    return None if ascii_ else face_list
 
 
 def _element(ply, path: Path, name: str):
