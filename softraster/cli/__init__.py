@@ -111,7 +111,7 @@ def main(argv=None) -> int:
         return _output.INTERRUPTED
     except _Terminated:
         print("softraster: terminated", file=sys.stderr)
-        return 128 + signal.SIGTERM
+        return _output.TERMINATED
     except FileExistsError as exc:  # an output exists and --force was not given: not bad input
         print(f"softraster {args.command}: not written: {exc}", file=sys.stderr)
         return _output.OUTPUT_EXISTS
