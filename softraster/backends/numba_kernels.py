@@ -94,9 +94,9 @@ REC_COLUMNS = 5
 #: and ``to_window``'s validity limits ``width / 2 + guard_px + 1`` (exact in float32).
 VIEW_GX, VIEW_GY, VIEW_HALF_W, VIEW_HALF_H, VIEW_LIM_X, VIEW_LIM_Y = range(6)
 
-#: ``parallel=True`` on the raster and shade kernels, for Numba's loop passes only (their loops
-#: are serial ``range``s; the threads are the backend's): with them these loops run about 3
-#: times faster. Numba warns that nothing was parallelised; that is the intent.
+#: ``parallel=True`` on the raster, shade and output kernels, for Numba's loop passes only
+#: (their loops are serial ``range``s; the threads are the backend's): with them these loops
+#: run 1.7-3 times faster. Numba warns that nothing was parallelised; that is the intent.
 _LOOP_PASSES = True
 warnings.filterwarnings("ignore", message=r"\s*The keyword argument 'parallel=True' was specified but no transformation",
                         category=NumbaPerformanceWarning)
@@ -691,7 +691,7 @@ def srgb_buckets(thresholds: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return first.astype(np.uint8), np.append(thresholds.astype(np.float64), np.inf)
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, parallel=_LOOP_PASSES)
 def finish_pixels(lo, hi, pixels, linear, linear_bits, primitive, key, stamp, srgb, first, bounds, color, linear_out,
                   primitive_out, key_out):
     """The output stage on the pixels a frame's triangles wrote (``pixels``, ``(N,) int32``).
