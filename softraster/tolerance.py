@@ -352,8 +352,12 @@ def _code_range(scene: Scene, batch: _Batch, cand: np.ndarray, subpixel_bits: in
     umax = np.full((t.size, 3), -np.inf)
 
     def widen(bary, rows=slice(None)):
-        weights = shade.perspective_weights(np.nan_to_num(bary), inv_w[rows])
-        u = _code_units(output.clamp01(shader(shade.interpolate(weights, varyings[rows]))), scene.srgb)
+        # a snapping may collapse a tiny triangle to zero area: its barycentrics are then
+        # infinite or NaN, the shaded colour NaN, clamped to 0 (a wider bound, not a wrong
+        # one); the floating-point warnings on the way say nothing the user can act on
+        with np.errstate(invalid="ignore", over="ignore", divide="ignore"):
+            weights = shade.perspective_weights(np.nan_to_num(bary), inv_w[rows])
+            u = _code_units(output.clamp01(shader(shade.interpolate(weights, varyings[rows]))), scene.srgb)
         umin[rows] = np.minimum(umin[rows], u)
         umax[rows] = np.maximum(umax[rows], u)
 

@@ -8,6 +8,7 @@ deterministic sample of random scenes rendered that way must have 0 pixels outsi
 :func:`~softraster.tolerance.compute_tolerance` at the matching ``subpixel_bits``.
 """
 
+import warnings
 from dataclasses import replace
 from functools import lru_cache
 
@@ -216,6 +217,27 @@ def test_snap_choices_offer_both_neighbours_only_near_a_half_way_point():
     assert first[0, 1] * 256 == 100 and first[0, 2] == 3.0
     # at 4 bits the same point is near no half-way point of the coarser grid
     assert not _snap_choices(c, 640.0, 4)[2].any()
+
+
+def test_bounds_where_a_snapping_collapses_a_back_face_warn_of_nothing():
+    # fig3-lit-front wound clockwise (the diagnosis's back-faces mistake): at (631, 383) one of
+    # the snappings the bounds try collapses a tiny triangle to zero area, whose barycentrics
+    # are then inf - inf; nothing of that may reach the user as a RuntimeWarning
+    scene = figure_scene("fig3-lit-front")
+    draws = [replace(d, mesh=sr.SimpleMeshData(d.mesh.positions, d.mesh.colors, d.mesh.normals,
+                                               d.mesh.indices.reshape(-1, 3)[:, ::-1].ravel())) for d in scene.draws]
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        tol = compute_tolerance(scene.replace(draws=draws), window=(630, 632, 382, 384))
+    assert np.all(tol.lower <= tol.upper)
+
+
+def test_point_barycentrics_of_a_zero_area_triangle_are_non_finite_without_a_warning():
+    cx, cy = np.float64([[0.0, 1.0, 2.0]]), np.float64([[0.0, 1.0, 2.0]])  # three points on a line
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        b = raster.point_barycentrics(np.float64([0.5]), np.float64([0.0]), cx, cy)
+    assert np.isinf(b[0, 1:]).all() and np.isnan(b[0, 0])
 
 
 def _two_triangles(corners_px):

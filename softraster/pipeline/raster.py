@@ -135,7 +135,8 @@ def point_barycentrics(px: np.ndarray, py: np.ndarray, cx: np.ndarray, cy: np.nd
         area = (x1 - x0) * (y2 - y0) - (y1 - y0) * (x2 - x0)
         b1 = ((px - x0) * (y2 - y0) - (py - y0) * (x2 - x0)) / area
         b2 = ((x1 - x0) * (py - y0) - (y1 - y0) * (px - x0)) / area
-    return np.stack([1.0 - b1 - b2, b1, b2], axis=1)
+        # a zero-area triangle gives inf and NaN here, and inf - inf below: the NaNs are wanted
+        return np.stack([1.0 - b1 - b2, b1, b2], axis=1)
 
 
 #: depth buffer formats: 24-bit unsigned normalised (the reference) or 32-bit float
