@@ -107,6 +107,15 @@ def load_image(path, alpha: bool = False) -> np.ndarray:
         return _read_picture(path, f, alpha)
 
 
+def decode_image(data: bytes, name: str, alpha: bool = False) -> np.ndarray:
+    """The bytes of a picture file (PNG, or anything else Pillow reads) as :func:`load_image`
+    reads the file: the same checks (8 bits per channel, at most ``MAX_PIXELS``, checked
+    before decoding) and the same errors, ``name`` in their messages."""
+    import io
+
+    return _read_picture(name, io.BytesIO(data), alpha)
+
+
 def _check_pixels(path: Path, width: int, height: int) -> None:
     if width * height > MAX_PIXELS:
         raise LimitError(f"{path}: {width} x {height} is {width * height:,} pixels, more than the {MAX_PIXELS:,} softraster reads")

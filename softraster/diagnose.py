@@ -33,6 +33,8 @@ from typing import Callable
 import numpy as np
 
 from . import vmlib
+from .compare import load_image
+from .fileio import open_input
 from .mesh import SimpleMeshData
 from .pipeline import output
 from .scene import DirectionalLight, Scene
@@ -94,17 +96,18 @@ class ImageFacts:
 
 
 def image_facts(path) -> ImageFacts:
-    """The format and alpha channel of an image file (:func:`softraster.compare.load_image` drops them)."""
+    """The format and alpha channel of an image file (:func:`softraster.compare.load_image` drops them).
+
+    Read with ``load_image``'s checks (a regular file, 8 bits per channel, the pixel limit) and
+    raising its errors."""
     path = Path(path)
+    pixels = load_image(path, alpha=True)  # (H, W, 4) where the file has alpha
+    alpha = pixels[:, :, 3].copy() if pixels.shape[2] == 4 else None
     if path.suffix.lower() == ".npy":
-        arr = np.load(path, allow_pickle=False, mmap_mode="r")
-        alpha = np.array(arr[..., 3]) if arr.ndim == 3 and arr.shape[2] == 4 and arr.dtype == np.uint8 else None
         return ImageFacts("NPY", alpha)
     from PIL import Image
 
-    with Image.open(path) as im:
-        has_alpha = "A" in im.getbands() or "transparency" in im.info
-        alpha = np.asarray(im.convert("RGBA"))[:, :, 3].copy() if has_alpha else None
+    with open_input(path, "image") as f, Image.open(f) as im:  # the header only: its format
         return ImageFacts(im.format, alpha)
 
 

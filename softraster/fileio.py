@@ -93,6 +93,12 @@ def open_input(path, what: str = "file"):
         raise
 
 
+def read_input(path, what: str = "file") -> bytes:
+    """The bytes of ``path``, read through :func:`open_input` (and raising what it raises)."""
+    with open_input(path, what) as f:
+        return f.read()
+
+
 @contextmanager
 def _signals_held():
     """Defer SIGINT and SIGTERM to the end of a step that must not be cut in two.

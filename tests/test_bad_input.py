@@ -11,6 +11,8 @@ import contextlib
 import os
 import signal
 import struct
+import subprocess
+import sys
 import tempfile
 import threading
 import warnings
@@ -25,7 +27,9 @@ from PIL import Image
 
 import softraster as sr
 from softraster.cli import main
+from softraster.batch.task import decode_png
 from softraster.compare import load_image
+from softraster.diagnose import image_facts
 from softraster.errors import ImageFormatError, LimitError, MeshFormatError, PathError, SceneError
 from softraster.fileio import atomic_output, atomic_outputs
 from softraster.formats.comp3811bin import MAGIC, load_comp3811bin, save_comp3811bin
@@ -236,6 +240,47 @@ def test_cli_refuses_a_fifo_in_one_line(fifo, tmp_path, capsys):
     assert len(err) == 2 and all("FIFO (named pipe), not a regular file" in line for line in err)
 
 
+def _cli(*args, cwd) -> subprocess.CompletedProcess:
+    """``softraster ARGS`` in a child process, killed (and the test failed) after 60 s."""
+    return subprocess.run([sys.executable, "-m", "softraster", *args], cwd=cwd, capture_output=True, text=True,
+                          timeout=60)
+
+
+def _sixteen_bit_rgb(path: Path) -> Path:
+    path.write_bytes(png_bytes(96, 54, 16, 2, (b"\0" + bytes(96 * 6)) * 54))
+    return path
+
+
+def test_crosscheck_refuses_a_fifo_or_a_16_bit_png_in_one_line(fifo, tmp_path):
+    for image, why in ((fifo("gpu.png"), "gpu.png is a FIFO (named pipe), not a regular file"),
+                       (_sixteen_bit_rgb(tmp_path / "deep.png"), "deep.png: a 16-bit RGB PNG is not 8 bits per channel")):
+        run = _cli("crosscheck", "fig2-top", "--against", str(image), "--width", "96", "--height", "54", cwd=tmp_path)
+        assert run.returncode == 2 and run.stdout == "" and len(run.stderr.splitlines()) == 1
+        assert run.stderr.startswith("softraster crosscheck: error: ") and why in run.stderr
+    with deadline(20), pytest.raises(PathError, match="gpu.png is a FIFO"):
+        image_facts(tmp_path / "gpu.png")  # the diagnosis's reader: checked as load_image is
+    with pytest.raises(ImageFormatError, match="deep.png: a 16-bit RGB PNG"):
+        image_facts(tmp_path / "deep.png")
+
+
+def test_batch_against_a_folder_with_a_fifo_and_a_16_bit_png_says_so_per_entry(fifo, tmp_path):
+    (tmp_path / "c.toml").write_text('[[sweep]]\nscenes = ["fig2-top"]\nphi_degrees = [0, 45]\nsize = "96x54"\n')
+    (tmp_path / "gpu").mkdir()
+    fifo("gpu/fig2-top_phi0_96x54.png")
+    _sixteen_bit_rgb(tmp_path / "gpu" / "fig2-top_phi45_96x54.png")
+    run = _cli("batch", "c.toml", "--against", "gpu", "--backend", "numpy", "--workers", "1", "--report", "r", cwd=tmp_path)
+    assert run.returncode == 2
+    rows = [line for line in run.stdout.splitlines() if ": unreadable: " in line]
+    assert rows == ["fig2-top_phi0_96x54: unreadable: image: gpu/fig2-top_phi0_96x54.png is a FIFO (named pipe), "
+                    "not a regular file",
+                    "fig2-top_phi45_96x54: unreadable: gpu/fig2-top_phi45_96x54.png: a 16-bit RGB PNG is not 8 bits "
+                    "per channel; save it as an 8-bit RGB, RGBA, grayscale or palette PNG"]
+    assert "Traceback" not in run.stderr
+    # a worker decodes the bytes the client read with the same checks
+    with pytest.raises(ImageFormatError, match="x.png: a 16-bit RGB PNG"):
+        decode_png((tmp_path / "gpu" / "fig2-top_phi45_96x54.png").read_bytes(), "x.png")
+
+
 @pytest.mark.parametrize("bad", ["a\0b", "x" * 300])
 def test_unusable_paths_are_path_errors_everywhere(tmp_path, bad):
     path = str(tmp_path / f"{bad}.png")
@@ -359,6 +404,8 @@ def test_decompression_bomb_is_refused_from_the_header_without_warnings(tmp_path
         warnings.simplefilter("always")
         with pytest.raises(LimitError, match=f"bomb.png: 10000 x 10000 is 100,000,000 pixels, more than the {MAX_PIXELS:,}"):
             load_image(path)
+        with pytest.raises(LimitError, match="b.png: 10000 x 10000 is 100,000,000 pixels"):
+            decode_png(path.read_bytes(), "b.png")  # a batch worker's decoder
     assert caught == []
     assert main(["compare", str(path), str(path)]) == 2
     err = capsys.readouterr().err

@@ -34,7 +34,8 @@ from pathlib import Path
 
 from .. import __version__
 from ..digest import scene_sha256
-from ..fileio import write_bytes_atomic
+from ..errors import PathError, SoftrasterError
+from ..fileio import read_input, write_bytes_atomic
 from .task import Options, check_entry, entry_scene, load_base, render_entry
 
 INDEX = "index.json"
@@ -47,10 +48,10 @@ INDEX_EVERY_S = 1.0
 
 
 def file_sha256(path: Path) -> str | None:
-    """Hex sha256 of a file's bytes, or None if it cannot be read."""
+    """Hex sha256 of a file's bytes, or None if it cannot be read (or is no regular file)."""
     try:
-        return hashlib.sha256(path.read_bytes()).hexdigest()
-    except OSError:
+        return hashlib.sha256(read_input(path, "output")).hexdigest()
+    except (OSError, PathError):
         return None
 
 
@@ -201,20 +202,24 @@ class CheckOutcome:
 
 
 def _gpu_image(entry, scene, gpu_dir: Path):
-    """``(png bytes, None)`` or ``(None, (status, message))`` for ``gpu_dir/<id>.png``."""
-    from ..compare import load_image
+    """``(png bytes, None)`` or ``(None, (status, message))`` for ``gpu_dir/<id>.png``.
+
+    The file is read once, as a regular file, and its bytes decoded with ``load_image``'s
+    checks (8 bits per channel, the pixel limit): the worker decodes the same bytes."""
+    from ..compare import decode_image
 
     path = gpu_dir / f"{entry.id}.png"
-    if not path.is_file():
-        return None, ("missing", f"no image {path.name} in {gpu_dir}")
     try:
-        image = load_image(path)
-    except ValueError as exc:
+        data = read_input(path, "image")
+        image = decode_image(data, str(path))
+    except FileNotFoundError:
+        return None, ("missing", f"no image {path.name} in {gpu_dir}")
+    except (OSError, SoftrasterError) as exc:
         return None, ("unreadable", str(exc))
     if image.shape[:2] != (scene.height, scene.width):
         return None, ("unreadable", f"{path.name} is {image.shape[1]}x{image.shape[0]}, "
                                     f"the entry is {scene.width}x{scene.height}")
-    return path.read_bytes(), None
+    return data, None
 
 
 def _differing(counts: dict) -> int:

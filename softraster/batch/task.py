@@ -153,13 +153,10 @@ class Checked:
 
 
 def decode_png(data: bytes, name: str) -> np.ndarray:
-    """PNG bytes -> ``(H, W, 3) uint8`` (alpha dropped), as ``compare.load_image`` reads a file."""
-    from PIL import Image
+    """PNG bytes -> ``(H, W, 3) uint8`` (alpha dropped), checked as ``compare.load_image`` checks a file."""
+    from ..compare import decode_image
 
-    from ..compare import as_rgb8
-
-    with Image.open(io.BytesIO(data)) as im:
-        return np.ascontiguousarray(as_rgb8(np.asarray(im.convert("RGB"), dtype=np.uint8), name))
+    return np.ascontiguousarray(decode_image(data, name))
 
 
 def check_entry(bases: dict, entry, image_png: bytes, image_name: str, options: Options, stored=None,
