@@ -288,7 +288,8 @@ def test_the_roll_is_written_as_one_grid_that_reads_back_to_the_figure(here, cap
     assert (back.width, back.height, back.depth_test, back.cull_back_faces, back.srgb) == (1280, 720, True, True, True)
 
 
-@pytest.mark.parametrize("command", ["render fig2-top -o a.png", "crosscheck fig2-top --no-report", "bench fig2-top"])
+@pytest.mark.parametrize("command", ["render fig2-top -o a.png", "crosscheck fig2-top --no-report", "bench fig2-top",
+                                     "explain fig2-top 3 4"])
 def test_an_image_side_beyond_the_limit_is_refused_by_the_option(here, capsys, command):
     with pytest.raises(SystemExit) as info:
         main([*command.split(), "--width", "20000"])

@@ -7,7 +7,7 @@ from pathlib import Path
 
 from ..figures import MODES
 from ..scene import SHADINGS
-from ._args import positive, whole_number
+from ._args import side, whole_number
 from ._output import exit_status_help
 from .render import resolve_scene
 
@@ -64,8 +64,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--json", action="store_true", help="print the history as JSON instead of text")
     parser.add_argument("--subpixel-bits", type=int, default=8, choices=range(1, 17), metavar="BITS",
                         help="sub-pixel precision assumed for the bounds (default 8; 4 on some GPUs)")
-    parser.add_argument("--width", type=positive, metavar="W", help="image width (default: the scene's)")
-    parser.add_argument("--height", type=positive, metavar="H", help="image height (default: the scene's)")
+    parser.add_argument("--width", type=side, metavar="W", help="image width (default: the scene's)")
+    parser.add_argument("--height", type=side, metavar="H", help="image height (default: the scene's)")
     parser.add_argument("--mode", choices=MODES, help="draw meshes indexed or as a triangle soup (same image)")
     parser.add_argument("--shading", choices=SHADINGS, help="override every draw's shading")
 
