@@ -144,17 +144,23 @@ def test_clipped_at_the_near_plane_in_perspective_every_pixel_is_drawn_or_clippe
             assert all("in front of the near plane" in s.detail for s in away)
 
 
+def _assert_ends_as_the_frame(h, frame, full):
+    """History ``h`` ends in the frame's value and owner at its pixel, with the bounds ``full`` has there."""
+    x, y = h.x, h.y
+    assert h.final_code == frame.color[y, x].tolist(), (x, y)
+    owner = None if frame.primitive[y, x] < 0 else [int(frame.draw_index()[y, x]), int(frame.triangle_index()[y, x])]
+    assert h.final_from == owner, (x, y)
+    assert (h.bounds.lower, h.bounds.upper) == (full.lower[y, x].tolist(), full.upper[y, x].tolist()), (x, y)
+    assert h.bounds.reasons == [n for b, n in ((1, "edge"), (2, "depth"), (4, "interpolation")) if full.reason[y, x] & b]
+
+
 def _check_every_pixel(scene, against=None):
     frame = sr.render(scene)
     full = compute_tolerance(scene)
     for y in range(scene.height):
         for x in range(scene.width):
             h = sr.explain(scene, x, y)
-            assert h.final_code == frame.color[y, x].tolist(), (x, y)
-            owner = None if frame.primitive[y, x] < 0 else [int(frame.draw_index()[y, x]), int(frame.triangle_index()[y, x])]
-            assert h.final_from == owner, (x, y)
-            assert (h.bounds.lower, h.bounds.upper) == (full.lower[y, x].tolist(), full.upper[y, x].tolist()), (x, y)
-            assert h.bounds.reasons == [n for b, n in ((1, "edge"), (2, "depth"), (4, "interpolation")) if full.reason[y, x] & b]
+            _assert_ends_as_the_frame(h, frame, full)
 
 
 def test_final_value_and_bounds_equal_the_frame_at_every_pixel_of_a_small_scene():
@@ -291,12 +297,7 @@ def test_random_scenes_final_values_owners_and_bounds_equal_the_frame(scene, see
     picks += [rng.integers(0, (scene.height, scene.width)) for _ in range(6)]
     pixels = [(int(x), int(y)) for y, x in picks]
     for h in explain_pixels(scene, pixels):
-        x, y = h.x, h.y
-        assert h.final_code == frame.color[y, x].tolist(), (x, y)
-        owner = None if frame.primitive[y, x] < 0 else [int(frame.draw_index()[y, x]), int(frame.triangle_index()[y, x])]
-        assert h.final_from == owner, (x, y)
-        assert (h.bounds.lower, h.bounds.upper) == (full.lower[y, x].tolist(), full.upper[y, x].tolist()), (x, y)
-        assert h.bounds.reasons == [n for b, n in ((1, "edge"), (2, "depth"), (4, "interpolation")) if full.reason[y, x] & b]
+        _assert_ends_as_the_frame(h, frame, full)
 
 
 @pytest.mark.gl

@@ -6,11 +6,8 @@ import argparse
 import sys
 from pathlib import Path
 
-from ..figures import MODES
-from ..scene import SHADINGS
-from ._args import side
 from ._output import RULE_REPORT, check_report_folder, exit_status_help, report_folder
-from .render import resolve_scene
+from .render import add_scene_options, resolve_scene
 
 HELP = "check a GPU's (or OpenGL's) image of a scene pixel by pixel against the reference"
 
@@ -71,10 +68,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="the report's folder (default: ./crosscheck-SCENE), replaced by the next run; "
                         "one subfolder per view of a sheet")  # fmt: skip
     parser.add_argument("--no-report", action="store_true", help="write no report, only print the verdict")
-    parser.add_argument("--width", type=side, metavar="W", help="image width (default: the scene's)")
-    parser.add_argument("--height", type=side, metavar="H", help="image height (default: the scene's)")
-    parser.add_argument("--mode", choices=MODES, help="draw meshes indexed or as a triangle soup (same image)")
-    parser.add_argument("--shading", choices=SHADINGS, help="override every draw's shading")
+    add_scene_options(parser)
 
 
 def _other_image(args, scene, view: str):

@@ -5,11 +5,9 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from ..figures import MODES
-from ..scene import SHADINGS
-from ._args import side, whole_number
+from ._args import whole_number
 from ._output import exit_status_help
-from .render import resolve_scene
+from .render import add_scene_options, resolve_scene
 
 HELP = "the history of one pixel: every triangle that reached it, the depth test, the bounds"
 
@@ -64,10 +62,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--json", action="store_true", help="print the history as JSON instead of text")
     parser.add_argument("--subpixel-bits", type=int, default=8, choices=range(1, 17), metavar="BITS",
                         help="sub-pixel precision assumed for the bounds (default 8; 4 on some GPUs)")
-    parser.add_argument("--width", type=side, metavar="W", help="image width (default: the scene's)")
-    parser.add_argument("--height", type=side, metavar="H", help="image height (default: the scene's)")
-    parser.add_argument("--mode", choices=MODES, help="draw meshes indexed or as a triangle soup (same image)")
-    parser.add_argument("--shading", choices=SHADINGS, help="override every draw's shading")
+    add_scene_options(parser)
 
 
 def run(args) -> int:

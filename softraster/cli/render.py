@@ -65,15 +65,10 @@ examples:
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("scene", metavar="SCENE", help="figure view, figure sheet (fig1..fig4) or scene.toml")
     parser.add_argument("-o", "--output", metavar="OUT.png", type=Path, required=True, help="the PNG to write")
-    parser.add_argument("--width", type=side, metavar="W", help="image width in pixels (default: the scene's, 1280 for figures)")
-    parser.add_argument("--height", type=side, metavar="H", help="image height in pixels (default: the scene's, 720 for figures)")
+    add_scene_options(parser)
     parser.add_argument("--backend", choices=list(BACKENDS), default="numpy",
                         help="numpy: the reference (default); numba: the same pipeline compiled, bit-identical; "
                         "gl: a real OpenGL 4.3 context running the seed's shaders")  # fmt: skip
-    parser.add_argument("--shading", choices=SHADINGS, help="draw every object lit or with normals as colours (default: as the scene says)")
-    parser.add_argument("--mode", choices=MODES,
-                        help="draw meshes indexed (glDrawElements) or as the course loader's triangle soup "
-                        "(glDrawArrays); same image. Default: indexed for figures, each mesh's 'indexed' in a scene file")  # fmt: skip
     parser.add_argument("--depth", metavar="D.npy", type=Path, help="also write the depth buffer as .npy, and D.png to look at")
     parser.add_argument("--linear", metavar="L.npy", type=Path, help="also write the linear colour as .npy, (H, W, 3) float32")
     parser.add_argument("--force", "-f", action="store_true", help="replace output files that exist")
@@ -91,6 +86,16 @@ class Job:
     label: str
     views: list  # [(name, Scene)]
     rows: int = 1
+
+
+def add_scene_options(parser: argparse.ArgumentParser) -> None:
+    """The options :func:`resolve_scene` reads beside SCENE: --width, --height, --shading, --mode."""
+    parser.add_argument("--width", type=side, metavar="W", help="image width in pixels (default: the scene's, 1280 for figures)")
+    parser.add_argument("--height", type=side, metavar="H", help="image height in pixels (default: the scene's, 720 for figures)")
+    parser.add_argument("--shading", choices=SHADINGS, help="draw every object lit or with normals as colours (default: as the scene says)")
+    parser.add_argument("--mode", choices=MODES,
+                        help="draw meshes indexed (glDrawElements) or as the course loader's triangle soup "
+                        "(glDrawArrays); same image. Default: indexed for figures, each mesh's 'indexed' in a scene file")  # fmt: skip
 
 
 def resolve_scene(args) -> Job:
