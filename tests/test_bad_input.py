@@ -281,6 +281,17 @@ def test_batch_against_a_folder_with_a_fifo_and_a_16_bit_png_says_so_per_entry(f
         decode_png((tmp_path / "gpu" / "fig2-top_phi45_96x54.png").read_bytes(), "x.png")
 
 
+def test_batch_into_a_folder_whose_index_is_a_fifo_refuses_it(fifo, tmp_path):
+    (tmp_path / "c.toml").write_text('[[sweep]]\nscenes = ["fig2-top"]\nsize = "96x54"\n')
+    (tmp_path / "out").mkdir()
+    fifo("out/index.json")
+    run = _cli("batch", "c.toml", "-o", "out", "--backend", "numpy", "--workers", "1", cwd=tmp_path)
+    assert run.returncode == 2 and "Traceback" not in run.stderr
+    assert run.stderr.splitlines()[1:] == ["softraster batch: error: out/index.json is not a softraster batch index (batch "
+                                       "index: out/index.json is a FIFO (named pipe), not a regular file); give "
+                                       "another folder, or --force to start this one afresh"]
+
+
 @pytest.mark.parametrize("bad", ["a\0b", "x" * 300])
 def test_unusable_paths_are_path_errors_everywhere(tmp_path, bad):
     path = str(tmp_path / f"{bad}.png")

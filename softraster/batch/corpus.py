@@ -85,7 +85,7 @@ def _read_index(path: Path, force: bool) -> dict:
     if not path.exists():
         return {}
     try:
-        doc = json.loads(path.read_text(encoding="utf-8"))
+        doc = json.loads(read_input(path, "batch index").decode("utf-8"))
         if doc.get("format") != INDEX_FORMAT:
             raise ValueError(f"format is {doc.get('format')!r}, not {INDEX_FORMAT!r}")
         return {r["id"]: r for r in doc["entries"]}
