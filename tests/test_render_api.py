@@ -18,9 +18,10 @@ def scene():
     return figure_scene("fig2-bottom", width=64, height=36)
 
 
-@pytest.mark.parametrize("backend", ["numpy", "numba"])
-def test_an_unknown_option_is_a_type_error_naming_it(scene, backend):
-    with pytest.raises(TypeError, match=rf"^render: backend '{backend}' has no option 'primitve_ids'; it takes timer$"):
+@pytest.mark.parametrize("backend, takes", [("numpy", "timer, variant"), ("numba", "timer")])
+def test_an_unknown_option_is_a_type_error_naming_it(scene, backend, takes):
+    # the documented options of each backend (render's docstring): variants are NumPy's only
+    with pytest.raises(TypeError, match=rf"^render: backend '{backend}' has no option 'primitve_ids'; it takes {takes}$"):
         sr.render(scene, backend, primitve_ids=True)
     with pytest.raises(TypeError, match=r"has no option 'timr' \(did you mean 'timer'\?\)"):
         sr.render(scene, backend, timr=None)
