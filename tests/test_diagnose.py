@@ -30,6 +30,13 @@ def _gl(scene, ctx):
     return sr.render(scene, "gl", ctx=ctx).color
 
 
+def _gl_patched(scene, ctx, monkeypatch, target, name, value):
+    """The GL render of ``scene`` with ``target.name`` replaced by ``value`` (a planted mistake) meanwhile."""
+    with monkeypatch.context() as m:
+        m.setattr(target, name, value)
+        return _gl(scene, ctx)
+
+
 def _diagnosis(scene, image, facts=None):
     result = crosscheck(scene, image)
     assert result.unexplained > 0  # the planted mistake is visible
@@ -191,18 +198,15 @@ def test_image_facts_of_png_and_npy(tmp_path):
 ])
 def test_wrong_normal_matrices_are_named(gl_ctx, monkeypatch, mistake, wrong):
     scene = _squashed()
-    with monkeypatch.context() as m:
-        m.setattr(sr.Draw, "normal_matrix", wrong)
-        image = _gl(scene, gl_ctx)
+    image = _gl_patched(scene, gl_ctx, monkeypatch, sr.Draw, "normal_matrix", wrong)
     assert _top(scene, image) == mistake
 
 
 @pytest.mark.gl
 def test_normals_in_camera_space_are_named(gl_ctx, monkeypatch):
     scene = _squashed()
-    with monkeypatch.context() as m:
-        m.setattr(sr.Draw, "normal_matrix", lambda d: vmlib.normal_matrix(scene.world2camera @ d.model2world))
-        image = _gl(scene, gl_ctx)
+    image = _gl_patched(scene, gl_ctx, monkeypatch, sr.Draw, "normal_matrix",
+                        lambda d: vmlib.normal_matrix(scene.world2camera @ d.model2world))
     assert _top(scene, image) == "normals-in-camera-space"
 
 
@@ -212,9 +216,7 @@ def test_gamma_in_the_shader_on_an_srgb_framebuffer_is_named(fig2, gl_ctx, monke
     source = gl_backend.asset("shaders/default.frag").read_text()
     gamma = source.replace("* v2fColor;", "* v2fColor;\n\toColor = pow(oColor, vec3(1.0 / 2.2));")
     assert gamma != source
-    with monkeypatch.context() as m:
-        m.setattr(gl_backend, "fragment_source", lambda *a: gamma)
-        image = _gl(scene, gl_ctx)
+    image = _gl_patched(scene, gl_ctx, monkeypatch, gl_backend, "fragment_source", lambda *a: gamma)
     assert _top(scene, image) == "shader-gamma"
 
 
@@ -224,9 +226,8 @@ def test_normals_not_renormalised_are_named(gl_ctx, monkeypatch):
     scene = _cylinder_scene(make_cylinder(True, 6, (0.4, 0.4, 0.4), vmlib.make_rotation_z(np.pi / 2) @ vmlib.make_scaling(8, 2, 2)))
     source = gl_backend.asset("shaders/default.frag").read_text()
     assert "vec3 normal = normalize(v2fNormal);" in source
-    with monkeypatch.context() as m:
-        m.setattr(gl_backend, "fragment_source", lambda *a: source.replace("normalize(v2fNormal)", "v2fNormal"))
-        image = _gl(scene, gl_ctx)
+    image = _gl_patched(scene, gl_ctx, monkeypatch, gl_backend, "fragment_source",
+                        lambda *a: source.replace("normalize(v2fNormal)", "v2fNormal"))
     assert _top(scene, image) == "normals-not-renormalized"
 
 
@@ -240,9 +241,8 @@ def test_light_mistakes_are_named(gl_ctx, monkeypatch, mistake, direction):
     scene = _cylinder_scene()
     uploaded = np.asarray(direction(scene), np.float32)
     real_set = gl_backend._set
-    with monkeypatch.context() as m:
-        m.setattr(gl_backend, "_set", lambda p, name, v: real_set(p, name, uploaded if name == "uLightDir" else v))
-        image = _gl(scene, gl_ctx)
+    image = _gl_patched(scene, gl_ctx, monkeypatch, gl_backend, "_set",
+                        lambda p, name, v: real_set(p, name, uploaded if name == "uLightDir" else v))
     assert _top(scene, image) == mistake
 
 
@@ -250,9 +250,9 @@ def test_light_mistakes_are_named(gl_ctx, monkeypatch, mistake, direction):
 def test_untransposed_matrices_are_named(gl_ctx, monkeypatch):
     scene = _squashed()
     real_set = gl_backend._set
-    with monkeypatch.context() as m:  # the backend uploads M.T's bytes (transpose=GL_TRUE): undo it
-        m.setattr(gl_backend, "_set", lambda p, name, v: real_set(p, name, v.T if name.endswith(("World", "Matrix")) else v))
-        image = _gl(scene, gl_ctx)
+    # the backend uploads M.T's bytes (transpose=GL_TRUE): undo it
+    image = _gl_patched(scene, gl_ctx, monkeypatch, gl_backend, "_set",
+                        lambda p, name, v: real_set(p, name, v.T if name.endswith(("World", "Matrix")) else v))
     assert _top(scene, image) == "matrices-not-transposed"
 
 
@@ -299,9 +299,7 @@ def test_depth_func_greater_is_named(gl_ctx, monkeypatch):
         real_state(ctx, s, srgb_encode)
         ctx.depth_func = ">"
 
-    with monkeypatch.context() as m:
-        m.setattr(gl_backend, "_set_state", greater)
-        image = _gl(scene, gl_ctx)
+    image = _gl_patched(scene, gl_ctx, monkeypatch, gl_backend, "_set_state", greater)
     assert _top(scene, image) == "depth-hides-everything"
     assert "GL_GREATER" in MISTAKES["depth-hides-everything"].cause
 
@@ -319,9 +317,7 @@ def test_depth_not_cleared_is_named(gl_ctx, monkeypatch):
         fbo.depth_mask = True
         real_draw_all(s, *args, **kw)
 
-    with monkeypatch.context() as m:
-        m.setattr(gl_backend, "_draw_all", second_frame)
-        image = _gl(scene, gl_ctx)
+    image = _gl_patched(scene, gl_ctx, monkeypatch, gl_backend, "_draw_all", second_frame)
     assert _top(scene, image) == "depth-hides-everything"
 
 
