@@ -352,9 +352,9 @@ def _code_range(scene: Scene, batch: _Batch, cand: np.ndarray, subpixel_bits: in
     umax = np.full((t.size, 3), -np.inf)
 
     def widen(bary, rows=slice(None)):
-        # a snapping may collapse a tiny triangle to zero area: its barycentrics are then
-        # infinite or NaN, the shaded colour NaN, clamped to 0 (a wider bound, not a wrong
-        # one); the floating-point warnings on the way say nothing the user can act on
+        # float corners of a degenerate triangle give non-finite barycentrics: the shaded
+        # colour is then NaN, clamped to 0 (a wider bound, not a wrong one); the
+        # floating-point warnings on the way say nothing the user can act on
         with np.errstate(invalid="ignore", over="ignore", divide="ignore"):
             weights = shade.perspective_weights(np.nan_to_num(bary), inv_w[rows])
             u = _code_units(output.clamp01(shader(shade.interpolate(weights, varyings[rows]))), scene.srgb)
@@ -386,7 +386,12 @@ def _code_range(scene: Scene, batch: _Batch, cand: np.ndarray, subpixel_bits: in
         rows = np.flatnonzero((both & sub) == sub)
         if rows.size:
             snapped = np.where((sub >> np.arange(6)) & 1 == 1, second[rows], first[rows])
-            widen(raster.point_barycentrics(px[rows], py[rows], snapped[:, :3], snapped[:, 3:]), rows)
+            bary = raster.point_barycentrics(px[rows], py[rows], snapped[:, :3], snapped[:, 3:])
+            # a snapping that collapses the triangle to zero area (non-finite barycentrics)
+            # draws nothing: it adds no candidate colour (what shows instead is bounded by
+            # the edge margin, which already makes the fragment unsure)
+            drawn = np.all(np.isfinite(bary), axis=1)
+            widen(bary[drawn], rows[drawn])
     return umin, umax
 
 
