@@ -290,6 +290,22 @@ def test_any_number_of_threads_gives_the_same_frame(monkeypatch, threads):
                 height=61, camera=OrbitCamera(0.3, 0.2, 10.0)))  # (the near plane cuts the second draw)
 
 
+def test_numbas_thread_count_limits_the_backends_threads():
+    """``numba.set_num_threads`` (what a batch worker sets) is the backend's thread count too."""
+    import numba
+
+    from softraster.backends import numba_backend
+
+    before = numba.get_num_threads()
+    try:
+        numba.set_num_threads(1)
+        assert numba_backend.thread_count() == 1
+        numba.set_num_threads(numba.config.NUMBA_NUM_THREADS)
+        assert numba_backend.thread_count() == numba.config.NUMBA_NUM_THREADS
+    finally:
+        numba.set_num_threads(before)
+
+
 def test_the_first_render_says_when_it_compiles(monkeypatch, capsys):
     """A kernel the disk cache lacks is announced on stderr before its first call, once; a
     cached or already loaded one is not."""

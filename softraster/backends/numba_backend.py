@@ -277,7 +277,14 @@ def _say_if_compiling(kernels) -> None:
 
 
 def thread_count() -> int:
-    """Threads a large frame runs on: ``NUMBA_NUM_THREADS`` (default: the CPUs)."""
+    """Threads a large frame runs on: ``numba.set_num_threads``'s count where the calling
+    thread set one (a batch worker does), else ``NUMBA_NUM_THREADS`` (default: the CPUs).
+    (Asking Numba before its thread pool exists would start that pool, which the backend does
+    not use.)"""
+    from numba.np.ufunc import parallel
+
+    if getattr(parallel, "_is_initialized", False):
+        return max(1, int(numba.get_num_threads()))
     return max(1, int(numba.config.NUMBA_NUM_THREADS))
 
 
