@@ -127,10 +127,14 @@ def numba_cache_state() -> str:
             hits += sum(stats.cache_hits.values())
             misses += sum(stats.cache_misses.values())
     if misses and not hits:
-        return f"compiled {misses} kernels"
+        return f"compiled {_kernels(misses)}"
     if hits and not misses:
-        return f"{hits} kernels loaded from Numba's cache"
-    return f"compiled {misses} kernels, {hits} loaded from Numba's cache"
+        return f"{_kernels(hits)} loaded from Numba's cache"
+    return f"compiled {_kernels(misses)}, {hits} loaded from Numba's cache"
+
+
+def _kernels(n: int) -> str:
+    return f"{n} kernel{'' if n == 1 else 's'}"
 
 
 class SoftwareRunner:

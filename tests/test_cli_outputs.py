@@ -192,7 +192,7 @@ def test_refimages_checks_and_writes_the_folder_it_is_given(here, capsys):
         assert main(["refimages", "--write", "refs", "fig1-top"]) == 0
     assert tree(here) == ["refs/fig1-sheet.png", "refs/fig1-top.png"]  # fig1 has one view: its sheet too
     assert main(["refimages", "--check", "refs", "fig1-top"]) == 0
-    assert "1 of 1 views identical" in capsys.readouterr().out
+    assert "1 of 1 view identical" in capsys.readouterr().out
     assert main(["refimages", "--check", "refs", "fig2-top"]) == 1
     assert "differ or missing: fig2-top" in capsys.readouterr().out
     assert main(["refimages", "--check", "refs", "fig9"]) == 2

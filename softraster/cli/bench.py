@@ -8,7 +8,7 @@ import sys
 import time
 from pathlib import Path
 
-from ._args import positive, side
+from ._args import plural, positive, side
 from ._output import RULE_FILES, check_new_files, exit_status_help
 
 
@@ -143,8 +143,8 @@ def run(args) -> int:
                 else:
                     runners.append(B.SoftwareRunner(backend, scene, m))
             names = ", ".join(r.m.backend for r in runners)
-            B._log(f"bench: {name} {mode}: {len(scene.draws)} draws, {n_tri:,} triangles; {names}: a warm-up "
-                   f"frame each, then {args.repeat} frames each, taking turns ...")
+            B._log(f"bench: {name} {mode}: {plural(len(scene.draws), 'draw')}, {plural(n_tri, 'triangle')}; {names}: a warm-up "
+                   f"frame each, then {plural(args.repeat, 'frame')} each, taking turns ...")
             t0 = time.perf_counter()
             B.measure_interleaved(runners, args.repeat,
                                   log=lambda i: B._log(f"bench: {name} {mode}: {i} of {args.repeat} "

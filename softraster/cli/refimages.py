@@ -6,6 +6,7 @@ import argparse
 from pathlib import Path
 
 from ..figures import FIGURES
+from ._args import plural
 from ._output import exit_status_help
 
 HELP = "check (or regenerate) a folder of reference images of every figure view, bit for bit"
@@ -69,11 +70,11 @@ def run(args) -> int:
     names = args.views or None
     if args.write is not None:
         written = refimages.write_all(folder, args.backend, names=names)
-        print(f"wrote {len(written)} images into {folder}")
+        print(f"wrote {plural(len(written), 'image')} into {folder}")
         return 0
     if not folder.is_dir():
         raise FileNotFoundError(f"folder {folder} does not exist")
     bad = refimages.check_all(folder, args.backend, names=names)
     total = len(names or FIGURES)
-    print(f"{total - len(bad)} of {total} views identical" + (f"; differ or missing: {', '.join(bad)}" if bad else ""))
+    print(f"{total - len(bad):,} of {plural(total, 'view')} identical" + (f"; differ or missing: {', '.join(bad)}" if bad else ""))
     return 1 if bad else 0
