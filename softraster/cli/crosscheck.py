@@ -6,7 +6,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from ._output import RULE_REPORT, check_report_folder, exit_status_help, report_folder
+from ._output import RULE_REPORT, exit_status_help, report_folder
 from .render import add_scene_options, resolve_scene
 
 HELP = "check a GPU's (or OpenGL's) image of a scene pixel by pixel against the reference"
@@ -102,7 +102,6 @@ def run(args) -> int:
     if args.no_report:
         return _check_views(args, job, None)
     folder = args.report or Path(f"crosscheck-{Path(job.label).stem}")
-    check_report_folder(folder)  # before any work
     with report_folder(folder, "crosscheck report") as building:
         status = _check_views(args, job, building)
     for view, _ in job.views:
