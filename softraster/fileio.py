@@ -57,6 +57,13 @@ def _kind(mode: int) -> str:
     return "not a regular file"
 
 
+def current_umask() -> int:
+    """The process's file-creation mask (reading it means setting it, so it is set back)."""
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
 def open_input(path, what: str = "file"):
     """Open ``path`` for reading in binary mode if it is a regular file.
 
@@ -179,8 +186,7 @@ def atomic_outputs(paths, overwrite: bool = True):
             os.close(fd)
         yield list(temps)
         # mkstemp makes the file private (0600); give it the mode a plain open() would
-        umask = os.umask(0)
-        os.umask(umask)
+        umask = current_umask()
         with _signals_held():
             for tmp, path in zip(temps, targets):
                 os.chmod(tmp, 0o666 & ~umask)

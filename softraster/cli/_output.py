@@ -23,6 +23,8 @@ import textwrap
 from contextlib import contextmanager
 from pathlib import Path
 
+from ..fileio import current_umask
+
 # exit statuses, the same for every subcommand
 OK = 0
 FAILED = 1  # the check ran and failed (images differ, unexplained pixels)
@@ -129,7 +131,7 @@ def report_folder(folder: Path, what: str):
         (tmp / REPORT_MARKER).write_text(f"softraster {what}: this folder is replaced by the next run\n",
                                          encoding="utf-8")
         yield tmp
-        os.chmod(tmp, 0o777 & ~_umask())  # mkdtemp makes it private; give it a plain mkdir's mode
+        os.chmod(tmp, 0o777 & ~current_umask())  # mkdtemp makes it private; give it a plain mkdir's mode
         if folder.exists():
             check_report_folder(folder)  # still ours (nothing moved in while we worked)
             old = folder.with_name(f".{folder.name}.old-{os.getpid()}")
@@ -145,9 +147,3 @@ def report_folder(folder: Path, what: str):
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
-
-
-def _umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
