@@ -583,7 +583,7 @@ def load_scene_file(path, *, width: int | None = None, height: int | None = None
 def _read_toml_text(path: Path, kind: str) -> str:
     """The UTF-8 text of a TOML file; errors say it is a ``kind`` (a scene file, a manifest)."""
     try:
-        with open_input(path, "scene file") as f:
+        with open_input(path, kind) as f:
             raw = f.read()
     except FileNotFoundError:
         raise FileNotFoundError(f"{kind} not found: {path}") from None

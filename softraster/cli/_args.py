@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 
+from ..scene import MAX_SIDE
+
 
 def whole_number(minimum: int, maximum: int | None = None):
     """An argparse ``type``: a whole number in ``minimum..maximum``, with a readable error otherwise."""
@@ -31,11 +33,5 @@ def plural(n: int, word: str, words: str | None = None) -> str:
 positive = whole_number(1)
 
 
-def _side():
-    from ..scene import MAX_SIDE
-
-    return whole_number(1, MAX_SIDE)
-
-
 #: an image side in pixels, 1..16384 (the scene's limit, checked where the option is read)
-side = _side()
+side = whole_number(1, MAX_SIDE)
