@@ -480,7 +480,7 @@ def _unsnapped_codes(scene: Scene, bt, idx: np.ndarray) -> np.ndarray:
     bary = raster.point_barycentrics(pix % scene.width + 0.5, pix // scene.width + 0.5, xw, yw)
     v = shade.interpolate(shade.perspective_weights(np.nan_to_num(bary), win.inv_w[corners]),
                           bt.geom.varyings_at(corners))
-    return tol._code_units(output.clamp01(fragment_shader(scene, bt.draw)(v)), scene.srgb)
+    return output.exact_codes(output.clamp01(fragment_shader(scene, bt.draw)(v)), scene.srgb)
 
 
 def _notes(reasons: list, cands: list) -> list:

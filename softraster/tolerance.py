@@ -301,11 +301,6 @@ def _fragments(scene: Scene, subpixel_bits: int, window=None):
             yield _Batch(draw, geom, tris, frags, sure, blocks, bary, z, z_slack[t], (a[t], b[t], reach[t]))
 
 
-def _code_units(colour: np.ndarray, srgb: bool) -> np.ndarray:
-    """Clamped linear colour -> the exact, unrounded 8-bit code ``255 * encode(c)``, float64."""
-    return 255.0 * (output.linear_to_srgb(colour) if srgb else colour.astype(np.float64))
-
-
 def _snap_choices(c_win: np.ndarray, half: float, subpixel_bits: int):
     """Where a correct implementation may snap window coordinates ``(C, 3) float32`` (GL
     orientation; ``half`` = W/2 or H/2): ``(first, second, both)``, grid points in pixels,
@@ -357,7 +352,7 @@ def _code_range(scene: Scene, batch: _Batch, cand: np.ndarray, subpixel_bits: in
         # floating-point warnings on the way say nothing the user can act on
         with np.errstate(invalid="ignore", over="ignore", divide="ignore"):
             weights = shade.perspective_weights(np.nan_to_num(bary), inv_w[rows])
-            u = _code_units(output.clamp01(shader(shade.interpolate(weights, varyings[rows]))), scene.srgb)
+            u = output.exact_codes(output.clamp01(shader(shade.interpolate(weights, varyings[rows]))), scene.srgb)
         umin[rows] = np.minimum(umin[rows], u)
         umax[rows] = np.maximum(umax[rows], u)
 
@@ -472,7 +467,7 @@ def compute_tolerance(scene: Scene, subpixel_bits: int = 8, *, window=None) -> T
         reason[n_sure > 1] |= DEPTH
     # where nothing must be drawn, the cleared colour may show
     unblocked = ~np.isfinite(blocker) if scene.depth_test else blocker < 0
-    clear = _code_units(output.clamp01(scene.clear_color)[None], scene.srgb)
+    clear = output.exact_codes(output.clamp01(scene.clear_color)[None], scene.srgb)
     lo[unblocked] = np.minimum(lo[unblocked], clear)
     hi[unblocked] = np.maximum(hi[unblocked], clear)
 

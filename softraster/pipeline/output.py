@@ -41,6 +41,11 @@ def clamp01(linear: np.ndarray) -> np.ndarray:
 ENCODER_ROUNDINGS = ("nearest", "down", "up", "far")
 
 
+def exact_codes(linear: np.ndarray, srgb: bool) -> np.ndarray:
+    """Clamped linear colour -> the exact, unrounded 8-bit code ``255 * encode(c)``, float64."""
+    return 255.0 * (linear_to_srgb(linear) if srgb else linear.astype(np.float64))
+
+
 def encode(linear: np.ndarray, srgb: bool, rounding: str = "nearest") -> np.ndarray:
     """Clamped linear colour (any shape, float32) -> uint8 codes, sRGB or linear.
 
@@ -50,7 +55,7 @@ def encode(linear: np.ndarray, srgb: bool, rounding: str = "nearest") -> np.ndar
     if rounding != "nearest":
         if rounding not in ENCODER_ROUNDINGS:
             raise ValueError(f"encoder rounding must be one of {ENCODER_ROUNDINGS}, got {rounding!r}")
-        exact = 255.0 * (linear_to_srgb(linear) if srgb else linear.astype(np.float64))
+        exact = exact_codes(linear, srgb)
         down, up = np.floor(exact), np.ceil(exact)
         if rounding == "far":
             near = encode(linear, srgb).astype(np.float64)
