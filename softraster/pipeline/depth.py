@@ -30,19 +30,23 @@ def _seq_bits(depth_format: str) -> int:
     return SEQ_BITS if depth_format == "unorm24" else FLOAT_SEQ_BITS
 
 
-def fragment_keys(d24: np.ndarray, seq: np.ndarray, depth_test: bool, depth_format: str = "unorm24") -> np.ndarray:
+def fragment_keys(d24: np.ndarray, seq: np.ndarray, depth_test: bool, depth_format: str = "unorm24",
+                  may_be_negative: bool = True) -> np.ndarray:
     """``(F,) uint64`` keys; smaller wins. Depth off: the latest ``seq`` wins.
 
     ``d24`` is :func:`~softraster.pipeline.raster.depth24`'s (24-bit value or, for
-    ``depth_format="float32"``, float bits); a negative one (clipped by depth) never wins.
+    ``depth_format="float32"``, float bits); a negative one (clipped by depth, or a NaN depth)
+    never wins. ``may_be_negative=False``: the caller knows that none is negative (depths that
+    are finite and clamped to [0, 1], as the reference's always are), which spares a scan of
+    ``d24``.
     """
     if depth_test:
         key = (d24.astype(np.uint64) << np.uint64(_seq_bits(depth_format))) | seq.astype(np.uint64)
     else:
         key = (np.uint64(SEQ_LIMIT - 1) - seq.astype(np.uint64))
-    if depth_format != "unorm24" or np.any(d24 < 0):
-        if depth_test and np.any(seq >= (1 << FLOAT_SEQ_BITS)):
-            raise ValueError(f"the float32 depth format supports fewer than 2**{FLOAT_SEQ_BITS} triangles")
+    if depth_test and depth_format != "unorm24" and np.any(seq >= (1 << FLOAT_SEQ_BITS)):
+        raise ValueError(f"the float32 depth format supports fewer than 2**{FLOAT_SEQ_BITS} triangles")
+    if may_be_negative and np.any(d24 < 0):
         key[d24 < 0] = NEVER if depth_test else np.uint64(SEQ_LIMIT)
     return key
 

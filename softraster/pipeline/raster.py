@@ -83,21 +83,24 @@ def rasterize(t: Triangles, width: int, chunk_pixels: int = CHUNK_PIXELS, slack=
         span_tri += lo
         span_y = y0[span_tri] + row
         span_x0, span_x1 = x0[span_tri], x1[span_tri]
+        # the span's edges, (S, 3) int64 (np.take: the rows a[span_tri], several times faster)
+        span_a, span_b, span_c, span_bias = (np.take(e, span_tri, axis=0) for e in (a, b, c, bias))
         wide = np.flatnonzero(span_w[span_tri] > NARROW_WIDTH)  # (narrowing a narrow row costs more than it saves)
         if wide.size:
-            t_wide = span_tri[wide]
-            span_x0[wide], span_x1[wide] = _row_columns(a[t_wide], b[t_wide], c[t_wide], bias[t_wide], span_x0[wide],
-                                                        span_x1[wide], span_y[wide])
+            span_x0[wide], span_x1[wide] = _row_columns(*(np.take(e, wide, axis=0) for e in (span_a, span_b, span_c, span_bias)),
+                                                        span_x0[wide], span_x1[wide], span_y[wide])
         widths = np.maximum(span_x1 - span_x0 + 1, 0)
+        # E at the span's first centre; each column further right adds a * ONE (exact in integers)
+        span_edge = span_a * (span_x0 * ONE + HALF)[:, None] + span_b * (span_y * ONE + HALF)[:, None] + span_c
         for s_lo, s_hi in _chunks(widths, chunk_pixels):
             owner, col = _ranges(widths[s_lo:s_hi])
             owner += s_lo
-            tri = span_tri[owner]
-            px, py = span_x0[owner] + col, span_y[owner]
-            cx, cy = (px * ONE + HALF)[:, None], (py * ONE + HALF)[:, None]
-            edge = a[tri] * cx + b[tri] * cy + c[tri]
-            covered = np.all(edge + bias[tri] >= 0, axis=1)
-            yield Fragments(tri[covered], (py * width + px)[covered], edge[covered])
+            edge = np.take(span_edge, owner, axis=0) + np.take(span_a, owner, axis=0) * (col * ONE)[:, None]
+            test = edge + np.take(span_bias, owner, axis=0)
+            covered = np.flatnonzero((test[:, 0] >= 0) & (test[:, 1] >= 0) & (test[:, 2] >= 0))
+            owner = owner[covered]
+            yield Fragments(span_tri[owner], np.take(span_y * width + span_x0, owner) + col[covered],
+                            np.take(edge, covered, axis=0))
 
 
 def _row_columns(a, b, c, bias, x0, x1, y):

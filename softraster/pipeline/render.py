@@ -85,8 +85,7 @@ class FrameBuffers:
         n = scene.width * scene.height
         self.depth_test, self.variant = scene.depth_test, variant
         self.key = depth.clear_keys(n, scene.depth_test, variant.depth_format)
-        self.linear = np.empty((n, 3), F32)
-        self.linear[:] = output.clamp01(scene.clear_color)
+        self.linear = np.tile(output.clamp01(scene.clear_color), (n, 1))  # (n, 3) float32
         self.primitive = np.full(n, -1, dtype=np.int64)
 
     def to_frame(self, scene: Scene, draw_offsets: np.ndarray, renderer: str) -> Frame:
@@ -95,12 +94,13 @@ class FrameBuffers:
         # the pixels no fragment wrote hold the clear values: encode (and convert) the others
         written = self.primitive >= 0
         clear = output.encode(output.clamp01(scene.clear_color), scene.srgb, rounding)
-        color = np.repeat(clear[None], h * w, axis=0)
-        color[written] = output.encode(self.linear[written], scene.srgb, rounding)
+        written = np.flatnonzero(written)  # (np.take and the indices: a boolean mask's slow path avoided)
+        color = np.tile(clear, (h * w, 1))
+        write_rows(color, written, output.encode(np.take(self.linear, written, axis=0), scene.srgb, rounding))
         if self.depth_test:
             cleared = depth.depth_from_keys(depth.clear_keys(1, True, depth_format), depth_format)[0]
             depth_win = np.full(h * w, cleared, F32)
-            depth_win[written] = depth.depth_from_keys(self.key[written], depth_format)
+            depth_win[written] = depth.depth_from_keys(np.take(self.key, written), depth_format)
         else:  # GL does not write depth while the test is off
             depth_win = np.ones(h * w, F32)
         return Frame(
@@ -151,6 +151,18 @@ class DrawGeometry:
             out[own] = self.vs.varyings(flat[own])
             out[~own] = self.clip_varyings[flat[~own] - n_own]
         return out.reshape(idx.shape + (6,))
+
+    def corner_varyings(self, tri: np.ndarray) -> np.ndarray:
+        """``(T, 3, 6) float32`` :meth:`varyings_at` the corners of triangles ``tri`` ((T, 3) int).
+
+        The vertex shader is a pure function of its vertex, so these are the same bits however
+        they are evaluated: once per corner, or once per vertex and then gathered, whichever
+        is fewer (a distant mesh keeps few of its triangles, a near one shares its vertices).
+        """
+        n_vertices = self.vs.pos_clip.shape[0] + self.clip_varyings.shape[0]
+        if n_vertices < tri.size:
+            return np.take(self.varyings_at(np.arange(n_vertices)), tri, axis=0)
+        return self.varyings_at(tri)
 
 
 def draw_geometry(scene: Scene, draw: Draw, first_seq: int, timer=NO_TIMER, variant: Variant = REFERENCE) -> DrawGeometry:
@@ -246,30 +258,52 @@ def render_draw(scene: Scene, draw: Draw, first_seq: int, fb: FrameBuffers, time
     if len(tris) == 0:
         return
     shader = fragment_shader(scene, draw)
+    # A fragment's depth is finite and in [0, 1] but for two variants: a homogeneous rasterizer
+    # clips by depth (d24 = -1), and unsnapped set-up corners of a degenerate triangle give NaN.
+    clip_depth = variant.clipping == "homogeneous"
+    negative_depths = clip_depth or variant.setup_corners != "snapped"
 
-    # 4.-6. coverage and depth, depth test, fragment shading of the survivors
+    # 4.-6. coverage and depth, depth test, fragment shading of the survivors. What fragments
+    # read at their triangle's corners is gathered once per set-up triangle ((T, 3) arrays),
+    # then per fragment by its triangle.
+    with timer("raster"):
+        corner_z = np.take(win.z_win, tris.tri)
+        if variant.setup_corners != "snapped":
+            corner_x, corner_y = np.take(win.x_win, tris.tri), scene.height - np.take(win.y_win, tris.tri)
+    with timer("shade"):
+        corner_inv_w = np.take(win.inv_w, tris.tri)
+        corner_varyings = geom.corner_varyings(tris.tri)  # (T, 3, 6)
+        dtype = np.float64 if variant.shader_precision == "float64" else F32
     for frags in timer.iterate("raster", raster.rasterize(tris, scene.width, tie_x=variant.tie_x, tie_y=variant.tie_y)):
         with timer("raster"):
-            corners = tris.tri[frags.tri]  # (F, 3) vertex indices
             if variant.setup_corners == "snapped":
                 bary = raster.barycentrics(frags, tris)
             else:
-                bary = raster.barycentrics_at(frags, scene.width, win.x_win[corners], scene.height - win.y_win[corners])
-            d24 = raster.depth24(bary, win.z_win[corners], variant.depth_format, variant.clipping == "homogeneous")
-            key = depth.fragment_keys(d24, tris.seq[frags.tri], scene.depth_test, variant.depth_format)
+                bary = raster.barycentrics_at(frags, scene.width, np.take(corner_x, frags.tri, axis=0),
+                                              np.take(corner_y, frags.tri, axis=0))
+            d24 = raster.depth24(bary, np.take(corner_z, frags.tri, axis=0), variant.depth_format, clip_depth)
+            key = depth.fragment_keys(d24, np.take(tris.seq, frags.tri), scene.depth_test, variant.depth_format,
+                                      negative_depths)
             won = depth.depth_test(fb.key, frags.pix, key)
             if geom.clipped.any():  # pieces of a clipped triangle share a key
                 won = depth.first_of_equals(frags.pix, won)
-        if not np.any(won):
+            won = np.flatnonzero(won)
+        if won.size == 0:
             continue
         with timer("shade"):
-            corners, bary = corners[won], bary[won]
-            dtype = np.float64 if variant.shader_precision == "float64" else F32
-            weights = shade.perspective_weights(bary, win.inv_w[corners], dtype)
-            v = shade.interpolate(weights, geom.varyings_at(corners).astype(dtype, copy=False))
+            tri = frags.tri[won]
+            weights = shade.perspective_weights(np.take(bary, won, axis=0), np.take(corner_inv_w, tri, axis=0), dtype)
+            v = shade.interpolate(weights, np.take(corner_varyings, tri, axis=0).astype(dtype, copy=False))
             pix = frags.pix[won]
-            fb.linear[pix] = output.clamp01(shader(v))
-            fb.primitive[pix] = tris.seq[frags.tri[won]]
+            write_rows(fb.linear, pix, output.clamp01(shader(v)))
+            fb.primitive[pix] = np.take(tris.seq, tri)
+
+
+def write_rows(dest: np.ndarray, idx: np.ndarray, rows: np.ndarray) -> None:
+    """``dest[idx] = rows`` for ``(N, K)`` arrays, one column at a time (the same writes:
+    NumPy's assignment to fancy-indexed rows takes a slow general path)."""
+    for k in range(dest.shape[1]):
+        dest[:, k][idx] = rows[:, k]
 
 
 def render_numpy(scene: Scene, progress=None, timer=None, variant: Variant | None = None, **_options) -> Frame:

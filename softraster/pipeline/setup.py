@@ -188,7 +188,21 @@ def swap_corners(mask: np.ndarray, *corners: np.ndarray) -> None:
     """Swap corners 1 and 2 of the ``mask``-ed rows of each ``(T, 3)`` array, in place
     (turns a triangle's winding around without moving it)."""
     for a in corners:
-        a[mask, 1], a[mask, 2] = a[mask, 2], a[mask, 1]
+        corner1 = a[:, 1].copy()
+        np.copyto(a[:, 1], a[:, 2], where=mask)
+        np.copyto(a[:, 2], corner1, where=mask)
+
+
+def select(keep: np.ndarray, *arrays: np.ndarray) -> list[np.ndarray]:
+    """``[a[..., keep] for a in arrays]``: the entries of each array (along its last axis)
+    where the ``(T,) bool`` mask ``keep`` holds.
+
+    The same elements as boolean indexing, gathered by :func:`np.take` at the mask's
+    indices, which is several times faster in NumPy (its boolean and multi-dimensional
+    fancy indexing take a slow general path).
+    """
+    idx = np.flatnonzero(keep)
+    return [np.take(a, idx, axis=-1) for a in arrays]
 
 
 def setup_triangles(win: WindowVertices, tri: np.ndarray, seq: np.ndarray, cull_back_faces: bool,
@@ -201,25 +215,28 @@ def setup_triangles(win: WindowVertices, tri: np.ndarray, seq: np.ndarray, cull_
     get two corners swapped so that every edge function is positive inside (facing plays no
     further part: the seed's shaders do not read ``gl_FrontFacing``).
     """
-    valid, xv, yv = win.valid, win.x_fix, win.y_fix
-    t0, t1, t2 = tri[:, 0], tri[:, 1], tri[:, 2]
-    x0, x1 = centre_range(_min3(xv[t0], xv[t1], xv[t2]), _max3(xv[t0], xv[t1], xv[t2]), width)
+    # Corner-major (3, T) arrays: row k holds corner k of every triangle, so that each test
+    # reads contiguous rows. Each is gathered once and narrowed with the triangles it keeps.
+    corner = np.ascontiguousarray(tri.T)
+    x = np.take(win.x_fix, corner)
+    x0, x1 = centre_range(x.min(axis=0), x.max(axis=0), width)
     keep = x0 <= x1
-    if not valid.all():
-        keep &= valid[t0] & valid[t1] & valid[t2]
-    idx = np.flatnonzero(keep)
-    t0, t1, t2 = t0[idx], t1[idx], t2[idx]
-    y0, y1 = centre_range(_min3(yv[t0], yv[t1], yv[t2]), _max3(yv[t0], yv[t1], yv[t2]), height)
-    idx = idx[y0 <= y1]
+    if not win.valid.all():
+        keep &= np.take(win.valid, corner).all(axis=0)
+    corner, x, x0, x1, seq = select(keep, corner, x, x0, x1, seq)
 
-    tri, seq = tri[idx], seq[idx]
-    x, y = xv[tri], yv[tri]
-    area2 = doubled_area(x, y)
+    y = np.take(win.y_fix, corner)
+    y0, y1 = centre_range(y.min(axis=0), y.max(axis=0), height)
+    corner, x, y, x0, x1, y0, y1, seq = select(y0 <= y1, corner, x, y, x0, x1, y0, y1, seq)
+
+    area2 = doubled_area(x.T, y.T)
     front = area2 < 0  # see the module docstring: y points down here
     keep = front if cull_back_faces else area2 != 0
-    tri, seq, x, y, area2, front = (a[keep] for a in (tri, seq, x, y, area2, front))
+    corner, x, y, x0, x1, y0, y1, seq, area2, front = select(keep, corner, x, y, x0, x1, y0, y1, seq, area2, front)
+    tri, x, y = corner.T, x.T, y.T  # (T, 3) views
     swap_corners(front, tri, x, y)  # every edge function is then positive inside
-    return Triangles(tri, seq, x, y, np.abs(area2), pixel_bbox(x, y, width, height))
+    # the box of the corners is the one found above: swapping corners does not move it
+    return Triangles(tri, seq, x, y, np.abs(area2), np.stack([x0, x1, y0, y1], axis=1))
 
 
 def edge_coefficients(t: Triangles, tie_x: str = "left", tie_y: str = "bottom"):

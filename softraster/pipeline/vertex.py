@@ -39,7 +39,10 @@ class VertexOut:
 
     def varyings(self, idx: np.ndarray) -> np.ndarray:
         """``(N, 6) float32`` ``(v2fColor, v2fNormal)`` of the vertices ``idx`` ((N,) int)."""
-        return np.concatenate([self.colors[idx], transform_normals(self.normals_obj[idx], self.normal_matrix)], axis=1)
+        out = np.empty((idx.size, 6), F32)
+        out[:, :3] = np.take(self.colors, idx, axis=0)  # (np.take: the rows colors[idx], several times faster)
+        out[:, 3:] = transform_normals(np.take(self.normals_obj, idx, axis=0), self.normal_matrix)
+        return out
 
 
 def transform_positions(pos_obj: np.ndarray, proj_camera_world: np.ndarray) -> np.ndarray:
