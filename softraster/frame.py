@@ -130,8 +130,8 @@ class Frame:
 
     def triangle_index(self) -> np.ndarray:
         """``(H, W) int64``: the triangle's index within its draw, -1 for none."""
-        d = self.draw_index()
-        return np.where(self.covered, self.primitive - self.draw_offsets[np.maximum(d, 0)], -1)
+        d = self.draw_index()  # -1 exactly where no triangle wrote the pixel
+        return np.where(d >= 0, self.primitive - self.draw_offsets[np.maximum(d, 0)], -1)
 
 
 # (set after @dataclass, which keeps the fields, their order and the generated __init__, whose
