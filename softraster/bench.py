@@ -32,6 +32,7 @@ from dataclasses import dataclass, field
 
 from .pipeline.render import STAGES, StageTimer
 from .scene import Scene
+from .wording import plural
 
 BACKEND_NAMES = ("numpy", "numba", "gl")
 
@@ -127,14 +128,10 @@ def numba_cache_state() -> str:
             hits += sum(stats.cache_hits.values())
             misses += sum(stats.cache_misses.values())
     if misses and not hits:
-        return f"compiled {_kernels(misses)}"
+        return f"compiled {plural(misses, 'kernel')}"
     if hits and not misses:
-        return f"{_kernels(hits)} loaded from Numba's cache"
-    return f"compiled {_kernels(misses)}, {hits} loaded from Numba's cache"
-
-
-def _kernels(n: int) -> str:
-    return f"{n} kernel{'' if n == 1 else 's'}"
+        return f"{plural(hits, 'kernel')} loaded from Numba's cache"
+    return f"compiled {plural(misses, 'kernel')}, {hits} loaded from Numba's cache"
 
 
 class SoftwareRunner:

@@ -14,6 +14,8 @@ from typing import Callable
 
 import numpy as np
 
+from .wording import plural
+
 
 class NoPrimitiveIdsError(RuntimeError):
     """The frame has no primitive ids (``Frame.primitive is None``), so no coverage either."""
@@ -120,7 +122,7 @@ class Frame:
         draws = len(self.draw_offsets) - 1
         bounds = f", tolerance for {self.tolerance.subpixel_bits} sub-pixel bits" if self.tolerance is not None else ""
         covered = "coverage unknown" if self.primitive is None else f"{int(self.covered.sum()):,} covered pixels"
-        return (f"Frame({self.width}x{self.height}, renderer={self.renderer!r}, {draws:,} draw{'s' if draws != 1 else ''}, "
+        return (f"Frame({self.width}x{self.height}, renderer={self.renderer!r}, {plural(draws, 'draw')}, "
                 f"{covered}{bounds})")
 
     def draw_index(self) -> np.ndarray:

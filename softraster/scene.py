@@ -18,6 +18,7 @@ from . import vmlib
 from .errors import LimitError, SceneError, SingularMatrixError
 from .mesh import SimpleMeshData
 from .pipeline.depth import SEQ_LIMIT
+from .wording import plural
 
 F32 = np.float32
 
@@ -321,7 +322,7 @@ class Scene:
         shadings = ", ".join(f"{sum(d.shading == s for d in self.draws)} {s}" for s in SHADINGS
                              if any(d.shading == s for d in self.draws))
         triangles = sum(d.mesh.triangle_count for d in self.draws)
-        draws = f"{len(self.draws):,} draw{'s' if len(self.draws) != 1 else ''}" + (f" ({shadings})" if shadings else "")
+        draws = plural(len(self.draws), "draw") + (f" ({shadings})" if shadings else "")
         camera = repr(self.camera) if isinstance(self.camera, OrbitCamera) else f"matrix {_short_matrix(self.camera)}"
         projection = "default" if self.projection is None else _short_matrix(self.projection)
         state = ", ".join(("" if getattr(self, k) else "no ") + what for k, what in

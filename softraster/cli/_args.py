@@ -24,11 +24,6 @@ def whole_number(minimum: int, maximum: int | None = None):
     return parse
 
 
-def plural(n: int, word: str, words: str | None = None) -> str:
-    """``"1 triangle"``, ``"1,024 triangles"``: the count with thousands separators and the right form."""
-    return f"{n:,} {word if n == 1 else (words or word + 's')}"
-
-
 #: a positive whole number: repeat counts
 positive = whole_number(1)
 

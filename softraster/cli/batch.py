@@ -6,7 +6,8 @@ import argparse
 import sys
 from pathlib import Path
 
-from ._args import plural, positive
+from ..wording import plural
+from ._args import positive
 from ._output import RULE_REPORT, check_report_folder, exit_status_help, report_folder
 
 HELP = "render a corpus of scenes x sweeps from a TOML manifest, or cross-check a folder of GPU images against it"

@@ -8,7 +8,8 @@ import sys
 import time
 from pathlib import Path
 
-from ._args import plural, positive, side
+from ..wording import plural
+from ._args import positive, side
 from ._output import RULE_FILES, check_new_files, exit_status_help
 
 

@@ -7,7 +7,7 @@ from pathlib import Path
 
 from ..formats.comp3811bin import save_comp3811bin
 from ..formats.convert import CACHE_SIZES, NORMAL_MODES, ConvertOptions, convert_ply
-from ._args import plural
+from ..wording import plural
 from ._output import RULE_FILES, check_new_files, exit_status_help
 
 HELP = "convert a PLY mesh to .comp3811bin (centre, scale, rotate, normals, cache order)"

@@ -6,7 +6,7 @@ import argparse
 from pathlib import Path
 
 from ..figures import FIGURES
-from ._args import plural
+from ..wording import plural
 from ._output import exit_status_help
 
 HELP = "check (or regenerate) a folder of reference images of every figure view, bit for bit"

@@ -14,7 +14,8 @@ import numpy as np
 from ..backends import BACKENDS
 from ..figures import FIGURES, MODES, SHEETS, figure_scene
 from ..scene import SHADINGS, Draw, Scene
-from ._args import plural, side
+from ..wording import plural
+from ._args import side
 from ._output import RULE_FILES, check_new_files, exit_status_help
 
 
