@@ -7,7 +7,7 @@ import sys
 from pathlib import Path
 
 from ._output import RULE_REPORT, exit_status_help, report_folder
-from .render import add_scene_options, resolve_scene
+from .render import add_scene_options, render_with_gl, resolve_scene
 
 HELP = "check a GPU's (or OpenGL's) image of a scene pixel by pixel against the reference"
 
@@ -73,10 +73,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def _other_image(args, scene, view: str):
     if args.against == "gl":
-        from ..render import render
-
-        frame = render(scene, "gl")
-        return frame.color, frame.renderer
+        return render_with_gl(scene)
     return args.image, str(args.against)
 
 

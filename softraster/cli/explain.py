@@ -7,7 +7,7 @@ from pathlib import Path
 
 from ._args import whole_number
 from ._output import exit_status_help
-from .render import add_scene_options, resolve_scene
+from .render import add_scene_options, render_with_gl, resolve_scene
 
 HELP = "the history of one pixel: every triangle that reached it, the depth test, the bounds"
 
@@ -78,10 +78,7 @@ def run(args) -> int:
                          f"(X in 0..{scene.width - 1}, Y in 0..{scene.height - 1})")
     other, name = None, args.against
     if args.against == "gl":
-        from ..render import render
-
-        frame = render(scene, "gl")
-        other, name = frame.color, frame.renderer
+        other, name = render_with_gl(scene)
     elif args.against is not None:
         other = load_image(Path(args.against))
     history = explain(scene, args.x, args.y, against=other, against_name=name, subpixel_bits=args.subpixel_bits)

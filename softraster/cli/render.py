@@ -124,6 +124,15 @@ def resolve_scene(args) -> Job:
     return job
 
 
+def render_with_gl(scene: Scene) -> tuple[np.ndarray, str]:
+    """What ``--against gl`` checks (crosscheck, explain): ``scene`` rendered by the GL backend
+    here, as its ``(H, W, 3) uint8`` colour and the GL renderer string that made it."""
+    from ..render import render
+
+    frame = render(scene, "gl")
+    return frame.color, frame.renderer
+
+
 def _figure(name: str, args) -> Scene:
     size = {k: v for k, v in (("width", args.width), ("height", args.height)) if v is not None}
     return figure_scene(name, mode=args.mode or "indexed", **size)
