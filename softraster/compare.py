@@ -97,13 +97,19 @@ def load_image(path, alpha: bool = False) -> np.ndarray:
     PathError
         Not a regular file (a FIFO, a folder), or a path no file can have.
     """
+    return load_image_and_format(path, alpha)[0]
+
+
+def load_image_and_format(path, alpha: bool = False) -> tuple[np.ndarray, str | None]:
+    """:func:`load_image`, and from the same read the file's format: Pillow's name for it
+    (``"PNG"``, ``"JPEG"``, ...) or ``"NPY"``. Same parameters, checks and errors."""
     path = Path(path)
     with open_input(path, "image") as f:
         if path.suffix.lower() == ".npy":
             arr = _read_npy(path, f)
             if alpha and arr.ndim == 3 and arr.shape[2] == 4:
-                return np.ascontiguousarray(arr)
-            return np.ascontiguousarray(as_rgb8(arr, name=str(path)))
+                return np.ascontiguousarray(arr), "NPY"
+            return np.ascontiguousarray(as_rgb8(arr, name=str(path))), "NPY"
         return _read_picture(path, f, alpha)
 
 
@@ -113,7 +119,7 @@ def decode_image(data: bytes, name: str, alpha: bool = False) -> np.ndarray:
     before decoding) and the same errors, ``name`` in their messages."""
     import io
 
-    return _read_picture(name, io.BytesIO(data), alpha)
+    return _read_picture(name, io.BytesIO(data), alpha)[0]
 
 
 def _check_pixels(path: Path, width: int, height: int) -> None:
@@ -165,7 +171,8 @@ def _png_header(path: Path, head: bytes) -> None:
         )
 
 
-def _read_picture(path: Path, f, alpha: bool = False) -> np.ndarray:
+def _read_picture(path: Path, f, alpha: bool = False) -> tuple[np.ndarray, str | None]:
+    """The picture's pixels (as :func:`load_image` returns them) and Pillow's name of its format."""
     from PIL import Image, UnidentifiedImageError  # Pillow only when a picture is read
 
     head = f.read(26)
@@ -183,8 +190,9 @@ def _read_picture(path: Path, f, alpha: bool = False) -> np.ndarray:
                         "expected an 8-bit RGB, RGBA, grayscale or palette image"
                     )
                 if alpha and ("A" in im.getbands() or "transparency" in im.info):
-                    return np.asarray(im.convert("RGBA"), dtype=np.uint8)
+                    return np.asarray(im.convert("RGBA"), dtype=np.uint8), im.format
                 rgb = np.asarray(im if im.mode == "RGB" else im.convert("RGB"), dtype=np.uint8)
+                fmt = im.format
     except UnidentifiedImageError:
         raise ImageFormatError(f"{path}: not an image file Pillow can read") from None
     except Image.DecompressionBombError as exc:
@@ -194,7 +202,7 @@ def _read_picture(path: Path, f, alpha: bool = False) -> np.ndarray:
             raise
         # Pillow reports a truncated or corrupt file as OSError, SyntaxError, ValueError...
         raise ImageFormatError(f"{path}: cannot decode image ({type(exc).__name__}: {exc})") from None
-    return as_rgb8(rgb, name=str(path))
+    return as_rgb8(rgb, name=str(path)), fmt
 
 
 def _size(img: np.ndarray) -> str:

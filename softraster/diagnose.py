@@ -33,8 +33,7 @@ from typing import Callable
 import numpy as np
 
 from . import vmlib
-from .compare import load_image
-from .fileio import open_input
+from .compare import load_image_and_format
 from .mesh import SimpleMeshData
 from .pipeline import output
 from .scene import DirectionalLight, Scene
@@ -95,20 +94,16 @@ class ImageFacts:
     alpha: np.ndarray | None = None
 
 
-def image_facts(path) -> ImageFacts:
-    """The format and alpha channel of an image file (:func:`softraster.compare.load_image` drops them).
+def load_image_with_facts(path) -> tuple[np.ndarray, ImageFacts]:
+    """An image file's ``(H, W, 3) uint8`` RGB, as :func:`softraster.compare.load_image` reads
+    it, and what that drops (its format and alpha channel), from one read of the file.
 
     Read with ``load_image``'s checks (a regular file, 8 bits per channel, the pixel limit) and
     raising its errors."""
-    path = Path(path)
-    pixels = load_image(path, alpha=True)  # (H, W, 4) where the file has alpha
-    alpha = pixels[:, :, 3].copy() if pixels.shape[2] == 4 else None
-    if path.suffix.lower() == ".npy":
-        return ImageFacts("NPY", alpha)
-    from PIL import Image
-
-    with open_input(path, "image") as f, Image.open(f) as im:  # the header only: its format
-        return ImageFacts(im.format, alpha)
+    pixels, fmt = load_image_and_format(path, alpha=True)  # (H, W, 4) where the file has alpha
+    if pixels.shape[2] != 4:
+        return pixels, ImageFacts(fmt, None)
+    return np.ascontiguousarray(pixels[:, :, :3]), ImageFacts(fmt, pixels[:, :, 3].copy())
 
 
 @dataclass
@@ -477,7 +472,7 @@ def diagnose(scene: Scene, result, facts: ImageFacts | None = None, backend: str
     ----------
     scene : Scene -- what the image should show
     result : CrosscheckResult -- :func:`softraster.crosscheck.crosscheck` of the image
-    facts : ImageFacts, optional -- the file's format and alpha (:func:`image_facts`)
+    facts : ImageFacts, optional -- the file's format and alpha (:func:`load_image_with_facts`)
     backend : str -- renders the program mistakes: ``"numpy"``, ``"numba"`` (the same bits,
         faster, after a one-time compile) or ``"auto"``: numba from :data:`NUMBA_TRIANGLES` on
 

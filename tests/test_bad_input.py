@@ -29,7 +29,7 @@ import softraster as sr
 from softraster.cli import main
 from softraster.batch.task import decode_png
 from softraster.compare import load_image
-from softraster.diagnose import image_facts
+from softraster.diagnose import load_image_with_facts
 from softraster.errors import ImageFormatError, LimitError, MeshFormatError, PathError, SceneError
 from softraster.fileio import atomic_output, atomic_outputs
 from softraster.formats.comp3811bin import MAGIC, load_comp3811bin, save_comp3811bin
@@ -258,9 +258,9 @@ def test_crosscheck_refuses_a_fifo_or_a_16_bit_png_in_one_line(fifo, tmp_path):
         assert run.returncode == 2 and run.stdout == "" and len(run.stderr.splitlines()) == 1
         assert run.stderr.startswith("softraster crosscheck: error: ") and why in run.stderr
     with deadline(20), pytest.raises(PathError, match="gpu.png is a FIFO"):
-        image_facts(tmp_path / "gpu.png")  # the diagnosis's reader: checked as load_image is
+        load_image_with_facts(tmp_path / "gpu.png")  # the diagnosis's reader: checked as load_image is
     with pytest.raises(ImageFormatError, match="deep.png: a 16-bit RGB PNG"):
-        image_facts(tmp_path / "deep.png")
+        load_image_with_facts(tmp_path / "deep.png")
 
 
 def test_batch_against_a_folder_with_a_fifo_and_a_16_bit_png_says_so_per_entry(fifo, tmp_path):

@@ -17,7 +17,7 @@ from softraster import vmlib
 from softraster.backends import gl_backend
 from softraster.cli import main
 from softraster.crosscheck import crosscheck
-from softraster.diagnose import MISTAKES, REPORT_LEFTOVER, ImageFacts, diagnose, image_facts
+from softraster.diagnose import MISTAKES, REPORT_LEFTOVER, ImageFacts, diagnose, load_image_with_facts
 from softraster.figures import figure_cylinder, figure_scene
 from softraster.mesh import SimpleMeshData, make_cylinder, to_indexed
 from softraster.pipeline import output
@@ -155,9 +155,7 @@ def test_jpeg_is_named_and_warned_of(fig2, tmp_path):
     scene, image = fig2
     path = tmp_path / "gpu.jpg"
     Image.fromarray(image).save(path, quality=90)
-    from softraster.compare import load_image
-
-    d = _diagnosis(scene, load_image(path), image_facts(path))
+    d = _diagnosis(scene, *load_image_with_facts(path))
     assert d.likely[0].mistake.name == "lossy-file"
     assert d.lines()[0].startswith("likely cause: the image is stored in a lossy format (JPEG)")
     assert "compression artefacts show as unexplained pixels" in d.lines()[0]
@@ -171,21 +169,31 @@ def test_non_opaque_alpha_is_named_and_warned_of(fig2, tmp_path):
     premultiplied = np.floor(image * (alpha[:, :, None] / 255.0) + 0.5).astype(np.uint8)
     path = tmp_path / "gpu.png"
     Image.fromarray(np.dstack([premultiplied, alpha])).save(path)
-    from softraster.compare import load_image
-
-    d = _diagnosis(scene, load_image(path), image_facts(path))
+    d = _diagnosis(scene, *load_image_with_facts(path))
     assert [f.mistake.name for f in d.likely] == ["alpha-premultiplied", "alpha-not-opaque"]
     assert d.lines()[1].startswith(f"warning: the image's alpha channel is not opaque ({(alpha < 255).sum():,} pixels")
 
 
-def test_image_facts_of_png_and_npy(tmp_path):
-    rgb = np.zeros((4, 5, 3), np.uint8)
+def test_load_image_with_facts_of_png_and_npy(tmp_path):
+    from softraster.compare import load_image
+
+    rgb = np.arange(60, dtype=np.uint8).reshape(4, 5, 3)
     Image.fromarray(rgb).save(tmp_path / "a.png")
-    assert image_facts(tmp_path / "a.png").format == "PNG" and image_facts(tmp_path / "a.png").alpha is None
+    pixels, facts = load_image_with_facts(tmp_path / "a.png")
+    assert facts.format == "PNG" and facts.alpha is None and np.array_equal(pixels, rgb)
     rgba = np.dstack([rgb, np.full((4, 5), 7, np.uint8)])
     np.save(tmp_path / "b.npy", rgba)
-    facts = image_facts(tmp_path / "b.npy")
-    assert facts.format == "NPY" and np.array_equal(facts.alpha, np.full((4, 5), 7))
+    pixels, facts = load_image_with_facts(tmp_path / "b.npy")
+    assert facts.format == "NPY" and np.array_equal(facts.alpha, np.full((4, 5), 7)) and np.array_equal(pixels, rgb)
+    # the pixels are load_image's, alpha dropped, for every mode that carries alpha or transparency
+    Image.fromarray(rgba).save(tmp_path / "c.png")
+    Image.fromarray(rgba).convert("LA").save(tmp_path / "d.png")
+    palette = Image.fromarray(rgb).quantize(8)
+    palette.save(tmp_path / "e.png", transparency=0)
+    for name, fmt in (("c.png", "PNG"), ("d.png", "PNG"), ("e.png", "PNG")):
+        pixels, facts = load_image_with_facts(tmp_path / name)
+        assert facts.format == fmt and facts.alpha is not None
+        assert pixels.flags.c_contiguous and np.array_equal(pixels, load_image(tmp_path / name))
 
 
 # ---- program mistakes, planted in GL renders ----------------------------------------------

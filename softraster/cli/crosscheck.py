@@ -79,15 +79,14 @@ def _other_image(args, scene, view: str):
 
 def _load_against(args, views) -> None:
     """Read --against IMAGE (and what its file says) and check its size, before anything renders."""
-    from ..compare import load_image
-    from ..diagnose import ImageFacts, image_facts, size_mismatch
+    from ..diagnose import ImageFacts, load_image_with_facts, size_mismatch
 
     args.image, args.facts = None, ImageFacts()
     if args.against == "gl":
         return
     if len(views) > 1:
         raise ValueError("--against IMAGE checks one view: name a figure view, not a sheet")
-    args.image, args.facts = load_image(args.against), image_facts(args.against)
+    args.image, args.facts = load_image_with_facts(args.against)
     mismatch = size_mismatch(views[0][1], args.image.shape)
     if mismatch:
         raise ValueError(f"--against {args.against}: {mismatch}")

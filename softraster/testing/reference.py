@@ -12,11 +12,15 @@ from __future__ import annotations
 
 import difflib
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ..crosscheck import UNEXPLAINED, CrosscheckResult
 from ..scene import Scene
+
+if TYPE_CHECKING:  # (the diagnosis is imported when a check needs it)
+    from ..diagnose import ImageFacts
 
 ORIGINS = ("upper", "lower")
 
@@ -67,8 +71,9 @@ def resolve_scene(scene, width: int | None = None, height: int | None = None, mo
                      "or a scene file")
 
 
-def image_under_test(image, origin: str = "upper") -> tuple[str, np.ndarray]:
-    """``(name, (H, W, 3) uint8)``: the picture to check, row 0 at the top.
+def image_under_test(image, origin: str = "upper") -> tuple[str, np.ndarray, ImageFacts | None]:
+    """``(name, (H, W, 3) uint8, facts)``: the picture to check, row 0 at the top, and what its
+    file says beyond the pixels (:class:`~softraster.diagnose.ImageFacts`; None for an array).
 
     Parameters
     ----------
@@ -79,33 +84,34 @@ def image_under_test(image, origin: str = "upper") -> tuple[str, np.ndarray]:
         Where row 0 of ``image`` is: ``"upper"`` (images, PNGs) or ``"lower"``
         (``glReadPixels`` output, which starts at the bottom row): flipped here.
     """
-    from ..compare import load_image
+    from ..diagnose import load_image_with_facts
 
     if origin not in ORIGINS:
         raise ValueError(f"origin: expected 'upper' (row 0 at the top) or 'lower' (glReadPixels' bottom-up rows), got {origin!r}")
     if isinstance(image, (str, Path)):
-        name, arr = str(image), load_image(image, alpha=True)
+        name, (rgb, facts) = str(image), load_image_with_facts(image)
+        alpha = facts.alpha
     else:
-        name, arr = "image", np.asarray(image)
+        name, arr, facts = "image", np.asarray(image), None
         if arr.dtype != np.uint8:
             raise ValueError(f"image: expected uint8 pixels, got dtype {arr.dtype} with shape {arr.shape} "
                              "(convert a float readback with np.round(x * 255).astype(np.uint8))")
         if arr.ndim != 3 or arr.shape[2] not in (3, 4) or 0 in arr.shape[:2]:
             raise ValueError(f"image: expected shape (H, W, 3) or (H, W, 4), got {arr.shape}")
+        rgb, alpha = arr[:, :, :3], (arr[:, :, 3] if arr.shape[2] == 4 else None)
     if origin == "lower":
-        arr = arr[::-1]
-    if arr.shape[2] == 4:
-        transparent = arr[:, :, 3] != 255
+        rgb, alpha = rgb[::-1], (None if alpha is None else alpha[::-1])
+    if alpha is not None:
+        transparent = alpha != 255
         if transparent.any():
             y, x = np.unravel_index(int(np.argmax(transparent)), transparent.shape)
-            where = f" (array row {arr.shape[0] - 1 - y} of the bottom-up input)" if origin == "lower" else ""
+            where = f" (array row {alpha.shape[0] - 1 - y} of the bottom-up input)" if origin == "lower" else ""
             raise ValueError(
-                f"{name}: alpha is not opaque at pixel x={x}, y={y}{where}, alpha {int(arr[y, x, 3])} "
+                f"{name}: alpha is not opaque at pixel x={x}, y={y}{where}, alpha {int(alpha[y, x])} "
                 f"({int(transparent.sum()):,} such pixels, row 0 at the top); softraster checks the colour of an opaque "
                 "framebuffer: read back GL_RGB, or clear and draw with alpha 1"
             )
-        arr = arr[:, :, :3]
-    return name, np.ascontiguousarray(arr)
+    return name, np.ascontiguousarray(rgb), facts
 
 
 def scene_name(label: str) -> str:
@@ -123,14 +129,14 @@ def check_size(image: np.ndarray, scene: Scene, label: str) -> None:
         raise ValueError(f"{label}: {mismatch}")
 
 
-def likely_causes(result: CrosscheckResult, scene: Scene, image=None) -> list[str]:
+def likely_causes(result: CrosscheckResult, scene: Scene, facts: ImageFacts | None = None) -> list[str]:
     """Diagnose a failed check (:func:`softraster.diagnose.diagnose`): sets ``result.diagnosis``
     (the report shows it) and returns its lines, the likely mistakes first (``likely cause:
     the image is upside down ...``), or the line saying that no known mistake explains it.
-    ``image``, where it is a path, lets the diagnosis look at the file too (a JPEG)."""
-    from ..diagnose import diagnose, image_facts
+    ``facts``, those of an image file (:func:`image_under_test`), let the diagnosis look at
+    the file too (a JPEG)."""
+    from ..diagnose import diagnose
 
-    facts = image_facts(image) if isinstance(image, (str, Path)) else None
     result.diagnosis = diagnose(scene, result, facts)
     return result.diagnosis.lines()
 
@@ -194,14 +200,14 @@ def assert_matches_reference(image, scene, subpixel_bits: int = 8, report_dir=No
     from ..crosscheck import crosscheck, write_report
 
     label, scene = resolve_scene(scene, width, height, mode)
-    other_name, other = image_under_test(image, origin)
+    other_name, other, facts = image_under_test(image, origin)
     check_size(other, scene, label)
     frame = render_reference(scene, subpixel_bits)
     result = crosscheck(scene, other, other_name=other_name, subpixel_bits=subpixel_bits, reference=frame,
                         tolerance=frame.tolerance, scene_name=scene_name(label))
     if result.unexplained > max_unexplained:
         folder = Path(report_dir) if report_dir is not None else Path(f"crosscheck-{Path(label).stem}")
-        causes = likely_causes(result, scene, image)
+        causes = likely_causes(result, scene, facts)
         index = write_report(result, folder, overwrite=True)
         raise ReferenceMismatch(failure_message(label, result, index, causes), result, index)
     return result

@@ -180,7 +180,7 @@ class CheckSession:
                              "name=... (it names the stored reference)")
         used.add(name)
         label, scene = resolve_scene(scene, width, height, mode)
-        other_name, other = image_under_test(image, origin)
+        other_name, other, facts = image_under_test(image, origin)
         check_size(other, scene, label)
 
         stem = self.baseline_stem(path, nodeid, name)
@@ -200,11 +200,11 @@ class CheckSession:
             if examples:
                 # hypothesis fails many examples while it shrinks; the last is the one it reports:
                 # diagnose and write that one only, when the test is over (end_test)
-                self._pending[key] = (result, scene, image, folder, record)
+                self._pending[key] = (result, scene, facts, folder, record)
                 report = folder / "index.html"
                 record.diagnosis = []
             else:
-                record.diagnosis = likely_causes(result, scene, image)
+                record.diagnosis = likely_causes(result, scene, facts)
                 report = write_report(result, folder, overwrite=True)
             record.report = self._link(report)
         if self._record(record, examples) and self.summary:
@@ -243,8 +243,8 @@ class CheckSession:
         from ..crosscheck import write_report
 
         pending, self._pending = self._pending, {}
-        for result, scene, image, folder, record in pending.values():
-            record.diagnosis = likely_causes(result, scene, image)
+        for result, scene, facts, folder, record in pending.values():
+            record.diagnosis = likely_causes(result, scene, facts)
             write_report(result, folder, overwrite=True)
 
     def _reference(self, stem: Path, scene, digest: str, subpixel_bits: int, label: str):
