@@ -2,15 +2,18 @@
 
 The pieces are shared with the pytest plugin (:mod:`softraster.testing.plugin`): what the
 scene argument names (:func:`resolve_scene`), what the image argument holds
-(:func:`image_under_test`), the failure (:class:`ReferenceMismatch`, its message from
-:func:`failure_message`). Inside a pytest session with the plugin (installed with
-softraster), ``assert_matches_reference`` goes through the session: it uses the stored
-references, writes its report into the session's results folder and appears in the summary.
+(:func:`image_under_test`), the steps of one check (:func:`prepare_check`, and the methods
+of the :class:`ImageCheck` it returns: cross-check, diagnose and report, the failure), the
+failure (:class:`ReferenceMismatch`, its message from :func:`failure_message`). Inside a
+pytest session with the plugin (installed with softraster), ``assert_matches_reference``
+goes through the session: it uses the stored references, writes its report into the
+session's results folder and appears in the summary.
 """
 
 from __future__ import annotations
 
 import difflib
+from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -161,6 +164,46 @@ def render_reference(scene: Scene, subpixel_bits: int):
     return render(scene, "numpy", tolerance=subpixel_bits)
 
 
+@dataclass
+class ImageCheck:
+    """One check's scene and picture, resolved and of one size (:func:`prepare_check`): the
+    steps every check takes, in and outside a pytest session, are its methods."""
+
+    label: str
+    scene: Scene
+    image_name: str
+    image: np.ndarray  # (H, W, 3) uint8, row 0 at the top
+    facts: ImageFacts | None  # what the image's file says, None for an array
+
+    def crosscheck(self, reference, subpixel_bits: int) -> CrosscheckResult:
+        """The image against ``reference`` (a frame with ``tolerance``: rendered or stored)."""
+        from ..crosscheck import crosscheck
+
+        return crosscheck(self.scene, self.image, other_name=self.image_name, subpixel_bits=subpixel_bits,
+                          reference=reference, tolerance=reference.tolerance, scene_name=scene_name(self.label))
+
+    def report(self, result: CrosscheckResult, folder: Path) -> tuple[Path, list[str]]:
+        """Diagnose a failed check and write its report into ``folder``: ``(index.html, the diagnosis' lines)``."""
+        from ..crosscheck import write_report
+
+        causes = likely_causes(result, self.scene, self.facts)
+        return write_report(result, folder, overwrite=True), causes
+
+    def mismatch(self, result: CrosscheckResult, report: Path | None, causes) -> ReferenceMismatch:
+        """The failure to raise, its message from :func:`failure_message`."""
+        return ReferenceMismatch(failure_message(self.label, result, report, causes), result, report)
+
+
+def prepare_check(image, scene, origin: str = "upper", width: int | None = None, height: int | None = None,
+                  mode: str | None = None) -> ImageCheck:
+    """Resolve ``scene`` (:func:`resolve_scene`) and ``image`` (:func:`image_under_test`); refuse,
+    before anything renders, an image that is not the scene's size (:func:`check_size`)."""
+    label, scene = resolve_scene(scene, width, height, mode)
+    image_name, pixels, facts = image_under_test(image, origin)
+    check_size(pixels, scene, label)
+    return ImageCheck(label, scene, image_name, pixels, facts)
+
+
 def assert_matches_reference(image, scene, subpixel_bits: int = 8, report_dir=None, max_unexplained: int = 0, *,
                              origin: str = "upper", name: str | None = None, width: int | None = None,
                              height: int | None = None, mode: str | None = None) -> CrosscheckResult:
@@ -197,17 +240,9 @@ def assert_matches_reference(image, scene, subpixel_bits: int = 8, report_dir=No
         return _SESSIONS[-1].check(image, scene, name=name, origin=origin, subpixel_bits=subpixel_bits,
                                    max_unexplained=max_unexplained, report_dir=report_dir, width=width,
                                    height=height, mode=mode)
-    from ..crosscheck import crosscheck, write_report
-
-    label, scene = resolve_scene(scene, width, height, mode)
-    other_name, other, facts = image_under_test(image, origin)
-    check_size(other, scene, label)
-    frame = render_reference(scene, subpixel_bits)
-    result = crosscheck(scene, other, other_name=other_name, subpixel_bits=subpixel_bits, reference=frame,
-                        tolerance=frame.tolerance, scene_name=scene_name(label))
+    check = prepare_check(image, scene, origin, width, height, mode)
+    result = check.crosscheck(render_reference(check.scene, subpixel_bits), subpixel_bits)
     if result.unexplained > max_unexplained:
-        folder = Path(report_dir) if report_dir is not None else Path(f"crosscheck-{Path(label).stem}")
-        causes = likely_causes(result, scene, facts)
-        index = write_report(result, folder, overwrite=True)
-        raise ReferenceMismatch(failure_message(label, result, index, causes), result, index)
+        folder = Path(report_dir) if report_dir is not None else Path(f"crosscheck-{Path(check.label).stem}")
+        raise check.mismatch(result, *check.report(result, folder))
     return result

@@ -33,8 +33,7 @@ import warnings
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
-from .reference import (ReferenceMismatch, check_size, failure_message, image_under_test, likely_causes,
-                        render_reference, resolve_scene, scene_name)
+from .reference import prepare_check, render_reference
 
 #: the file that marks a folder as a results folder this plugin may replace
 MARKER = ".softraster-results"
@@ -165,7 +164,6 @@ class CheckSession:
               width=None, height=None, mode=None):
         """Check ``image`` against ``scene`` in the current test; see :func:`assert_matches_reference`."""
         __tracebackhide__ = True
-        from ..crosscheck import crosscheck, write_report
         from ..digest import scene_sha256
 
         if self.current is None:
@@ -179,17 +177,15 @@ class CheckSession:
             raise ValueError(f"this test already made a check named {name!r}: give each check in one test its own "
                              "name=... (it names the stored reference)")
         used.add(name)
-        label, scene = resolve_scene(scene, width, height, mode)
-        other_name, other, facts = image_under_test(image, origin)
-        check_size(other, scene, label)
+        check = prepare_check(image, scene, origin, width, height, mode)
+        label, scene = check.label, check.scene
 
         stem = self.baseline_stem(path, nodeid, name)
         if examples:  # hypothesis draws a new scene each time: nothing to store
             reference, how, note = render_reference(scene, subpixel_bits), EXAMPLE, ""
         else:
             reference, how, note = self._reference(stem, scene, scene_sha256(scene, self._meshes), subpixel_bits, label)
-        result = crosscheck(scene, other, other_name=other_name, subpixel_bits=subpixel_bits, reference=reference,
-                            tolerance=reference.tolerance, scene_name=scene_name(label))
+        result = check.crosscheck(reference, subpixel_bits)
         ok = result.unexplained <= max_unexplained
         key = self.check_key(path, nodeid, name)
         record = CheckRecord(nodeid, name, key, label, scene.width, scene.height, "passed" if ok else "failed", how,
@@ -200,12 +196,11 @@ class CheckSession:
             if examples:
                 # hypothesis fails many examples while it shrinks; the last is the one it reports:
                 # diagnose and write that one only, when the test is over (end_test)
-                self._pending[key] = (result, scene, facts, folder, record)
+                self._pending[key] = (check, result, folder, record)
                 report = folder / "index.html"
                 record.diagnosis = []
             else:
-                record.diagnosis = likely_causes(result, scene, facts)
-                report = write_report(result, folder, overwrite=True)
+                report, record.diagnosis = check.report(result, folder)
             record.report = self._link(report)
         if self._record(record, examples) and self.summary:
             self._thumbnails(record, result)
@@ -216,7 +211,7 @@ class CheckSession:
                 "--softraster-generate to store it again"), stacklevel=3)  # the test's line: test -> fixture -> here
         if not ok:
             causes = record.diagnosis or ["diagnosis: in the report, written for hypothesis' last failing example"]
-            raise ReferenceMismatch(failure_message(label, result, report, causes), result, report)
+            raise check.mismatch(result, report, causes)
         return result
 
     def _record(self, record: CheckRecord, examples: bool) -> bool:
@@ -240,12 +235,9 @@ class CheckSession:
 
     def end_test(self) -> None:
         """After a test: diagnose and report the last failing example of each of its hypothesis checks."""
-        from ..crosscheck import write_report
-
         pending, self._pending = self._pending, {}
-        for result, scene, facts, folder, record in pending.values():
-            record.diagnosis = likely_causes(result, scene, facts)
-            write_report(result, folder, overwrite=True)
+        for check, result, folder, record in pending.values():
+            _, record.diagnosis = check.report(result, folder)
 
     def _reference(self, stem: Path, scene, digest: str, subpixel_bits: int, label: str):
         """``(reference, how, note)``: stored, or rendered (and stored when generating)."""
