@@ -393,21 +393,28 @@ def _matrix_alone(where, t: dict, message: str) -> np.ndarray:
     return _matrix(where, ("matrix",), t["matrix"])
 
 
+def _angle_key(where, t: dict, name: str) -> str | None:
+    """Which key of table ``t`` gives orbit angle ``name``: ``name`` (radians), ``name_degrees``,
+    or None (neither); both is an error. (Scene files' rule, which batch manifests follow.)"""
+    if name in t and f"{name}_degrees" in t:
+        raise where.error((f"{name}_degrees",), f"give '{name}' (radians) or '{name}_degrees', not both")
+    return name if name in t else f"{name}_degrees" if f"{name}_degrees" in t else None
+
+
 def _camera_table(where, t: dict):
     _check_keys(where, t, _CAMERA_KEYS)
     if "matrix" in t:
         return _matrix_alone(where, t, "a camera given as 'matrix' (world2camera) takes no orbit keys")
     angles = {}
     for name in ("phi", "theta"):
-        if name in t and f"{name}_degrees" in t:
-            raise where.error((f"{name}_degrees",), f"give '{name}' (radians) or '{name}_degrees', not both")
-        if name in t:
+        key = _angle_key(where, t, name)
+        if key == name:
             angles[name] = _number(where, (name,), t[name])
             hint = degrees_hint(name, angles[name])
             if hint:
                 raise where.error((name,), f"{hint}; for {t[name]} degrees write {name}_degrees = {t[name]}", show=())
-        elif f"{name}_degrees" in t:
-            angles[name] = float(np.radians(_number(where, (f"{name}_degrees",), t[f"{name}_degrees"])))
+        elif key is not None:
+            angles[name] = float(np.radians(_number(where, (key,), t[key])))
     radius = _number(where, ("radius",), t["radius"]) if "radius" in t else 10.0
     with warnings.catch_warnings():  # radians were checked above; degrees beyond a turn are as written
         warnings.simplefilter("ignore", AngleWarning)

@@ -50,8 +50,8 @@ from pathlib import Path
 from ..figures import FIGURES, MODES, SHEETS
 from ..scene import MAX_SIDE, SHADINGS, degrees_hint
 # the scene files' error machinery: messages with file, line, table and key
-from ..scenefile import (_check_keys, _describe, _integer, _number, _parse_toml, _read_toml_text, _Source, _string,
-                         _Where)
+from ..scenefile import (_angle_key, _check_keys, _describe, _integer, _number, _parse_toml, _read_toml_text, _Source,
+                         _string, _Where)
 
 SWEEP_KEYS = ("scenes", "phi", "phi_degrees", "theta", "theta_degrees", "radius", "size", "shading", "mode")
 #: the swept parameters in id order (angles in one unit or the other)
@@ -181,10 +181,8 @@ def _sweep(where: _Where, t: dict, base: Path) -> list[Entry]:
     axes = []  # [(parameter key as recorded, [values])], in id order
     for name in PARAMETERS:
         if name in ("phi", "theta"):
-            if name in t and f"{name}_degrees" in t:
-                raise where.error((f"{name}_degrees",), f"give '{name}' (radians) or '{name}_degrees', not both")
-            key = name if name in t else f"{name}_degrees"
-            if key in t:
+            key = _angle_key(where, t, name)
+            if key is not None:
                 axes.append((key, _values(where, t, key, lambda k, x, key=key: _angle(where, k, x, key))))
         elif name in t:
             parse = {
