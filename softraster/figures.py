@@ -90,3 +90,11 @@ def figure_scene(name: str, mode: str = "indexed", width: int = 1280, height: in
         mesh = armadillo(mode)
         draws = [Draw(mesh, m) for m in roll_transforms()]
     return Scene(draws, width=width, height=height, camera=camera)
+
+
+def sized_figure(name: str, width: int | None = None, height: int | None = None, mode: str | None = None) -> Scene:
+    """:func:`figure_scene` where what an option, a manifest key or an argument left out
+    (``None``) keeps the figure's own: 1280 x 720, indexed. One resolver of a figure name
+    for the CLI, the batch and ``assert_matches_reference``."""
+    size = {k: v for k, v in (("width", width), ("height", height)) if v is not None}
+    return figure_scene(name, mode=mode or "indexed", **size)

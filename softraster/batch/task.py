@@ -39,11 +39,9 @@ class Base:
 
     def scene(self) -> Scene:
         if self._scene is None:
-            from ..figures import figure_scene
+            from ..figures import sized_figure
 
-            name, width, height, mode = self.figure
-            size = {k: v for k, v in (("width", width), ("height", height)) if v is not None}
-            self._scene = figure_scene(name, mode=mode or "indexed", **size)
+            self._scene = sized_figure(*self.figure)
         return self._scene
 
     def __getstate__(self):  # a figure travels as its recipe, never as its meshes

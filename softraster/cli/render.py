@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from ..backends import BACKENDS
-from ..figures import FIGURES, MODES, SHEETS, figure_scene
+from ..figures import FIGURES, MODES, SHEETS, sized_figure
 from ..scene import SHADINGS, Draw, Scene
 from ..wording import plural
 from ._args import side
@@ -134,8 +134,7 @@ def render_with_gl(scene: Scene) -> tuple[np.ndarray, str]:
 
 
 def _figure(name: str, args) -> Scene:
-    size = {k: v for k, v in (("width", args.width), ("height", args.height)) if v is not None}
-    return figure_scene(name, mode=args.mode or "indexed", **size)
+    return sized_figure(name, args.width, args.height, args.mode)
 
 
 def _with_shading(scene: Scene, shading: str) -> Scene:

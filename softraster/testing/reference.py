@@ -47,7 +47,7 @@ def resolve_scene(scene, width: int | None = None, height: int | None = None, mo
     is taken as it is. The label names the scene in messages: the figure name, the file
     as given, or ``"Scene"``.
     """
-    from ..figures import FIGURES, SHEETS, figure_scene
+    from ..figures import FIGURES, SHEETS, sized_figure
 
     if isinstance(scene, Scene):
         if (width, height, mode) != (None, None, None):
@@ -57,9 +57,8 @@ def resolve_scene(scene, width: int | None = None, height: int | None = None, mo
     if not isinstance(scene, (str, Path)):
         raise TypeError(f"scene: expected a Scene, a figure name or a scene file path, got {type(scene).__name__}")
     name = str(scene)
-    size = {k: v for k, v in (("width", width), ("height", height)) if v is not None}
     if name in FIGURES:
-        return name, figure_scene(name, mode=mode or "indexed", **size)
+        return name, sized_figure(name, width, height, mode)
     if name in SHEETS:
         views = ", ".join(v for row in SHEETS[name] for v in row)
         raise ValueError(f"{name!r} is a sheet of several views; check one view at a time: {views}")
