@@ -219,14 +219,14 @@ def test_a_folder_that_is_not_a_batch_folder_is_left_alone(tmp_path, capsys):
 def test_a_worker_builds_each_base_once_and_a_figure_travels_as_its_recipe(tmp_path):
     import pickle
 
-    from softraster.batch.corpus import load_bases, scene_digests
+    from softraster.batch.corpus import entry_scenes, load_bases, scene_digests
     from softraster.batch.task import render_entry
 
     write(tmp_path, (REPO / "scenes" / "cylinder-and-armadillo.toml").read_text(), "scene.toml")
     m = parse_manifest('[[sweep]]\nscenes = ["fig3-lit-front", "scene.toml"]\nsize = "32x18"\nphi_degrees = [0, 90]\n',
                        tmp_path)  # fmt: skip
     bases = load_bases(m)
-    digests = scene_digests(m, bases)
+    digests = scene_digests(entry_scenes(m, bases))
     assert len(m.entries) == 4 and len(bases) == 2  # one base per (scene, size, mode), not per entry
     assert len(pickle.dumps(bases[m.entries[0].source])) < 1000  # a figure travels as its recipe, no Armadillo
     shipped = pickle.loads(pickle.dumps(bases))  # what a worker receives, once

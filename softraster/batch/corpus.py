@@ -64,10 +64,15 @@ def load_bases(manifest) -> dict:
     return bases
 
 
-def scene_digests(manifest, bases: dict) -> dict:
-    """id -> :func:`~softraster.digest.scene_sha256` of each entry's scene."""
+def entry_scenes(manifest, bases: dict) -> dict:
+    """id -> each entry's scene, built from its base (:func:`~softraster.batch.task.entry_scene`)."""
+    return {e.id: entry_scene(bases[e.source].scene(), e) for e in manifest.entries}
+
+
+def scene_digests(scenes: dict) -> dict:
+    """id -> :func:`~softraster.digest.scene_sha256` of each scene of :func:`entry_scenes`."""
     memo: dict = {}  # each mesh hashed once, however many entries draw it
-    return {e.id: scene_sha256(entry_scene(bases[e.source].scene(), e), memo) for e in manifest.entries}
+    return {i: scene_sha256(scene, memo) for i, scene in scenes.items()}
 
 
 @dataclass
@@ -136,7 +141,7 @@ def render_corpus(manifest, out_dir, executor, options: Options | None = None, f
     options = options or Options()
     out = Path(out_dir)
     bases = load_bases(manifest)  # scene files checked before the folder is touched
-    digests = scene_digests(manifest, bases)
+    digests = scene_digests(entry_scenes(manifest, bases))
     _prepare_folder(out, force)
     index = out / INDEX
     old = _read_index(index, force)
@@ -260,10 +265,11 @@ def check_corpus(manifest, gpu_dir, report_dir, executor, options: Options | Non
     if corpus is not None and not Path(corpus).is_dir():
         raise FileNotFoundError(f"--corpus {corpus}: no such folder")
     bases = load_bases(manifest)
-    digests = scene_digests(manifest, bases) if corpus is not None else {}
+    scenes = entry_scenes(manifest, bases)
+    digests = scene_digests(scenes) if corpus is not None else {}
     rows, tasks = {}, []
     for entry in manifest.entries:
-        scene = entry_scene(bases[entry.source].scene(), entry)
+        scene = scenes[entry.id]
         row = {"id": entry.id, "parameters": entry.to_dict(), "image": str(gpu_dir / f"{entry.id}.png")}
         data, problem = _gpu_image(entry, scene, gpu_dir)
         if problem:
