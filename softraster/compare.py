@@ -173,6 +173,28 @@ def _png_header(path: Path, head: bytes) -> None:
 
 def _read_picture(path: Path, f, alpha: bool = False) -> tuple[np.ndarray, str | None]:
     """The picture's pixels (as :func:`load_image` returns them) and Pillow's name of its format."""
+
+    def pixels(im):
+        if alpha and ("A" in im.getbands() or "transparency" in im.info):
+            return np.asarray(im.convert("RGBA"), dtype=np.uint8), im.format
+        rgb = np.asarray(im if im.mode == "RGB" else im.convert("RGB"), dtype=np.uint8)
+        return as_rgb8(rgb, name=str(path)), im.format
+
+    return _with_picture(path, f, pixels)
+
+
+def picture_size(data: bytes, name: str) -> tuple[int, int]:
+    """``(width, height)`` of the bytes of a picture file, from its header alone: the checks of
+    :func:`decode_image` that need no pixels (8 bits per channel, at most ``MAX_PIXELS``) and
+    their errors. Corrupt pixel data is found only by decoding them."""
+    import io
+
+    return _with_picture(name, io.BytesIO(data), lambda im: im.size)
+
+
+def _with_picture(path: Path, f, use):
+    """``use(im)`` of the Pillow image in file object ``f`` once its header passed the checks;
+    Pillow's errors (also those ``use`` meets decoding) raised as softraster's."""
     from PIL import Image, UnidentifiedImageError  # Pillow only when a picture is read
 
     head = f.read(26)
@@ -189,10 +211,7 @@ def _read_picture(path: Path, f, alpha: bool = False) -> tuple[np.ndarray, str |
                         f"{path}: image mode {im.mode!r} is not 8 bits per channel; "
                         "expected an 8-bit RGB, RGBA, grayscale or palette image"
                     )
-                if alpha and ("A" in im.getbands() or "transparency" in im.info):
-                    return np.asarray(im.convert("RGBA"), dtype=np.uint8), im.format
-                rgb = np.asarray(im if im.mode == "RGB" else im.convert("RGB"), dtype=np.uint8)
-                fmt = im.format
+                return use(im)
     except UnidentifiedImageError:
         raise ImageFormatError(f"{path}: not an image file Pillow can read") from None
     except Image.DecompressionBombError as exc:
@@ -202,7 +221,6 @@ def _read_picture(path: Path, f, alpha: bool = False) -> tuple[np.ndarray, str |
             raise
         # Pillow reports a truncated or corrupt file as OSError, SyntaxError, ValueError...
         raise ImageFormatError(f"{path}: cannot decode image ({type(exc).__name__}: {exc})") from None
-    return as_rgb8(rgb, name=str(path)), fmt
 
 
 def _size(img: np.ndarray) -> str:

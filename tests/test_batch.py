@@ -418,6 +418,18 @@ def test_against_exit_codes(cylinders, tmp_path, capsys):
     assert f"{IDS[1]}.png is 10x10, the entry is 96x54" in capsys.readouterr().out
 
 
+def test_against_an_image_whose_pixels_do_not_decode_is_unreadable(cylinders, tmp_path):
+    path, first = cylinders
+    gpu = _gpu_folder(first, tmp_path / "gpu")
+    data = (first / f"{IDS[1]}.png").read_bytes()
+    (gpu / f"{IDS[1]}.png").write_bytes(data[: len(data) // 2])  # a whole header: only decoding finds the cut
+    outcome = check_corpus(load_manifest(path), gpu, tmp_path / "report", LocalExecutor(1), NUMPY)
+    row = {r["id"]: r for r in outcome.rows}[IDS[1]]
+    assert row["status"] == "unreadable" and "reference" not in row and "counts" not in row
+    assert row["message"].startswith(f"{gpu / IDS[1]}.png: cannot decode image (OSError: ")
+    assert outcome.exit_code() == 2
+
+
 def test_against_takes_the_references_a_corpus_stored(cylinders, tmp_path, capsys):
     path, first = cylinders
     gpu = _gpu_folder(first, tmp_path / "gpu")

@@ -209,20 +209,21 @@ class CheckOutcome:
 def _gpu_image(entry, scene, gpu_dir: Path):
     """``(png bytes, None)`` or ``(None, (status, message))`` for ``gpu_dir/<id>.png``.
 
-    The file is read once, as a regular file, and its bytes decoded with ``load_image``'s
-    checks (8 bits per channel, the pixel limit): the worker decodes the same bytes."""
-    from ..compare import decode_image
+    The file is read once, as a regular file, and its header checked as ``load_image``
+    checks it (8 bits per channel, the pixel limit) and for the entry's size; the pixels are
+    decoded where they are compared, on the worker (which reports data that do not decode)."""
+    from ..compare import picture_size
 
     path = gpu_dir / f"{entry.id}.png"
     try:
         data = read_input(path, "image")
-        image = decode_image(data, str(path))
+        width, height = picture_size(data, str(path))
     except FileNotFoundError:
         return None, ("missing", f"no image {path.name} in {gpu_dir}")
     except (OSError, SoftrasterError) as exc:
         return None, ("unreadable", str(exc))
-    if image.shape[:2] != (scene.height, scene.width):
-        return None, ("unreadable", f"{path.name} is {image.shape[1]}x{image.shape[0]}, "
+    if (height, width) != (scene.height, scene.width):
+        return None, ("unreadable", f"{path.name} is {width}x{height}, "
                                     f"the entry is {scene.width}x{scene.height}")
     return data, None
 
@@ -286,6 +287,9 @@ def check_corpus(manifest, gpu_dir, report_dir, executor, options: Options | Non
             row = rows[tasks[i][0].id]
             if isinstance(value, BaseException):
                 row.update(status="error", message=f"{type(value).__name__}: {value}")
+            elif value.unreadable:  # its pixels did not decode
+                del row["reference"]
+                row.update(status="unreadable", message=value.summary)
             else:
                 row.update(status="ok" if value.ok else "FAIL", message=value.summary, counts=value.counts,
                            unexplained=value.counts["unexplained"], differing=_differing(value.counts),

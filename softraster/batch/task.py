@@ -23,7 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..errors import SceneError
+from ..errors import ImageFormatError, SceneError
 from ..scene import AngleWarning, Draw, OrbitCamera, Scene
 
 #: Renders in one worker process take turns: Numba's default threading layer must not be
@@ -146,8 +146,9 @@ class Checked:
     counts: dict
     ok: bool
     loose_fraction: float
-    summary: str
+    summary: str  # (the decoder's message, for an image that is unreadable)
     result: object = None  # CrosscheckResult of a failing entry (for its report), else None
+    unreadable: bool = False  # the image's header passed the client's checks, but its pixels did not decode
 
 
 def decode_png(data: bytes, name: str) -> np.ndarray:
@@ -167,6 +168,10 @@ def check_entry(bases: dict, entry, image_png: bytes, image_name: str, options: 
     from ..crosscheck import crosscheck
     from ..render import render
 
+    try:  # the one decode of the image: the client checked only its header
+        image = decode_png(image_png, image_name)
+    except ImageFormatError as exc:
+        return Checked(entry.id, {}, False, 0.0, str(exc), unreadable=True)
     with _RENDER_LOCK:
         scene = entry_scene(bases[entry.source].scene(), entry)
         if stored is None and options.backend == "numba":
@@ -176,7 +181,7 @@ def check_entry(bases: dict, entry, image_png: bytes, image_name: str, options: 
         # the report's 'softraster explain SCENE' line can name the scene only where no orbit or
         # shading of the entry changes it (explain takes a size, not those)
         plain = not any(k.startswith(("phi", "theta", "radius", "shading")) for k in entry.parameters)
-        result = crosscheck(scene, decode_png(image_png, image_name), image_name, options.subpixel_bits, reference,
+        result = crosscheck(scene, image, image_name, options.subpixel_bits, reference,
                             tolerance, scene_name=entry.scene if plain else "SCENE")
         return Checked(entry.id, result.counts, result.ok, result.loose_fraction(), result.summary(),
                        None if result.ok else result)
