@@ -306,23 +306,10 @@ class _GLDrawLoop:
 
         self.G, self.ctx, self.scene = G, ctx, scene
         self.offsets = draw_offsets(scene)
-        self.created = []
-        self.programs = {}
-        for key in dict.fromkeys(d.shader_key for d in scene.draws):  # (as the GL backend keys its programs)
-            program = self.programs[key] = G._program(ctx, G.fragment_source(*key))
-            self.created.append(program)
-        self.vaos = {}
-        for d in scene.draws:
-            program = self.programs[d.shader_key]
-            if (id(program), d.mesh) not in self.vaos:
-                vao = G._vertex_array(ctx, program, meshes[d.mesh])
-                self.created.append(vao)
-                self.vaos[(id(program), d.mesh)] = (vao, meshes[d.mesh].element_count)
-        size = (scene.width, scene.height)
-        self.color = ctx.texture(size, 4, dtype="f1", internal_format=G.GL_SRGB8_ALPHA8)
-        self.depth = ctx.depth_renderbuffer(size)
-        self.fbo = ctx.framebuffer([self.color], self.depth)
-        self.created += [self.color, self.depth, self.fbo]
+        self.created = []  # built as the GL backend builds them
+        self.programs = G.draw_programs(ctx, scene, self.created)
+        self.vaos = G.draw_vertex_arrays(ctx, scene, self.programs, meshes, self.created)
+        self.fbo = G.render_target(ctx, (scene.width, scene.height), False, self.created)
 
     def frame(self, queries) -> float:
         """Seconds of one frame: wall time from the clear to the colour image in memory, or

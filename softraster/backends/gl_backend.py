@@ -395,21 +395,59 @@ def render(scene: Scene, progress=None, ctx=None, float_target: bool = False, pr
             ctx.release()
 
 
+def draw_programs(ctx, scene: Scene, created: list, primitive_ids: bool = False) -> dict:
+    """The programs of ``scene``'s draws: shader key -> program, each key once (and ``"id"``:
+    the primitive-id pass's, with ``primitive_ids``); each is appended to ``created``."""
+    programs = {}
+    for key in dict.fromkeys(d.shader_key for d in scene.draws):
+        programs[key] = _program(ctx, fragment_source(*key))
+        created.append(programs[key])
+    if primitive_ids:
+        programs["id"] = _program(ctx, PRIMITIVE_ID_FRAG)
+        created.append(programs["id"])
+    return programs
+
+
+def draw_vertex_arrays(ctx, scene: Scene, programs: dict, meshes: dict, created: list) -> dict:
+    """``(id(program), mesh) -> (VAO, element count)``: one VAO per program and distinct mesh
+    object that ``scene``'s draws use (with the id pass's program where ``programs`` has it).
+
+    ``meshes`` maps each draw's ``SimpleMeshData`` to its uploaded :class:`GLMesh`; each VAO
+    is appended to ``created``."""
+    vaos = {}
+    for draw in scene.draws:
+        for key in ((draw.shader_key, "id") if "id" in programs else (draw.shader_key,)):
+            program = programs[key]
+            if (id(program), draw.mesh) not in vaos:
+                vao = _vertex_array(ctx, program, meshes[draw.mesh])
+                created.append(vao)
+                vaos[(id(program), draw.mesh)] = (vao, meshes[draw.mesh].element_count)
+    return vaos
+
+
+def render_target(ctx, size: tuple[int, int], float_target: bool, created: list):
+    """The framebuffer the colour pass draws into: an sRGB8 (``float_target``: RGBA32F) colour
+    texture and a 24-bit depth renderbuffer of ``size`` (W, H); the three are appended to ``created``."""
+    # moderngl ignores internal_format for renderbuffers, so the colour target is a texture
+    if float_target:
+        color = ctx.texture(size, 4, dtype="f4")  # GL_RGBA32F
+    else:
+        color = ctx.texture(size, 4, dtype="f1", internal_format=GL_SRGB8_ALPHA8)
+    depth = ctx.depth_renderbuffer(size)  # moderngl allocates GL_DEPTH_COMPONENT24
+    fbo = ctx.framebuffer([color], depth)
+    created += [color, depth, fbo]
+    return fbo
+
+
 def _render(ctx, scene, offsets, progress, float_target, primitive_ids, preloaded) -> Frame:
     size = (scene.width, scene.height)
     created = []  # every GL object made here, released in reverse order at the end
     previous_fbo = ctx.fbo
     try:
-        programs = {}
-        for key in dict.fromkeys(d.shader_key for d in scene.draws):
-            programs[key] = _program(ctx, fragment_source(*key))
-            created.append(programs[key])
-        if primitive_ids:
-            programs["id"] = _program(ctx, PRIMITIVE_ID_FRAG)
-            created.append(programs["id"])
+        programs = draw_programs(ctx, scene, created, primitive_ids)
 
-        # each distinct mesh object once (the roll: 400 draws, one mesh), one VAO per program
-        meshes, vaos = {}, {}
+        # each distinct mesh object once (the roll: 400 draws, one mesh)
+        meshes = {}
         t0 = time.perf_counter()
         for draw in scene.draws:
             if draw.mesh not in meshes:
@@ -422,22 +460,11 @@ def _render(ctx, scene, offsets, progress, float_target, primitive_ids, preloade
                         draw.mesh.is_indexed):
                     raise ValueError("gl_meshes: a GLMesh's counts differ from its SimpleMeshData's")
                 meshes[draw.mesh] = gm
-            for key in ((draw.shader_key, "id") if primitive_ids else (draw.shader_key,)):
-                program = programs[key]
-                if (id(program), draw.mesh) not in vaos:
-                    vao = _vertex_array(ctx, program, meshes[draw.mesh])
-                    created.append(vao)
-                    vaos[(id(program), draw.mesh)] = (vao, meshes[draw.mesh].element_count)
+        vaos = draw_vertex_arrays(ctx, scene, programs, meshes, created)
         upload_seconds = time.perf_counter() - t0
 
-        # moderngl ignores internal_format for renderbuffers, so the colour target is a texture
-        if float_target:
-            color = ctx.texture(size, 4, dtype="f4")  # GL_RGBA32F
-        else:
-            color = ctx.texture(size, 4, dtype="f1", internal_format=GL_SRGB8_ALPHA8)
-        depth = ctx.depth_renderbuffer(size)  # moderngl allocates GL_DEPTH_COMPONENT24
-        fbo = ctx.framebuffer([color], depth)
-        created += [color, depth, fbo]
+        fbo = render_target(ctx, size, float_target, created)
+        depth = fbo.depth_attachment
         attachments = framebuffer_attachments(fbo)
 
         # -- the colour pass: what the seed's program does each frame ------------------------
