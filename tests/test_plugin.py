@@ -74,7 +74,8 @@ def test_view(softraster_check):
 
 def test_options_appear_in_help(pytester):
     out = pytester.runpytest("--help").stdout.str()
-    for option in ("--softraster-generate", "--softraster-baseline-dir", "--softraster-results-dir", "--softraster-summary"):
+    for option in ("--softraster-generate", "--softraster-baseline-dir", "--softraster-results-dir", "--softraster-summary",
+                   "--softraster-strict", "softraster_strict"):
         assert option in out
 
 
@@ -134,6 +135,70 @@ def test_a_changed_scene_makes_the_stored_reference_stale(suite):
     result.stdout.fnmatch_lines(["*test_view: the scene changed (stored hash *"])
     _run(suite, "--softraster-generate").assert_outcomes(passed=1)
     _run(suite).stdout.fnmatch_lines(["*1 stored, 0 generated, 0 stale*"])
+
+
+def _stored_by(suite, result) -> list[str]:
+    """The arguments after ``pytest`` of the one 'Store it with:' command in ``result``'s output."""
+    import shlex
+
+    (line,) = [line for line in result.stdout.lines if "Store it with: pytest " in line]
+    return shlex.split(line.split("Store it with: pytest ", 1)[1])
+
+
+def test_strict_fails_a_missing_reference_naming_the_command_that_stores_it(suite):
+    _test_file(suite, PASSING)
+    result = _run(suite, "--softraster-strict")
+    result.assert_outcomes(failed=1)
+    assert len(suite.renders) == 1  # still checked against a fresh render
+    result.stdout.fnmatch_lines([
+        "test_gpu.py:6: no stored reference for this check (*baseline/test_gpu/test_view.png and .npz); "
+        "--softraster-strict makes that a failure. Store it with: pytest --softraster-generate *test_gpu.py::test_view",
+        "*1 image check: 0 passed, 1 failed; references: 0 stored, 0 generated, 0 stale, 1 rendered (none stored)*",
+        "--softraster-strict: that check fails for want of an up-to-date stored reference",
+    ])
+    command = _stored_by(suite, result)
+    assert command == ["--softraster-generate", f"{suite.path / 'test_gpu.py'}::test_view"]
+    _run(suite, *command).assert_outcomes(passed=1)  # the command named stores it ...
+    _run(suite, "--softraster-strict").assert_outcomes(passed=1)  # ... and strict is content
+
+
+def test_strict_from_the_ini_fails_a_stale_reference_and_keeps_the_images_verdict(suite):
+    _test_file(suite, f"""
+def test_view(softraster_check):
+    softraster_check(str(HERE / "bad.png"), "{VIEW}", width=160, height=90)
+""")
+    folder = suite.path / "refs"
+    _run(suite, "--softraster-generate", f"--softraster-baseline-dir={folder}").assert_outcomes(failed=1)
+    _test_file(suite, PASSING.replace("height=90)", "height=90, mode='soup')").replace("good.png", "bad.png"))
+    suite.makeini("[pytest]\nsoftraster_strict = true\n")
+    result = _run(suite, f"--softraster-baseline-dir={folder}")
+    result.assert_outcomes(failed=1)  # no StaleReferenceWarning: a failure instead
+    result.stdout.fnmatch_lines([
+        "test_gpu.py:6: the stored reference *refs/test_gpu/test_view.png is stale: the scene changed (stored hash *; "
+        "--softraster-strict makes that a failure. Store it with: pytest --softraster-generate "
+        f"--softraster-baseline-dir {folder} *test_gpu.py::test_view",
+        f"{VIEW} (160x90): * pixels no correct implementation produces; first at x=*, y=*",
+        "likely cause: the sRGB encode is missing *",
+        "report: *.softraster-results/test_gpu.test_view/index.html",
+    ])
+    assert "StaleReferenceWarning" not in result.stdout.str()
+    assert _stored_by(suite, result)[:3] == ["--softraster-generate", "--softraster-baseline-dir", str(folder)]
+    suite.makeini("[pytest]\nsoftraster_strict = false\n")
+    _run(suite, f"--softraster-baseline-dir={folder}").assert_outcomes(failed=1, warnings=1)  # stale: a warning again
+
+
+def test_strict_leaves_a_hypothesis_tests_examples_alone(suite):
+    _test_file(suite, f"""
+from hypothesis import given, settings, strategies as st
+
+@settings(max_examples=3, deadline=None, database=None)
+@given(st.just("good"))
+def test_examples(softraster_check, which):
+    softraster_check(str(HERE / (which + ".png")), "{VIEW}", width=160, height=90)
+""")
+    result = suite.runpytest("-p", "no:cacheprovider", "--softraster-strict")
+    result.assert_outcomes(passed=1)  # its examples store nothing, so none is missing
+    assert "--softraster-strict:" not in result.stdout.str()
 
 
 def test_an_edited_baseline_png_is_stale(suite):

@@ -12,6 +12,8 @@ A test takes the ``softraster_check`` fixture::
     --softraster-baseline-dir=DIR   where stored references live (default: baseline/ beside each test file)
     --softraster-results-dir=DIR    this session's reports (default: ROOTDIR/.softraster-results)
     --softraster-summary=html,json  one page / file for the session with every check
+    --softraster-strict             a missing or stale stored reference fails its check
+                                    (or, in an ini file: softraster_strict = true)
 
 The work is done by :class:`softraster.testing.session.CheckSession`; this module wires it
 to pytest: the options, the session's start and end, the test now running, the fixture, and a
@@ -26,7 +28,7 @@ import pytest
 
 from . import reference
 from .reference import ReferenceMismatch
-from .session import CheckSession
+from .session import CheckSession, NoStoredReference
 
 _SESSION = pytest.StashKey[CheckSession]()
 RESULTS_DIR = ".softraster-results"
@@ -44,6 +46,12 @@ def pytest_addoption(parser):
     group.addoption("--softraster-results-dir", metavar="DIR", type=Path,
                     help=f"this session's results: one folder per failing check with its report, thumbnails and the "
                     f"summary; replaced at each session start (default: ROOTDIR/{RESULTS_DIR})")  # fmt: skip
+    group.addoption("--softraster-strict", action="store_true",
+                    help="fail a check whose stored reference is missing or stale (it is still checked against a "
+                    "fresh render), naming the command that stores it; for CI, where references should be "
+                    "committed. Also the ini setting softraster_strict")  # fmt: skip
+    parser.addini("softraster_strict", type="bool", default=False,
+                  help="softraster: fail a check whose stored reference is missing or stale (as --softraster-strict)")
     group.addoption("--softraster-summary", metavar="FORMATS", default="",
                     help="write summary.html and/or summary.json into the results folder: every check with its "
                     "status, counts, thumbnails and a link to its report (html, json or html,json)")  # fmt: skip
@@ -58,7 +66,8 @@ def pytest_configure(config):
     except ValueError as exc:
         raise pytest.UsageError(str(exc)) from None
     session = CheckSession(config.rootpath, opt.softraster_results_dir or config.rootpath / RESULTS_DIR,
-                           opt.softraster_baseline_dir, opt.softraster_generate, formats)
+                           opt.softraster_baseline_dir, opt.softraster_generate, formats,
+                           strict=opt.softraster_strict or config.getini("softraster_strict"))
     config.stash[_SESSION] = session
     reference._SESSIONS.append(session)
 
@@ -98,7 +107,8 @@ def pytest_runtest_makereport(item, call):
     outcome = yield
     report = outcome.get_result()
     excinfo = call.excinfo
-    if excinfo is None or not excinfo.errisinstance(ReferenceMismatch) or item.config.option.tbstyle in ("long", "native"):
+    if (excinfo is None or not excinfo.errisinstance((ReferenceMismatch, NoStoredReference))
+            or item.config.option.tbstyle in ("long", "native")):
         return
     here = [e for e in excinfo.traceback if Path(e.path) == Path(item.path)]
     where = f"{item.location[0]}:{here[-1].lineno + 1}" if here else item.location[0]

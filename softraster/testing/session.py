@@ -7,7 +7,8 @@ which only wires it to pytest's options, hooks and fixture. Per check it
    of the wrong size before rendering anything;
 2. takes the reference from the check's stored baseline (:mod:`softraster.testing.baseline`)
    while the scene's content hash, the softraster version and the sub-pixel bits match;
-   renders it where there is none or it is stale (and with ``generate``, stores it);
+   renders it where there is none or it is stale (and with ``generate``, stores it; with
+   ``strict``, the check then fails, naming the command that stores it);
 3. cross-checks, writes the report of a failing check into its own subfolder of the results
    folder, and records the outcome for the session's summary.
 
@@ -27,6 +28,7 @@ from __future__ import annotations
 
 import hashlib
 import re
+import shlex
 import shutil
 import time
 import warnings
@@ -44,6 +46,11 @@ STORED, GENERATED, STALE, RENDERED, EXAMPLE = "stored", "generated", "stale", "r
 
 class StaleReferenceWarning(UserWarning):
     """A stored reference no longer matches its scene (or this softraster); it was rendered afresh."""
+
+
+class NoStoredReference(AssertionError):
+    """With ``strict``: the check has no stored reference, or a stale one (the message says
+    which, and the command that stores it)."""
 
 
 @dataclass
@@ -98,14 +105,20 @@ class CheckSession:
         Render every reference and store it (replacing what is stored).
     summary : sequence of {"html", "json"}
         Summary files to write at :meth:`finish` (thumbnails are made only when asked).
+    strict : bool
+        A check without an up-to-date stored reference fails (:class:`NoStoredReference`), after
+        being checked against a fresh render as without it; a hypothesis test's examples, which
+        store nothing, are exempt.
     """
 
-    def __init__(self, rootdir, results_dir, baseline_dir=None, generate: bool = False, summary=()):
+    def __init__(self, rootdir, results_dir, baseline_dir=None, generate: bool = False, summary=(),
+                 strict: bool = False):
         self.rootdir = Path(rootdir)
         self.results_dir = Path(results_dir)
         self.baseline_dir = Path(baseline_dir) if baseline_dir is not None else None
         self.generate = generate
         self.summary = tuple(summary)
+        self.strict = strict
         self.records: list[CheckRecord] = []
         #: ``(node id, test file path, driven by hypothesis)`` of the test now running, set by the plugin
         self.current: tuple[str, Path, bool] | None = None
@@ -152,6 +165,13 @@ class CheckSession:
         rel = self._relative(path).with_suffix("")
         return self.baseline_dir.joinpath(*(safe_name(p) for p in rel.parts)) / leaf
 
+    def generate_command(self, path: Path, nodeid: str) -> str:
+        """The command that stores the references of test ``nodeid`` (in ``path``), from any folder."""
+        test = nodeid.split("::", 1)[1] if "::" in nodeid else None
+        target = f"{path.resolve()}::{test}" if test else str(path.resolve())
+        folder = f" --softraster-baseline-dir {shlex.quote(str(self.baseline_dir.resolve()))}" if self.baseline_dir else ""
+        return f"pytest --softraster-generate{folder} {shlex.quote(target)}"
+
     def check_key(self, path: Path, nodeid: str, name: str | None) -> str:
         """The check's file-safe id: its results subfolder and thumbnail names."""
         test = nodeid.split("::", 1)[1] if "::" in nodeid else nodeid
@@ -187,9 +207,10 @@ class CheckSession:
             reference, how, note = self._reference(stem, scene, scene_sha256(scene, self._meshes), subpixel_bits, label)
         result = check.crosscheck(reference, subpixel_bits)
         ok = result.unexplained <= max_unexplained
+        unstored = self.strict and how in (STALE, RENDERED)  # (never with generate, nor for examples)
         key = self.check_key(path, nodeid, name)
-        record = CheckRecord(nodeid, name, key, label, scene.width, scene.height, "passed" if ok else "failed", how,
-                             note, result.counts, result.summary(), 0.0)
+        record = CheckRecord(nodeid, name, key, label, scene.width, scene.height,
+                             "passed" if ok and not unstored else "failed", how, note, result.counts, result.summary(), 0.0)
         report = None
         if not ok:
             folder = Path(report_dir) if report_dir is not None else self._results() / key
@@ -205,6 +226,14 @@ class CheckSession:
         if self._record(record, examples) and self.summary:
             self._thumbnails(record, result)
         record.seconds = time.perf_counter() - t0
+        if unstored:
+            problem = (f"the stored reference {stem}.png is stale: {note}" if how == STALE else
+                       f"no stored reference for this check ({stem}.png and .npz)")
+            message = (f"{problem}; --softraster-strict makes that a failure. Store it with: "
+                       f"{self.generate_command(path, nodeid)}")
+            if not ok:  # and the image's own verdict
+                message += "\n" + str(check.mismatch(result, report, record.diagnosis))
+            raise NoStoredReference(message)
         if how == STALE:
             warnings.warn(StaleReferenceWarning(
                 f"the stored reference {stem}.png is stale: {note}; it was rendered afresh. Run pytest with "
@@ -310,6 +339,10 @@ class CheckSession:
             lines.append("  run pytest with --softraster-generate to store them again")
         elif by[RENDERED]:
             lines.append("run pytest with --softraster-generate to store the references, so that later runs need not render them")
+        if self.strict and (stale or by[RENDERED]):
+            n_unstored = len(stale) + by[RENDERED]
+            lines.append(f"--softraster-strict: {'that check fails' if n_unstored == 1 else f'those {n_unstored} checks fail'}"
+                         " for want of an up-to-date stored reference")
         reports = [r for r in self.records if r.report]
         for r in reports[:10]:
             lines.append(f"failed: {r.test}{f' [{r.name}]' if r.name else ''}: report {self._absolute(r.report)}")
