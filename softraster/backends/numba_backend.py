@@ -206,7 +206,9 @@ class _Scratch:
             pos = mesh.positions
             columns = tuple(np.ascontiguousarray(pos[:, i]) for i in range(3))
             indices = mesh.indices if mesh.is_indexed else np.arange(mesh.vertex_count, dtype=np.uint32)
-            bounds = (pos.min(axis=0), pos.max(axis=0)) if pos.shape[0] else None
+            # (render.mesh_bounds, from the contiguous columns: a reduction along the rows of an
+            # (N, 3) array is some 20 times slower; the box only decides which draws to skip)
+            bounds = (np.array([c.min() for c in columns]), np.array([c.max() for c in columns])) if pos.shape[0] else None
             entry = self._meshes[id(mesh)] = (mesh, columns, indices, bounds)
         return entry[1:]
 
