@@ -485,3 +485,34 @@ def test_bench_command_prints_a_table(capsys):
     assert re.search(r"- fig2-default numba: (indexed is [\d.]+x faster than soup|soup is [\d.]+x faster than indexed)",
                      out)
     assert "slower" not in out and "CPU:" in out
+
+
+def test_row_spans_are_the_centres_the_edge_tests_cover():
+    """``_span`` (a wide box's covered columns of a row, by integer division) against testing
+    every column ``e + k step >= 0`` of the box, on random, tie and boundary cases."""
+    from softraster.backends import numba_kernels as K
+
+    rng = np.random.default_rng(11)
+    for _ in range(4000):
+        step = int(rng.choice([0, 1, -1, 256, -256, int(rng.integers(-5000, 5000))]))
+        x0 = int(rng.integers(-3, 50))
+        lo, hi = x0 + int(rng.integers(0, 4)), x0 + int(rng.integers(-1, 40))
+        e = int(rng.integers(-40, 40)) * max(abs(step), 1) + int(rng.integers(-2, 3))
+        cols = [x for x in range(lo, hi + 1) if e + (x - x0) * step >= 0]
+        got_lo, got_hi = K._span.py_func(e, step, x0, lo, hi)
+        assert list(range(got_lo, got_hi + 1)) == cols, (e, step, x0, lo, hi)
+
+
+def test_wide_triangles_with_edges_through_pixel_centres():
+    """Large triangles whose corners lie on pixel centres (edges through many centres: the
+    tie rule decides), every slope, both facings: the row spans give the reference's frame."""
+    rng = np.random.default_rng(5)
+    n = 60
+    centres = (rng.integers(0, 160, (3 * n, 2)) + 0.5) / (80.0, 45.0) - 1.0  # NDC of pixel centres
+    pos = np.concatenate([centres, rng.uniform(-0.5, 0.5, (3 * n, 1))], axis=1)
+    mesh = SimpleMeshData(pos.astype(F32), rng.uniform(0, 1, (3 * n, 3)).astype(F32),
+                          rng.uniform(-1, 1, (3 * n, 3)).astype(F32))
+    ortho = np.diag([1.0, 1.0, -0.5, 1.0]).astype(F32)
+    for cull in (False, True):
+        check(Scene([Draw(mesh), Draw(to_indexed(mesh), shading="normals")], width=160, height=90,
+                    projection=ortho, camera=OrbitCamera(0.0, 0.0, 1.0), cull_back_faces=cull))

@@ -311,17 +311,19 @@ def _classify_slow(i0, i1, i2, v_first, px, py, pz, m, view):
 
 
 @njit(cache=True, error_model="numpy")
-def _setup_range(idx, n, t_first, v_first, xy, key, px, py, pz, m, view, cull_back_faces, out, crossing):
+def _setup_range(idx, n, t_first, v_first, xy, key, px, py, pz, m, view, cull_back_faces, width, height, out, crossing):
     """:func:`setup_triangles` on ``n`` triangles of one draw, ``t_first ..``.
 
     ``idx`` is the index buffer from triangle ``t_first`` on; ``xy`` and ``key`` start at the
     draw's first vertex, mesh vertex ``v_first``; so every index is non-negative from 0 (no
     wrap-around tests in the loop). Triangle ``t`` is kept as ``t``, or ``~t`` when it is a
-    front face. Returns the numbers of kept and crossing triangles. (The body is written out
-    in the loop: a call per triangle with array arguments costs more than the triangle.)
+    front face. Returns the numbers of kept and crossing triangles and the kept triangles'
+    pixel-centre boxes' total area (the raster's work). (The body is written out in the loop:
+    a call per triangle with array arguments costs more than the triangle.)
     """
     n_out = 0
     n_cross = 0
+    box_area = 0
     for k in range(n):
         i0, i1, i2 = idx[3 * k], idx[3 * k + 1], idx[3 * k + 2]  # primitive assembly
         # setup.pixel_bbox is empty in x (or y) iff the corners' kx (ky) are equal and even
@@ -343,12 +345,16 @@ def _setup_range(idx, n, t_first, v_first, xy, key, px, py, pz, m, view, cull_ba
         elif not cull_back_faces and area2 != 0:
             out[n_out] = t_first + k
             n_out += 1
-    return n_out, n_cross
+        else:
+            continue
+        x0, x1, y0, y1 = _box(p0, p1, p2, width, height)
+        box_area += max(x1 - x0 + 1, 0) * max(y1 - y0 + 1, 0)
+    return n_out, n_cross, box_area
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def setup_triangles(lo_item, hi_item, indices, n_tri, xy, key, px, py, pz, mats, view, cull_back_faces, n_chunks, rec, rec_count,
-                    crossing, crossing_count):
+def setup_triangles(lo_item, hi_item, indices, n_tri, xy, key, px, py, pz, mats, view, cull_back_faces, width, height,
+                    n_chunks, rec, rec_count, crossing, crossing_count, box_area):
     """Classify and set up the triangles of a batch of draws; keep those that can cover a
     pixel centre.
 
@@ -370,6 +376,8 @@ def setup_triangles(lo_item, hi_item, indices, n_tri, xy, key, px, py, pz, mats,
         ``~t`` when it is a front face (``setup_triangles`` swaps two corners)
     crossing : (>= B T,) int32, out -- triangles that cross a clip plane and must be
         clipped, laid out as ``rec``, ``crossing_count[b, c]`` of them
+    box_area : (B, C) int64, out -- the pixel-centre boxes' total area of the kept triangles
+        (how much work the raster has: the backend picks its threads by it)
     """
     n_vert = px.shape[0]
     for item in range(lo_item, hi_item):
@@ -377,10 +385,12 @@ def setup_triangles(lo_item, hi_item, indices, n_tri, xy, key, px, py, pz, mats,
         lo, hi = _chunk(c, n_tri, n_chunks)
         r = b * n_tri
         base = b * n_vert
-        n_out, n_cross = _setup_range(indices[3 * lo:3 * hi], hi - lo, lo, 0, xy[base:], key[base:], px, py, pz,
-                                      mats[b], view, cull_back_faces, rec[r + lo:r + hi], crossing[r + lo:r + hi])
+        n_out, n_cross, area = _setup_range(indices[3 * lo:3 * hi], hi - lo, lo, 0, xy[base:], key[base:], px, py, pz,
+                                            mats[b], view, cull_back_faces, width, height, rec[r + lo:r + hi],
+                                            crossing[r + lo:r + hi])
         rec_count[b, c] = n_out
         crossing_count[b, c] = n_cross
+        box_area[b, c] = area
 
 
 @njit(cache=True)
@@ -429,6 +439,29 @@ def _edge(xs, ys, xe, ye):
     dx, dy = xe - xs, ye - ys
     bias = 0 if (dy < 0 or (dy == 0 and dx < 0)) else -1
     return -dy, dx, dy * xs - dx * ys, bias
+
+
+#: Boxes at least this many pixels wide (less one) find each row's covered centres from the
+#: edge functions (:func:`_span`) rather than test every centre of the box: three integer
+#: divisions a row cost more than a few tests.
+SPAN_MIN_WIDTH = 8
+
+
+@njit(cache=True, inline="always")
+def _span(e, step, x0, lo, hi):
+    """``[lo, hi]`` narrowed to the columns ``x0 + k`` where ``e + k step >= 0`` (one edge's
+    ``E + bias`` at column ``x0`` and its change per column), exactly: the same centres as
+    testing each. Empty where ``lo > hi``."""
+    if step > 0:
+        if e < 0:
+            lo = max(lo, x0 + (-e + step - 1) // step)
+    elif step < 0:
+        if e < 0:
+            return lo, lo - 1
+        hi = min(hi, x0 + e // -step)
+    elif e < 0:
+        return lo, lo - 1
+    return lo, hi
 
 
 @njit(cache=True, inline="always")
@@ -518,6 +551,7 @@ def rasterize(lo_group, hi_group, indices, n_tri, xy, rec, rec_count, pieces, pi
                     za = zb = zc = -1.0  # the corners' depths, computed at the first covered centre
                     seq = np.uint64(first_seq[b] + t)
                     cx0 = x0 * ONE + HALF
+                    wide = x1 - x0 >= SPAN_MIN_WIDTH
                     while row0 <= y1:
                         band_end = min(((row0 >> band_shift) + 1) << band_shift, y1 + 1)
                         for row in range(row0, band_end):
@@ -526,7 +560,16 @@ def rasterize(lo_group, hi_group, indices, n_tri, xy, rec, rec_count, pieces, pi
                             e1 = a1 * cx0 + b1 * cy + c1
                             e2 = a2 * cx0 + b2 * cy + c2
                             pix0 = row * width
-                            for col in range(x0, x1 + 1):
+                            col_lo, col_hi = x0, x1
+                            if wide:  # the row's covered centres, from the edge functions (the tests below then hold)
+                                col_lo, col_hi = _span(e0 + t0, a0 * ONE, x0, col_lo, col_hi)
+                                col_lo, col_hi = _span(e1 + t1, a1 * ONE, x0, col_lo, col_hi)
+                                col_lo, col_hi = _span(e2 + t2, a2 * ONE, x0, col_lo, col_hi)
+                                skip = col_lo - x0
+                                e0 += a0 * ONE * skip
+                                e1 += a1 * ONE * skip
+                                e2 += a2 * ONE * skip
+                            for col in range(col_lo, col_hi + 1):
                                 if e0 + t0 >= 0 and e1 + t1 >= 0 and e2 + t2 >= 0:
                                     if za < 0.0:  # (a tiny triangle's box may hold a centre it misses)
                                         za = np.float64(window_depth(i0, n_vert, px, py, pz, mats, extra_depth)[0])
@@ -611,16 +654,25 @@ def shade_pixels(lo_group, hi_group, indices, n_tri, xy, rec, pieces, winner, wo
     n_batch_vert = n_batch * n_vert
     n_mesh_rec = n_batch * n_tri
     zero = np.float32(0.0)
+    run_r, run_g, run_b = np.empty(width, np.float32), np.empty(width, np.float32), np.empty(width, np.float32)
     for g in range(lo_group, hi_group):
-        # the winning record's corners, as of the last pixel (neighbours mostly share one)
+        # the winning record's corners, as of the last run (neighbouring runs mostly share one)
         held = np.int64(-1)
         b = t = xa = ya = xb = yb = xc = yc = np.int64(0)
         area2 = 0.0
         iw0 = iw1 = iw2 = r0 = g0 = bl0 = nx0 = ny0 = nz0 = r1 = g1 = bl1 = nx1 = ny1 = nz1 = zero
         r2 = g2 = bl2 = nx2 = ny2 = nz2 = zero
-        for j in range(won_start[g], won_start[g] + won_count[g]):
-            pix = won[j]
+        row = row_start = np.int64(0)  # the row of the last run, and its first pixel
+        j, end = won_start[g], won_start[g] + won_count[g]
+        while j < end:
+            pix = np.int64(won[j])
             s = np.int64(winner[pix])
+            if pix < row_start or pix >= row_start + width:
+                row = pix // width
+                row_start = row * width
+            run_end = j + 1  # a run: the next pixels of this row that the same record holds
+            while run_end < end and winner[won[run_end]] == s and row_start <= won[run_end] < row_start + width:
+                run_end += 1
             if s != held:
                 held = s
                 i0, i1, i2, b, t = _record(s, n_mesh_rec, n_tri, rec, indices, n_vert, pieces)
@@ -635,35 +687,69 @@ def shade_pixels(lo_group, hi_group, indices, n_tri, xy, rec, pieces, winner, wo
                 r0, g0, bl0, nx0, ny0, nz0 = _varyings(i0, n_vert, n_batch_vert, b, colors, normals, nms, extra_var)
                 r1, g1, bl1, nx1, ny1, nz1 = _varyings(i1, n_vert, n_batch_vert, b, colors, normals, nms, extra_var)
                 r2, g2, bl2, nx2, ny2, nz2 = _varyings(i2, n_vert, n_batch_vert, b, colors, normals, nms, extra_var)
-            cx, cy = (pix % width) * ONE + HALF, (pix // width) * ONE + HALF
-            # raster.barycentrics, then shade.perspective_weights: q = f32(b) * (1/w)
-            a, bb_, c, _ = _edge(xb, yb, xc, yc)
-            q0 = np.float32(np.float64(a * cx + bb_ * cy + c) / area2) * iw0
-            a, bb_, c, _ = _edge(xc, yc, xa, ya)
-            q1 = np.float32(np.float64(a * cx + bb_ * cy + c) / area2) * iw1
-            a, bb_, c, _ = _edge(xa, ya, xb, yb)
-            q2 = np.float32(np.float64(a * cx + bb_ * cy + c) / area2) * iw2
-            total = (q0 + q1) + q2
-            w0, w1, w2 = q0 / total, q1 / total, q2 / total
-            # shade.interpolate: ((p0 f0 + p1 f1) + p2 f2), float32
+            # raster.barycentrics' edge functions a cx + b cy + c, the row's part once (exact integers)
+            cy = row * ONE + HALF
+            a0, b0, c0, _ = _edge(xb, yb, xc, yc)
+            a1, b1, c1, _ = _edge(xc, yc, xa, ya)
+            a2, b2, c2, _ = _edge(xa, ya, xb, yb)
+            run = won[j:run_end]
+            corner0 = (iw0, r0, g0, bl0, nx0, ny0, nz0)
+            corner1 = (iw1, r1, g1, bl1, nx1, ny1, nz1)
+            corner2 = (iw2, r2, g2, bl2, nx2, ny2, nz2)
+            edges = (a0, b0 * cy + c0, a1, b1 * cy + c1, a2, b2 * cy + c2)
+            if lit[b]:  # (the shader picked outside the loop, so that the loop vectorises)
+                _shade_run(True, run, row_start, edges, area2, corner0, corner1, corner2, light_dir, diffuse, ambient,
+                           run_r, run_g, run_b)
+            else:
+                _shade_run(False, run, row_start, edges, area2, corner0, corner1, corner2, light_dir, diffuse, ambient,
+                           run_r, run_g, run_b)
+            seq = first_seq[b] + t
+            for k in range(run_end - j):
+                q = np.int64(run[k])
+                linear[q, 0] = run_r[k]
+                linear[q, 1] = run_g[k]
+                linear[q, 2] = run_b[k]
+                primitive[q] = seq
+            j = run_end
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _shade_run(lit, run, row_start, edges, area2, corner0, corner1, corner2, light_dir, diffuse, ambient, out_r, out_g,
+               out_b):
+    """The fragment shader of :func:`shade_pixels` on a run of pixels of one row held by one
+    triangle (``run``: their pixel indices, the row starting at pixel ``row_start``), into
+    ``out_r``, ``out_g``, ``out_b`` ``[0 .. len(run))``, clamped. ``edges``: each edge's ``a``
+    and ``b cy + c`` at the row; ``corner*``: each corner's ``(1/w, colour, normal)``;
+    ``lit``: ``default.frag``, else the normals shader."""
+    a0, k0, a1, k1, a2, k2 = edges
+    iw0, r0, g0, bl0, nx0, ny0, nz0 = corner0
+    iw1, r1, g1, bl1, nx1, ny1, nz1 = corner1
+    iw2, r2, g2, bl2, nx2, ny2, nz2 = corner2
+    for k in range(run.shape[0]):
+        cx = (np.int64(run[k]) - row_start) * ONE + HALF
+        # raster.barycentrics, then shade.perspective_weights: q = f32(b) * (1/w)
+        q0 = np.float32(np.float64(a0 * cx + k0) / area2) * iw0
+        q1 = np.float32(np.float64(a1 * cx + k1) / area2) * iw1
+        q2 = np.float32(np.float64(a2 * cx + k2) / area2) * iw2
+        total = (q0 + q1) + q2
+        w0, w1, w2 = q0 / total, q1 / total, q2 / total
+        # shade.interpolate: ((p0 f0 + p1 f1) + p2 f2), float32
+        nx = (w0 * nx0 + w1 * nx1) + w2 * nx2
+        ny = (w0 * ny0 + w1 * ny1) + w2 * ny2
+        nz = (w0 * nz0 + w1 * nz1) + w2 * nz2
+        nx, ny, nz = _normalize3(nx, ny, nz)
+        if lit:  # shade.shade_lit
             cr = (w0 * r0 + w1 * r1) + w2 * r2
             cg = (w0 * g0 + w1 * g1) + w2 * g2
             cb = (w0 * bl0 + w1 * bl1) + w2 * bl2
-            nx = (w0 * nx0 + w1 * nx1) + w2 * nx2
-            ny = (w0 * ny0 + w1 * ny1) + w2 * ny2
-            nz = (w0 * nz0 + w1 * nz1) + w2 * nz2
-            nx, ny, nz = _normalize3(nx, ny, nz)
-            if lit[b]:  # shade.shade_lit
-                n_dot_l = np_maximum(np.float32(0.0), (nx * light_dir[0] + ny * light_dir[1]) + nz * light_dir[2])
-                out_r = (ambient[0] + n_dot_l * diffuse[0]) * cr
-                out_g = (ambient[1] + n_dot_l * diffuse[1]) * cg
-                out_b = (ambient[2] + n_dot_l * diffuse[2]) * cb
-            else:  # shade.shade_normals
-                out_r, out_g, out_b = nx, ny, nz
-            linear[pix, 0] = clamp01(out_r)
-            linear[pix, 1] = clamp01(out_g)
-            linear[pix, 2] = clamp01(out_b)
-            primitive[pix] = first_seq[b] + t
+            n_dot_l = np_maximum(np.float32(0.0), (nx * light_dir[0] + ny * light_dir[1]) + nz * light_dir[2])
+            out_r[k] = clamp01((ambient[0] + n_dot_l * diffuse[0]) * cr)
+            out_g[k] = clamp01((ambient[1] + n_dot_l * diffuse[1]) * cg)
+            out_b[k] = clamp01((ambient[2] + n_dot_l * diffuse[2]) * cb)
+        else:  # shade.shade_normals
+            out_r[k] = clamp01(nx)
+            out_g[k] = clamp01(ny)
+            out_b[k] = clamp01(nz)
 
 
 # ---- output --------------------------------------------------------------------------------
