@@ -219,14 +219,14 @@ def test_a_folder_that_is_not_a_batch_folder_is_left_alone(tmp_path, capsys):
 def test_a_worker_builds_each_base_once_and_a_figure_travels_as_its_recipe(tmp_path):
     import pickle
 
-    from softraster.batch.corpus import load_bases, scene_digests
+    from softraster.batch.corpus import entry_scenes, load_bases, scene_digests
     from softraster.batch.task import render_entry
 
     write(tmp_path, (REPO / "scenes" / "cylinder-and-armadillo.toml").read_text(), "scene.toml")
     m = parse_manifest('[[sweep]]\nscenes = ["fig3-lit-front", "scene.toml"]\nsize = "32x18"\nphi_degrees = [0, 90]\n',
                        tmp_path)  # fmt: skip
     bases = load_bases(m)
-    digests = scene_digests(m, bases)
+    digests = scene_digests(entry_scenes(m, bases))
     assert len(m.entries) == 4 and len(bases) == 2  # one base per (scene, size, mode), not per entry
     assert len(pickle.dumps(bases[m.entries[0].source])) < 1000  # a figure travels as its recipe, no Armadillo
     shipped = pickle.loads(pickle.dumps(bases))  # what a worker receives, once
@@ -416,6 +416,18 @@ def test_against_exit_codes(cylinders, tmp_path, capsys):
     Image.fromarray(np.zeros((10, 10, 3), np.uint8)).save(gpu / f"{IDS[1]}.png")
     assert main(args + ["--report", str(tmp_path / "r3")]) == 2
     assert f"{IDS[1]}.png is 10x10, the entry is 96x54" in capsys.readouterr().out
+
+
+def test_against_an_image_whose_pixels_do_not_decode_is_unreadable(cylinders, tmp_path):
+    path, first = cylinders
+    gpu = _gpu_folder(first, tmp_path / "gpu")
+    data = (first / f"{IDS[1]}.png").read_bytes()
+    (gpu / f"{IDS[1]}.png").write_bytes(data[: len(data) // 2])  # a whole header: only decoding finds the cut
+    outcome = check_corpus(load_manifest(path), gpu, tmp_path / "report", LocalExecutor(1), NUMPY)
+    row = {r["id"]: r for r in outcome.rows}[IDS[1]]
+    assert row["status"] == "unreadable" and "reference" not in row and "counts" not in row
+    assert row["message"].startswith(f"{gpu / IDS[1]}.png: cannot decode image (OSError: ")
+    assert outcome.exit_code() == 2
 
 
 def test_against_takes_the_references_a_corpus_stored(cylinders, tmp_path, capsys):

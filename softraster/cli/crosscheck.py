@@ -7,7 +7,7 @@ import sys
 from pathlib import Path
 
 from ._output import RULE_REPORT, exit_status_help, report_folder
-from .render import add_scene_options, resolve_scene
+from .render import add_scene_options, render_with_gl, resolve_scene
 
 HELP = "check a GPU's (or OpenGL's) image of a scene pixel by pixel against the reference"
 
@@ -73,24 +73,20 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def _other_image(args, scene, view: str):
     if args.against == "gl":
-        from ..render import render
-
-        frame = render(scene, "gl")
-        return frame.color, frame.renderer
+        return render_with_gl(scene)
     return args.image, str(args.against)
 
 
 def _load_against(args, views) -> None:
     """Read --against IMAGE (and what its file says) and check its size, before anything renders."""
-    from ..compare import load_image
-    from ..diagnose import ImageFacts, image_facts, size_mismatch
+    from ..diagnose import ImageFacts, load_image_with_facts, size_mismatch
 
     args.image, args.facts = None, ImageFacts()
     if args.against == "gl":
         return
     if len(views) > 1:
         raise ValueError("--against IMAGE checks one view: name a figure view, not a sheet")
-    args.image, args.facts = load_image(args.against), image_facts(args.against)
+    args.image, args.facts = load_image_with_facts(args.against)
     mismatch = size_mismatch(views[0][1], args.image.shape)
     if mismatch:
         raise ValueError(f"--against {args.against}: {mismatch}")

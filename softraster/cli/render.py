@@ -12,9 +12,10 @@ from pathlib import Path
 import numpy as np
 
 from ..backends import BACKENDS
-from ..figures import FIGURES, MODES, SHEETS, figure_scene
+from ..figures import FIGURES, MODES, SHEETS, sized_figure
 from ..scene import SHADINGS, Draw, Scene
-from ._args import plural, side
+from ..wording import plural
+from ._args import side
 from ._output import RULE_FILES, check_new_files, exit_status_help
 
 
@@ -123,9 +124,17 @@ def resolve_scene(args) -> Job:
     return job
 
 
+def render_with_gl(scene: Scene) -> tuple[np.ndarray, str]:
+    """What ``--against gl`` checks (crosscheck, explain): ``scene`` rendered by the GL backend
+    here, as its ``(H, W, 3) uint8`` colour and the GL renderer string that made it."""
+    from ..render import render
+
+    frame = render(scene, "gl")
+    return frame.color, frame.renderer
+
+
 def _figure(name: str, args) -> Scene:
-    size = {k: v for k, v in (("width", args.width), ("height", args.height)) if v is not None}
-    return figure_scene(name, mode=args.mode or "indexed", **size)
+    return sized_figure(name, args.width, args.height, args.mode)
 
 
 def _with_shading(scene: Scene, shading: str) -> Scene:

@@ -2,21 +2,28 @@
 
 The pieces are shared with the pytest plugin (:mod:`softraster.testing.plugin`): what the
 scene argument names (:func:`resolve_scene`), what the image argument holds
-(:func:`image_under_test`), the failure (:class:`ReferenceMismatch`, its message from
-:func:`failure_message`). Inside a pytest session with the plugin (installed with
-softraster), ``assert_matches_reference`` goes through the session: it uses the stored
-references, writes its report into the session's results folder and appears in the summary.
+(:func:`image_under_test`), the steps of one check (:func:`prepare_check`, and the methods
+of the :class:`ImageCheck` it returns: cross-check, diagnose and report, the failure), the
+failure (:class:`ReferenceMismatch`, its message from :func:`failure_message`). Inside a
+pytest session with the plugin (installed with softraster), ``assert_matches_reference``
+goes through the session: it uses the stored references, writes its report into the
+session's results folder and appears in the summary.
 """
 
 from __future__ import annotations
 
 import difflib
+from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ..crosscheck import UNEXPLAINED, CrosscheckResult
 from ..scene import Scene
+
+if TYPE_CHECKING:  # (the diagnosis is imported when a check needs it)
+    from ..diagnose import ImageFacts
 
 ORIGINS = ("upper", "lower")
 
@@ -40,7 +47,7 @@ def resolve_scene(scene, width: int | None = None, height: int | None = None, mo
     is taken as it is. The label names the scene in messages: the figure name, the file
     as given, or ``"Scene"``.
     """
-    from ..figures import FIGURES, SHEETS, figure_scene
+    from ..figures import FIGURES, SHEETS, sized_figure
 
     if isinstance(scene, Scene):
         if (width, height, mode) != (None, None, None):
@@ -50,9 +57,8 @@ def resolve_scene(scene, width: int | None = None, height: int | None = None, mo
     if not isinstance(scene, (str, Path)):
         raise TypeError(f"scene: expected a Scene, a figure name or a scene file path, got {type(scene).__name__}")
     name = str(scene)
-    size = {k: v for k, v in (("width", width), ("height", height)) if v is not None}
     if name in FIGURES:
-        return name, figure_scene(name, mode=mode or "indexed", **size)
+        return name, sized_figure(name, width, height, mode)
     if name in SHEETS:
         views = ", ".join(v for row in SHEETS[name] for v in row)
         raise ValueError(f"{name!r} is a sheet of several views; check one view at a time: {views}")
@@ -67,8 +73,9 @@ def resolve_scene(scene, width: int | None = None, height: int | None = None, mo
                      "or a scene file")
 
 
-def image_under_test(image, origin: str = "upper") -> tuple[str, np.ndarray]:
-    """``(name, (H, W, 3) uint8)``: the picture to check, row 0 at the top.
+def image_under_test(image, origin: str = "upper") -> tuple[str, np.ndarray, ImageFacts | None]:
+    """``(name, (H, W, 3) uint8, facts)``: the picture to check, row 0 at the top, and what its
+    file says beyond the pixels (:class:`~softraster.diagnose.ImageFacts`; None for an array).
 
     Parameters
     ----------
@@ -79,33 +86,34 @@ def image_under_test(image, origin: str = "upper") -> tuple[str, np.ndarray]:
         Where row 0 of ``image`` is: ``"upper"`` (images, PNGs) or ``"lower"``
         (``glReadPixels`` output, which starts at the bottom row): flipped here.
     """
-    from ..compare import load_image
+    from ..diagnose import load_image_with_facts
 
     if origin not in ORIGINS:
         raise ValueError(f"origin: expected 'upper' (row 0 at the top) or 'lower' (glReadPixels' bottom-up rows), got {origin!r}")
     if isinstance(image, (str, Path)):
-        name, arr = str(image), load_image(image, alpha=True)
+        name, (rgb, facts) = str(image), load_image_with_facts(image)
+        alpha = facts.alpha
     else:
-        name, arr = "image", np.asarray(image)
+        name, arr, facts = "image", np.asarray(image), None
         if arr.dtype != np.uint8:
             raise ValueError(f"image: expected uint8 pixels, got dtype {arr.dtype} with shape {arr.shape} "
                              "(convert a float readback with np.round(x * 255).astype(np.uint8))")
         if arr.ndim != 3 or arr.shape[2] not in (3, 4) or 0 in arr.shape[:2]:
             raise ValueError(f"image: expected shape (H, W, 3) or (H, W, 4), got {arr.shape}")
+        rgb, alpha = arr[:, :, :3], (arr[:, :, 3] if arr.shape[2] == 4 else None)
     if origin == "lower":
-        arr = arr[::-1]
-    if arr.shape[2] == 4:
-        transparent = arr[:, :, 3] != 255
+        rgb, alpha = rgb[::-1], (None if alpha is None else alpha[::-1])
+    if alpha is not None:
+        transparent = alpha != 255
         if transparent.any():
             y, x = np.unravel_index(int(np.argmax(transparent)), transparent.shape)
-            where = f" (array row {arr.shape[0] - 1 - y} of the bottom-up input)" if origin == "lower" else ""
+            where = f" (array row {alpha.shape[0] - 1 - y} of the bottom-up input)" if origin == "lower" else ""
             raise ValueError(
-                f"{name}: alpha is not opaque at pixel x={x}, y={y}{where}, alpha {int(arr[y, x, 3])} "
+                f"{name}: alpha is not opaque at pixel x={x}, y={y}{where}, alpha {int(alpha[y, x])} "
                 f"({int(transparent.sum()):,} such pixels, row 0 at the top); softraster checks the colour of an opaque "
                 "framebuffer: read back GL_RGB, or clear and draw with alpha 1"
             )
-        arr = arr[:, :, :3]
-    return name, np.ascontiguousarray(arr)
+    return name, np.ascontiguousarray(rgb), facts
 
 
 def scene_name(label: str) -> str:
@@ -123,14 +131,14 @@ def check_size(image: np.ndarray, scene: Scene, label: str) -> None:
         raise ValueError(f"{label}: {mismatch}")
 
 
-def likely_causes(result: CrosscheckResult, scene: Scene, image=None) -> list[str]:
+def likely_causes(result: CrosscheckResult, scene: Scene, facts: ImageFacts | None = None) -> list[str]:
     """Diagnose a failed check (:func:`softraster.diagnose.diagnose`): sets ``result.diagnosis``
     (the report shows it) and returns its lines, the likely mistakes first (``likely cause:
     the image is upside down ...``), or the line saying that no known mistake explains it.
-    ``image``, where it is a path, lets the diagnosis look at the file too (a JPEG)."""
-    from ..diagnose import diagnose, image_facts
+    ``facts``, those of an image file (:func:`image_under_test`), let the diagnosis look at
+    the file too (a JPEG)."""
+    from ..diagnose import diagnose
 
-    facts = image_facts(image) if isinstance(image, (str, Path)) else None
     result.diagnosis = diagnose(scene, result, facts)
     return result.diagnosis.lines()
 
@@ -153,6 +161,46 @@ def render_reference(scene: Scene, subpixel_bits: int):
     from ..render import render  # looked up at each call, so that a test can count the calls
 
     return render(scene, "numpy", tolerance=subpixel_bits)
+
+
+@dataclass
+class ImageCheck:
+    """One check's scene and picture, resolved and of one size (:func:`prepare_check`): the
+    steps every check takes, in and outside a pytest session, are its methods."""
+
+    label: str
+    scene: Scene
+    image_name: str
+    image: np.ndarray  # (H, W, 3) uint8, row 0 at the top
+    facts: ImageFacts | None  # what the image's file says, None for an array
+
+    def crosscheck(self, reference, subpixel_bits: int) -> CrosscheckResult:
+        """The image against ``reference`` (a frame with ``tolerance``: rendered or stored)."""
+        from ..crosscheck import crosscheck
+
+        return crosscheck(self.scene, self.image, other_name=self.image_name, subpixel_bits=subpixel_bits,
+                          reference=reference, tolerance=reference.tolerance, scene_name=scene_name(self.label))
+
+    def report(self, result: CrosscheckResult, folder: Path) -> tuple[Path, list[str]]:
+        """Diagnose a failed check and write its report into ``folder``: ``(index.html, the diagnosis' lines)``."""
+        from ..crosscheck import write_report
+
+        causes = likely_causes(result, self.scene, self.facts)
+        return write_report(result, folder, overwrite=True), causes
+
+    def mismatch(self, result: CrosscheckResult, report: Path | None, causes) -> ReferenceMismatch:
+        """The failure to raise, its message from :func:`failure_message`."""
+        return ReferenceMismatch(failure_message(self.label, result, report, causes), result, report)
+
+
+def prepare_check(image, scene, origin: str = "upper", width: int | None = None, height: int | None = None,
+                  mode: str | None = None) -> ImageCheck:
+    """Resolve ``scene`` (:func:`resolve_scene`) and ``image`` (:func:`image_under_test`); refuse,
+    before anything renders, an image that is not the scene's size (:func:`check_size`)."""
+    label, scene = resolve_scene(scene, width, height, mode)
+    image_name, pixels, facts = image_under_test(image, origin)
+    check_size(pixels, scene, label)
+    return ImageCheck(label, scene, image_name, pixels, facts)
 
 
 def assert_matches_reference(image, scene, subpixel_bits: int = 8, report_dir=None, max_unexplained: int = 0, *,
@@ -191,17 +239,9 @@ def assert_matches_reference(image, scene, subpixel_bits: int = 8, report_dir=No
         return _SESSIONS[-1].check(image, scene, name=name, origin=origin, subpixel_bits=subpixel_bits,
                                    max_unexplained=max_unexplained, report_dir=report_dir, width=width,
                                    height=height, mode=mode)
-    from ..crosscheck import crosscheck, write_report
-
-    label, scene = resolve_scene(scene, width, height, mode)
-    other_name, other = image_under_test(image, origin)
-    check_size(other, scene, label)
-    frame = render_reference(scene, subpixel_bits)
-    result = crosscheck(scene, other, other_name=other_name, subpixel_bits=subpixel_bits, reference=frame,
-                        tolerance=frame.tolerance, scene_name=scene_name(label))
+    check = prepare_check(image, scene, origin, width, height, mode)
+    result = check.crosscheck(render_reference(check.scene, subpixel_bits), subpixel_bits)
     if result.unexplained > max_unexplained:
-        folder = Path(report_dir) if report_dir is not None else Path(f"crosscheck-{Path(label).stem}")
-        causes = likely_causes(result, scene, image)
-        index = write_report(result, folder, overwrite=True)
-        raise ReferenceMismatch(failure_message(label, result, index, causes), result, index)
+        folder = Path(report_dir) if report_dir is not None else Path(f"crosscheck-{Path(check.label).stem}")
+        raise check.mismatch(result, *check.report(result, folder))
     return result
