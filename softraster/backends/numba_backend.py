@@ -52,6 +52,8 @@ from . import numba_kernels as K
 F32 = np.float32
 #: Pixel rows per band, as a power of two; bands are dealt to the threads in turn.
 BAND_SHIFT = 3
+#: Ranges per thread a parallel region is cut into (:func:`_in_threads`), at most.
+BLOCKS_PER_THREAD = 4
 #: Vertices / triangles per parallel work item, at least.
 MIN_CHUNK = 4096
 #: Vertex (and triangle) scratch entries a batch of draws may use: 12 bytes per vertex and
@@ -295,9 +297,12 @@ def thread_count() -> int:
 
 
 def _in_threads(n_threads: int, n_items: int, kernel, *args) -> None:
-    """``kernel(lo, hi, *args)`` on ``n_threads`` even ranges of ``range(n_items)`` at once:
-    the calling thread does the first, a pool's threads the others (the kernels release the
-    GIL and write disjoint outputs)."""
+    """``kernel(lo, hi, *args)`` on ranges of ``range(n_items)``, on up to ``n_threads``
+    threads at once: the calling thread and a pool's threads take the next of (at most
+    ``BLOCKS_PER_THREAD`` per thread) even ranges until none is left, so that a thread the OS
+    has not yet run (the cores busy with other processes) leaves its ranges to the others:
+    the calling thread cancels the pool's tasks that have not started by the time it runs
+    out of work. (The kernels release the GIL and write disjoint outputs.)"""
     n = min(n_threads, n_items)
     if n <= 1:
         kernel(0, n_items, *args)
@@ -307,14 +312,24 @@ def _in_threads(n_threads: int, n_items: int, kernel, *args) -> None:
         if _EXECUTOR is None or _EXECUTOR._max_workers < n - 1:
             _EXECUTOR = ThreadPoolExecutor(max_workers=n - 1, thread_name_prefix="softraster-numba")
         executor = _EXECUTOR
-    cuts = [n_items * k // n for k in range(n + 1)]
-    others = [executor.submit(kernel, cuts[k], cuts[k + 1], *args) for k in range(1, n)]
+    n_blocks = min(n_items, BLOCKS_PER_THREAD * n)
+    cuts = [n_items * k // n_blocks for k in range(n_blocks + 1)]
+    blocks = iter(range(n_blocks))  # (next() on it is atomic under the GIL)
+
+    def work():
+        for k in blocks:
+            kernel(cuts[k], cuts[k + 1], *args)
+
+    others = [executor.submit(work) for _ in range(n - 1)]
     try:
-        kernel(cuts[0], cuts[1], *args)
+        work()
     finally:
+        for f in others:
+            f.cancel()
         wait(others)
     for f in others:
-        f.result()  # (raises what a thread raised)
+        if not f.cancelled():
+            f.result()  # (raises what a thread raised)
 
 
 def _n_chunks(n_items: int, n_work: int) -> int:
