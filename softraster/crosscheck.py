@@ -26,7 +26,7 @@ import numpy as np
 
 from .frame import Frame
 from .scene import Scene
-from .tolerance import DEPTH, EDGE, INTERP, Tolerance, compute_tolerance
+from .tolerance import DEPTH, EDGE, INTERP, Tolerance
 
 CLASSES = ("equal", "rounding", "edge", "depth", "interpolation", "unexplained")
 EQUAL, ROUNDING, EDGE_CLASS, DEPTH_CLASS, INTERP_CLASS, UNEXPLAINED = range(len(CLASSES))
@@ -128,15 +128,20 @@ def classify(reference: np.ndarray, other: np.ndarray, tolerance: Tolerance) -> 
 
 def crosscheck(scene: Scene, other: np.ndarray, other_name: str = "image", subpixel_bits: int = 8,
                reference: Frame | None = None, tolerance: Tolerance | None = None,
-               scene_name: str = "SCENE") -> CrosscheckResult:
+               scene_name: str = "SCENE", backend: str = "numba") -> CrosscheckResult:
     """Sort every pixel of ``other`` ((H, W, 3) uint8, row 0 at the top) against ``scene``'s reference
     (``scene_name``: how ``softraster explain`` names the scene, for the report).
 
     ``reference`` and ``tolerance``, when given (a stored reference), are used instead of
     rendering them; ``reference`` needs only ``color``, ``covered`` and ``renderer``.
+    ``backend`` renders the reference and computes the bounds: ``"numba"`` (the same bits
+    as the definition, compiled) or ``"numpy"`` (the definition).
     """
     from .diagnose import size_mismatch
-    from .render import render
+    from .render import REFERENCE_BACKENDS, bounds, render
+
+    if backend not in REFERENCE_BACKENDS:
+        raise ValueError(f"crosscheck: backend must be one of {', '.join(REFERENCE_BACKENDS)}, got {backend!r}")
 
     other = np.asarray(other)
     if other.dtype != np.uint8 or other.ndim != 3 or other.shape[2] != 3:
@@ -145,9 +150,9 @@ def crosscheck(scene: Scene, other: np.ndarray, other_name: str = "image", subpi
     if mismatch:  # said before rendering anything
         raise ValueError(f"crosscheck: {mismatch}")
     if reference is None:
-        reference = render(scene, "numpy")
+        reference = render(scene, backend)
     if tolerance is None:
-        tolerance = compute_tolerance(scene, subpixel_bits)
+        tolerance = bounds(scene, backend, subpixel_bits)
     return CrosscheckResult(reference, other, tolerance, classify(reference.color, other, tolerance), other_name,
                             scene, scene_name)
 

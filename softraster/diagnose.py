@@ -478,8 +478,9 @@ def diagnose(scene: Scene, result, facts: ImageFacts | None = None, backend: str
     scene : Scene -- what the image should show
     result : CrosscheckResult -- :func:`softraster.crosscheck.crosscheck` of the image
     facts : ImageFacts, optional -- the file's format and alpha (:func:`image_facts`)
-    backend : str -- renders the program mistakes: ``"numpy"``, ``"numba"`` (the same bits,
-        faster, after a one-time compile) or ``"auto"``: numba from :data:`NUMBA_TRIANGLES` on
+    backend : str -- renders the program mistakes and their bounds: ``"numpy"``, ``"numba"``
+        (the same bits, faster, after a one-time compile) or ``"auto"``: numba from
+        :data:`NUMBA_TRIANGLES` on
 
     Returns
     -------
@@ -555,8 +556,7 @@ def _both(a: Mistake, b: Mistake) -> Mistake:
 
 def _program_findings(scene, result, other, admitted, backend) -> list:
     """Render each program mistake, screen it, and re-check the best few with full bounds."""
-    from .render import render
-    from .tolerance import compute_tolerance
+    from .render import bounds, render
 
     unexplained = int((~admitted).sum())
     screened = []
@@ -569,7 +569,7 @@ def _program_findings(scene, result, other, admitted, backend) -> list:
     found = []
     for rank, (estimate, m, mistaken) in enumerate(screened):
         if rank < FULL_CHECKS and estimate <= SCREEN_LEFTOVER * unexplained:
-            tol = compute_tolerance(mistaken, result.tolerance.subpixel_bits)
+            tol = bounds(mistaken, backend, result.tolerance.subpixel_bits)
             found.append(Finding(m, int((~tol.admits(result.other)).sum()), "full"))
         else:
             found.append(Finding(m, estimate, "screened"))

@@ -15,7 +15,8 @@ def render(scene: Scene, backend: str = "numpy", progress=None, tolerance=False,
 
     ``progress(done, total)``, if given, is called after each draw. ``tolerance``: also
     compute :attr:`Frame.tolerance`, the values a correct implementation with 8 sub-pixel
-    bits (or ``tolerance`` bits, if an int) could put in each pixel. ``options`` go to the
+    bits (or ``tolerance`` bits, if an int) could put in each pixel (:func:`bounds`: the
+    numba backend computes its own, the same bits; the others the NumPy definition's). ``options`` go to the
     backend: ``timer`` (numpy, numba: seconds per stage), ``variant`` (numpy: another legal
     implementation's choices, a :class:`~softraster.variants.Variant`), ``ctx``, ``float_target``,
     ``primitive_ids``, ``gl_meshes`` (gl). An option the backend does not take is a
@@ -27,10 +28,25 @@ def render(scene: Scene, backend: str = "numpy", progress=None, tolerance=False,
     _check_options(backend, module.render, options)
     frame = module.render(scene, progress=progress, **options)
     if tolerance is not False:
+        frame.tolerance = bounds(scene, backend, 8 if tolerance is True else int(tolerance))
+    return frame
+
+
+#: the backends that compute a reference and its bounds (``crosscheck``'s ``backend``)
+REFERENCE_BACKENDS = ("numba", "numpy")
+
+
+def bounds(scene: Scene, backend: str = "numba", subpixel_bits: int = 8):
+    """``scene``'s per-pixel bounds (:class:`~softraster.tolerance.Tolerance`) computed by
+    ``backend``: its module's ``tolerance(scene, subpixel_bits)`` where it has one (numba:
+    bit for bit the definition's), else :func:`~softraster.tolerance.compute_tolerance`,
+    the NumPy definition."""
+    own = getattr(get_backend(backend), "tolerance", None)
+    if own is None:
         from .tolerance import compute_tolerance
 
-        frame.tolerance = compute_tolerance(scene, 8 if tolerance is True else int(tolerance))
-    return frame
+        return compute_tolerance(scene, subpixel_bits)
+    return own(scene, subpixel_bits)
 
 
 def backend_options(function) -> list[str]:

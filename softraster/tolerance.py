@@ -422,11 +422,7 @@ def compute_tolerance(scene: Scene, subpixel_bits: int = 8, *, window=None) -> T
     # there. (Depth test off: the latest sure submission paints over everything before it;
     # for a pair, the earliest that may be there.)
     depth_test = scene.depth_test
-    paired = np.zeros(n, dtype=bool)
-    if depth_test:
-        blocker, farthest = np.full(n, np.inf), np.full(n, -np.inf)
-    else:
-        blocker, farthest = np.full(n, -1, dtype=np.int64), np.full(n, np.iinfo(np.int64).max)
+    paired, blocker, farthest = _pass1_buffers(n, depth_test)
     for bt in _fragments(scene, subpixel_bits, window):
         pix, unsure = local(bt.frags.pix), ~bt.sure
         paired[pix[bt.blocks & unsure]] = True
@@ -437,17 +433,11 @@ def compute_tolerance(scene: Scene, subpixel_bits: int = 8, *, window=None) -> T
         else:
             np.maximum.at(blocker, pix[bt.sure], key[bt.sure])
             np.minimum.at(farthest, pix[unsure], key[unsure])
-    if depth_test:
-        blocker[paired] = np.minimum(blocker[paired], farthest[paired])
-    else:
-        blocker[paired] = np.maximum(blocker[paired], farthest[paired])
+    _resolve_pairs(blocker, farthest, paired, depth_test)
 
     # pass 2: shade every candidate that the blocker does not certainly hide; keep the
     # range of unrounded codes (u) they span
-    lo = np.full((n, 3), np.inf)
-    hi = np.full((n, 3), -np.inf)
-    reason = np.zeros(n, dtype=np.uint8)
-    n_sure = np.zeros(n, dtype=np.int32)
+    lo, hi, reason, n_sure = _pass2_buffers(n)
     for bt in _fragments(scene, subpixel_bits, window):
         pix = local(bt.frags.pix)
         if scene.depth_test:
@@ -463,6 +453,38 @@ def compute_tolerance(scene: Scene, subpixel_bits: int = 8, *, window=None) -> T
         np.bitwise_or.at(reason, pix[np.any(umax - umin > 0.5, axis=1)], np.uint8(INTERP))
         np.bitwise_or.at(reason, pix[~bt.sure[cand]], np.uint8(EDGE))
         np.add.at(n_sure, pix[bt.sure[cand]], 1)
+    return _finish(scene, blocker, lo, hi, reason, n_sure, (h, w), subpixel_bits)
+
+
+def _pass1_buffers(n: int, depth_test: bool):
+    """Pass 1's per-pixel ``(paired, blocker, farthest)``, each ``(n,)``: no pair, nothing
+    blocks (depth test: ``inf`` / ``-inf`` float64 depths; else ``-1`` / max int64
+    submission indices)."""
+    paired = np.zeros(n, dtype=bool)
+    if depth_test:
+        return paired, np.full(n, np.inf), np.full(n, -np.inf)
+    return paired, np.full(n, -1, dtype=np.int64), np.full(n, np.iinfo(np.int64).max)
+
+
+def _resolve_pairs(blocker: np.ndarray, farthest: np.ndarray, paired: np.ndarray, depth_test: bool) -> None:
+    """Where only a pair of neighbours must be drawn, the farthest (depth test off: the
+    earliest) fragment that may be there blocks, if it blocks less; in place."""
+    if depth_test:
+        blocker[paired] = np.minimum(blocker[paired], farthest[paired])
+    else:
+        blocker[paired] = np.maximum(blocker[paired], farthest[paired])
+
+
+def _pass2_buffers(n: int):
+    """Pass 2's per-pixel ``(lo, hi)`` ``(n, 3) float64`` code spans (empty), ``reason``
+    ``(n,) uint8`` and ``n_sure`` ``(n,) int32`` (sure candidates)."""
+    return np.full((n, 3), np.inf), np.full((n, 3), -np.inf), np.zeros(n, dtype=np.uint8), np.zeros(n, dtype=np.int32)
+
+
+def _finish(scene: Scene, blocker: np.ndarray, lo: np.ndarray, hi: np.ndarray, reason: np.ndarray,
+            n_sure: np.ndarray, shape: tuple, subpixel_bits: int) -> Tolerance:
+    """The bounds from pass 2's spans: the depth reason, the clear colour where nothing
+    must be drawn, the rounding allowance; ``shape`` is ``(h, w)``."""
     if scene.depth_test:
         reason[n_sure > 1] |= DEPTH
     # where nothing must be drawn, the cleared colour may show
@@ -471,6 +493,7 @@ def compute_tolerance(scene: Scene, subpixel_bits: int = 8, *, window=None) -> T
     lo[unblocked] = np.minimum(lo[unblocked], clear)
     hi[unblocked] = np.maximum(hi[unblocked], clear)
 
+    h, w = shape
     return Tolerance(
         # an encoder may be off by one near a rounding boundary: admit every code within one
         # of the span (an exact pixel then admits its code and at most one more each side)
@@ -479,5 +502,3 @@ def compute_tolerance(scene: Scene, subpixel_bits: int = 8, *, window=None) -> T
         reason=reason.reshape(h, w),
         subpixel_bits=subpixel_bits,
     )
-
-

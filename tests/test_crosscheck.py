@@ -207,7 +207,7 @@ def test_cli_crosscheck_against_gl(tmp_path):
     assert main(["crosscheck", "fig2", "--width", "320", "--height", "180", "--report", str(tmp_path / "r")]) == 0
     for view in ("fig2-default", "fig2-top", "fig2-bottom"):
         report = json.loads((tmp_path / "r" / view / "report.json").read_text())
-        assert report["ok"] is True and report["reference"] == "softraster numpy" and report["other"]
+        assert report["ok"] is True and report["reference"] == "softraster numba" and report["other"]
 
 
 def test_report_is_written_atomically_and_refuses_to_overwrite(tmp_path):

@@ -348,6 +348,7 @@ def test_another_size_is_said_before_rendering(tmp_path, monkeypatch, capsys):
 
     monkeypatch.setattr(sys.modules["softraster.render"], "render", no_render)
     monkeypatch.setattr(sys.modules["softraster.tolerance"], "compute_tolerance", no_render)
+    monkeypatch.setattr(sys.modules["softraster.render"], "bounds", no_render)
     assert main(["crosscheck", "fig2-top", "--width", "320", "--height", "180", "--against", str(path), "--no-report"]) == 2
     err = capsys.readouterr().err
     assert "the image is 160x90 but the scene renders at 320x180" in err

@@ -315,6 +315,14 @@ def _n_chunks(n_items: int, n_work: int) -> int:
     return int(max(1, min(4 * n_work, n_items // MIN_CHUNK)))
 
 
+def tolerance(scene: Scene, subpixel_bits: int = 8):
+    """The bounds of ``scene`` (:class:`~softraster.tolerance.Tolerance`), bit for bit
+    :func:`softraster.tolerance.compute_tolerance`'s (:mod:`.numba_tolerance`)."""
+    from .numba_tolerance import tolerance as numba_tolerance
+
+    return numba_tolerance(scene, subpixel_bits)
+
+
 def render(scene: Scene, progress=None, timer=None, **_options) -> Frame:
     """Render ``scene``; the frame is bit-identical to the NumPy reference's.
 

@@ -179,6 +179,6 @@ def check_entry(bases: dict, entry, image_png: bytes, image_name: str, options: 
         # shading of the entry changes it (explain takes a size, not those)
         plain = not any(k.startswith(("phi", "theta", "radius", "shading")) for k in entry.parameters)
         result = crosscheck(scene, decode_png(image_png, image_name), image_name, options.subpixel_bits, reference,
-                            tolerance, scene_name=entry.scene if plain else "SCENE")
+                            tolerance, scene_name=entry.scene if plain else "SCENE", backend=options.backend)
         return Checked(entry.id, result.counts, result.ok, result.loose_fraction(), result.summary(),
                        None if result.ok else result)

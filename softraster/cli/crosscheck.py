@@ -39,6 +39,10 @@ unexplained, then other differing, pixels: click a pixel of the class map to see
 {RULE_REPORT}
 So a second cross-check of the same SCENE in the same folder replaces the first's report.
 
+The reference and its bounds are computed by the Numba backend (--backend numba, the
+default: the same bits as the NumPy definition, compiled) or by the NumPy definition
+itself (--backend numpy: seconds a figure, minutes for fig4-roll).
+
 SCENE is a figure view (fig2-top), a figure sheet (fig3: every view of it) or a .toml
 scene file, as for 'softraster render'. IMAGE must be the scene's size (checked before
 anything renders; --width/--height set the scene's), row 0 at the top (flip glReadPixels
@@ -48,6 +52,7 @@ examples:
   softraster crosscheck fig2-top                       # against OpenGL on this machine
   softraster crosscheck fig3 --report out/fig3
   softraster crosscheck fig3-lit-front --against my-gpu.png --subpixel-bits 4
+  softraster crosscheck fig2-top --backend numpy       # reference and bounds by the definition
 
 {exit_status_help(
     ok="every difference explained",
@@ -64,6 +69,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="'gl' (default): render with the GL backend; or a PNG / .npy image to check")
     parser.add_argument("--subpixel-bits", type=int, default=8, choices=range(1, 17), metavar="BITS",
                         help="sub-pixel precision of the implementation under test (default 8; 4 on some GPUs)")
+    parser.add_argument("--backend", choices=("numba", "numpy"), default="numba",
+                        help="computes the reference and its bounds: numba (default; the same bits, compiled) "
+                        "or numpy (the definition)")  # fmt: skip
     parser.add_argument("--report", type=Path, metavar="DIR",
                         help="the report's folder (default: ./crosscheck-SCENE), replaced by the next run; "
                         "one subfolder per view of a sheet")  # fmt: skip
@@ -117,8 +125,9 @@ def _check_views(args, job, building) -> int:
     failed = 0
     for view, scene in job.views:
         other, name = _other_image(args, scene, view)
-        result = crosscheck(scene, other, other_name=name, subpixel_bits=args.subpixel_bits, scene_name=view)
-        result.diagnosis = diagnose(scene, result, args.facts)
+        result = crosscheck(scene, other, other_name=name, subpixel_bits=args.subpixel_bits, scene_name=view,
+                            backend=args.backend)
+        result.diagnosis = diagnose(scene, result, args.facts, backend=args.backend)
         print(f"{view}: {result.summary()}" + "".join(f"\n  {s}" for s in result.diagnosis.lines()), flush=True)
         if building is not None:
             write_report(result, building if len(job.views) == 1 else building / view)

@@ -1,0 +1,153 @@
+"""The Numba backend's bounds: :func:`softraster.tolerance.compute_tolerance`, compiled.
+
+``tolerance(scene, subpixel_bits)`` gives the same :class:`~softraster.tolerance.Tolerance`
+as the NumPy definition, bit for bit (``lower``, ``upper``, ``reason``), with the tolerant
+rasterization and both passes in the kernels of
+:mod:`softraster.backends.numba_tolerance_kernels`. Per draw (a draw wholly outside the
+frustum is skipped, as the renderer does: it has no triangle there):
+
+1. ``draw_geometry``: the reference's own vertex stage, clipping and snapping (NumPy);
+2. :func:`~softraster.backends.numba_tolerance_kernels.uncertain_triangles`: margins,
+   facing, culling and the widened boxes; a triangle whose box holds no pixel centre (most
+   of the roll's 0.02-pixel triangles) is dropped after its corner loads;
+3. :func:`~softraster.backends.numba_tolerance_kernels.tolerant_fragments`: the slack, the
+   fragments, ``sure`` and ``blocks``, the window depth; pass 1 runs on them at once, and
+   they are kept, with the corners' attributes, for pass 2 (no geometry is redone).
+
+Pass 2 selects the candidates of every draw against the final blockers, and shades them
+(``_code_range``: every attribute set-up the bounds allow) into the per-pixel spans; the
+clear colour and the final rounding are the definition's own code (``tolerance._finish``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from types import SimpleNamespace
+
+import numpy as np
+
+from .. import tolerance as T
+from ..pipeline import raster, setup
+from ..pipeline.render import draw_geometry, draw_offsets, draw_outside_frustum, mesh_bounds
+from ..scene import Scene
+from . import numba_tolerance_kernels as K
+
+
+@dataclass
+class _DrawFragments:
+    """One draw's tolerant fragments, kept from pass 1 for pass 2.
+
+    draw : the scene's draw
+    corners : the attributes of the vertices its triangles use, compacted (``win``:
+        ``inv_w``, ``x_win``, ``y_win`` (L,) float32; ``varyings`` (L, 6) float32)
+    tris : :class:`~softraster.pipeline.setup.Triangles` (``tri`` indexes ``corners``)
+    a, b : (T, 3) int64 edge coefficients; reach : (T,) float64; z_slack : (T,) float64
+    ftri, pix : (F,) int64; edge : (F, 3) int64; sure, blocks : (F,) bool (``blocks``: pass 1
+        only); z : (F,) float64
+    """
+
+    draw: object
+    corners: object
+    tris: setup.Triangles
+    a: np.ndarray
+    b: np.ndarray
+    reach: np.ndarray
+    z_slack: np.ndarray
+    ftri: np.ndarray
+    pix: np.ndarray
+    edge: np.ndarray
+    sure: np.ndarray
+    blocks: np.ndarray | None
+    z: np.ndarray
+
+
+class _Corners:
+    """The few vertices a draw's kept triangles use, in the shape ``tolerance._code_range``
+    reads a draw's geometry: ``win.inv_w``, ``win.x_win``, ``win.y_win``, ``varyings_at``."""
+
+    def __init__(self, geom, used: np.ndarray):
+        win = geom.win
+        self.win = SimpleNamespace(inv_w=win.inv_w[used], x_win=win.x_win[used], y_win=win.y_win[used])
+        self.varyings = geom.varyings_at(used)  # (a pure function of each vertex)
+
+    def varyings_at(self, idx: np.ndarray) -> np.ndarray:
+        return self.varyings[idx]
+
+
+def tolerance(scene: Scene, subpixel_bits: int = 8) -> T.Tolerance:
+    """Per-pixel admissible colour bounds of ``scene``, bit for bit those of
+    :func:`softraster.tolerance.compute_tolerance` (whole frame)."""
+    margin_px = T._margin_px(subpixel_bits)  # validates
+    w, h = scene.width, scene.height
+    n = w * h
+    depth_test = bool(scene.depth_test)
+    paired, blocker, farthest = T._pass1_buffers(n, depth_test)
+    none_z, none_s = np.zeros(0, np.float64), np.zeros(0, np.int64)
+    blocker_z, farthest_z = (blocker, farthest) if depth_test else (none_z, none_z)
+    blocker_s, farthest_s = (none_s, none_s) if depth_test else (blocker, farthest)
+    offsets = draw_offsets(scene)
+    bounds, kept = {}, []
+    for d, draw in enumerate(scene.draws):
+        if id(draw.mesh) not in bounds:  # (the roll draws one mesh 400 times)
+            bounds[id(draw.mesh)] = mesh_bounds(draw.mesh)
+        if draw_outside_frustum(scene, draw, bounds[id(draw.mesh)]):
+            continue
+        fr = _draw_fragments(scene, draw, int(offsets[d]), margin_px)
+        if fr is None:
+            continue
+        K.pass1_blockers(fr.ftri, fr.pix, fr.sure, fr.blocks, fr.z, fr.z_slack, fr.tris.seq, depth_test, paired,
+                         blocker_z, farthest_z, blocker_s, farthest_s)
+        fr.blocks = None  # (pass 2 does not read it)
+        kept.append(fr)
+    T._resolve_pairs(blocker, farthest, paired, depth_test)
+
+    lo, hi, reason, n_sure = T._pass2_buffers(n)
+    for fr in kept:
+        cand = K.candidates(fr.ftri, fr.pix, fr.z, fr.z_slack, fr.tris.seq, depth_test, blocker_z, blocker_s)
+        if cand.size == 0:
+            continue
+        umin, umax = _code_range(scene, fr, cand, subpixel_bits)
+        K.pass2_accumulate(fr.pix[cand], fr.sure[cand], umin, umax, np.uint8(T.INTERP), np.uint8(T.EDGE), lo, hi,
+                           reason, n_sure)
+    return T._finish(scene, blocker, lo, hi, reason, n_sure, (h, w), subpixel_bits)
+
+
+def _draw_fragments(scene: Scene, draw, first_seq: int, margin_px: float):
+    """Twin of ``tolerance._fragments`` for one draw (the whole frame): its fragments, or
+    None when none of its triangles' widened boxes holds a pixel centre."""
+    geom = draw_geometry(scene, draw, first_seq)
+    tri = np.ascontiguousarray(geom.tri, np.int64)
+    n_tri = tri.shape[0]
+    if n_tri == 0:
+        return None
+    win = geom.win
+    src, area2, bbox = np.empty(n_tri, np.int64), np.empty(n_tri, np.int64), np.empty((n_tri, 4), np.int64)
+    tri_out, x_out, y_out = (np.empty((n_tri, 3), np.int64) for _ in range(3))
+    delta, flags, shared = np.empty(n_tri, np.float64), np.empty(n_tri, np.uint8), np.empty((n_tri, 3), np.bool_)
+    valid = np.ascontiguousarray(np.broadcast_to(win.valid, win.x_fix.shape), np.bool_)
+    n = K.uncertain_triangles(np.ascontiguousarray(win.x_fix, np.int64), np.ascontiguousarray(win.y_fix, np.int64),
+                              valid, tri, np.ascontiguousarray(geom.clipped, np.bool_), scene.width, scene.height,
+                              bool(scene.cull_back_faces), margin_px * setup.ONE,
+                              (margin_px + T.CLIP_SLACK_PX) * setup.ONE, src, tri_out, x_out, y_out, area2, bbox,
+                              delta, flags, shared)
+    if n == 0:
+        return None
+    a, b = np.empty((n, 3), np.int64), np.empty((n, 3), np.int64)
+    reach, z_slack = np.empty(n, np.float64), np.empty(n, np.float64)
+    ftri, pix, edge, sure, blocks, z = K.tolerant_fragments(
+        x_out, y_out, tri_out, area2, bbox, delta, flags, shared, np.ascontiguousarray(win.z_win, np.float32), n,
+        scene.width, margin_px * setup.ONE, T.INTERP_REACH_STEPS, T.DEPTH_SLACK, a, b, reach, z_slack)
+    if pix.size == 0:
+        return None
+    used, local = np.unique(tri_out[:n], return_inverse=True)
+    tris = setup.Triangles(local.reshape(n, 3), geom.seq[src[:n]], x_out[:n], y_out[:n], area2[:n], bbox[:n])
+    return _DrawFragments(draw, _Corners(geom, used), tris, a, b, reach, z_slack, ftri, pix, edge, sure, blocks, z)
+
+
+def _code_range(scene: Scene, fr: _DrawFragments, cand: np.ndarray, subpixel_bits: int):
+    """``tolerance._code_range`` of the candidate fragments ``cand`` ((C,) int64) of one
+    draw: ``(umin, umax)``, each ``(C, 3) float64``."""
+    t = fr.ftri[cand]
+    batch = T._Batch(fr.draw, fr.corners, fr.tris, raster.Fragments(t, fr.pix[cand], fr.edge[cand]), None, None,
+                     None, None, None, (fr.a[t], fr.b[t], fr.reach[t]))
+    return T._code_range(scene, batch, np.ones(cand.size, bool), subpixel_bits)

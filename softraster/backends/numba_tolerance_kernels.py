@@ -1,0 +1,352 @@
+"""Compiled twins of :mod:`softraster.tolerance`'s tolerant rasterization and its two passes.
+
+Every kernel names the NumPy function it is the twin of and computes the same bits, under
+the rules of :mod:`softraster.backends.numba_kernels` (float64 where the definition computes
+float64, its operation order, no ``fastmath``, ``error_model="numpy"``, NumPy's
+``minimum`` / ``maximum`` for the ``ufunc.at`` reductions). Fragments come out in the
+definition's order (triangle after triangle, row after row, column after column), so that
+every per-pixel reduction sees them in the same order.
+
+One draw's triangles at a time: :func:`uncertain_triangles` sets up the tolerant pass
+(the cheap test first: a triangle whose widened box holds no pixel centre costs its corner
+loads, its area and, when its facing is sure, its three edges' keys for
+:func:`shared_edges`), :func:`tolerant_fragments` rasterizes them with their slack. The
+passes then run on the stored fragments (:func:`pass1_blockers`, :func:`candidates`,
+:func:`pass2_accumulate`): neither pass redoes the geometry. Every kernel releases the GIL
+(``nogil``) and has one signature (its arrays have one dtype each).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from ..pipeline.setup import HALF, ONE, SUBPIXEL_BITS
+
+#: flag bits of :func:`uncertain_triangles`' ``flags``
+FRONT, SURE_FACING, WIDE = 1, 2, 4
+_OFF = 1 << 26  # as tolerance._shared_edges: corners lie within +-2**26 fixed-point steps
+_MIX = np.uint64(0x9E3779B97F4A7C15)
+_U27 = np.uint64(27)
+_EMPTY = np.uint64(0)
+
+
+@njit(cache=True, inline="always")
+def _np_minimum(a, b):
+    """``np.minimum(a, b)`` for scalars (NaN propagates; of equal values, the second)."""
+    if a < b or a != a:
+        return a
+    return b
+
+
+@njit(cache=True, inline="always")
+def _np_maximum(a, b):
+    """``np.maximum(a, b)`` for scalars (NaN propagates; of equal values, the second)."""
+    if a > b or a != a:
+        return a
+    return b
+
+
+@njit(cache=True, inline="always")
+def _first_centre(lo):
+    """``setup.centre_range``'s first index, unclamped: ``ceil((lo - HALF) / ONE)``."""
+    return -((HALF - lo) >> SUBPIXEL_BITS)
+
+
+@njit(cache=True, inline="always")
+def _last_centre(hi):
+    return (hi - HALF) >> SUBPIXEL_BITS
+
+
+@njit(cache=True, inline="always")
+def _point(px, py):
+    """``tolerance._shared_edges``' ``point``: a corner's 54-bit key."""
+    return (np.uint64(px + _OFF) << _U27) | np.uint64(py + _OFF)
+
+
+@njit(cache=True, inline="always")
+def _edge_key(xs, ys, xe, ye):
+    """``start * mix ^ end`` of ``tolerance._shared_edges`` (wrapping uint64 arithmetic)."""
+    return _point(xs, ys) * _MIX ^ _point(xe, ye)
+
+
+@njit(cache=True, inline="always")
+def _slot(key, mask):
+    return (key ^ (key >> np.uint64(29))) & mask
+
+
+@njit(cache=True)
+def _key_table(keys, n):
+    """Open-addressing set of ``keys[:n]`` (uint64): ``(table, has_zero)``; slots hold 0
+    when empty (key 0 itself is recorded in ``has_zero``)."""
+    size = 16
+    while size < 2 * n:
+        size *= 2
+    table = np.zeros(size, np.uint64)
+    mask = np.uint64(size - 1)
+    has_zero = False
+    for i in range(n):
+        k = keys[i]
+        if k == _EMPTY:
+            has_zero = True
+            continue
+        s = _slot(k, mask)
+        while table[s] != _EMPTY and table[s] != k:
+            s = (s + np.uint64(1)) & mask
+        table[s] = k
+    return table, has_zero
+
+
+@njit(cache=True, inline="always")
+def _in_table(table, has_zero, k):
+    if k == _EMPTY:
+        return has_zero
+    mask = np.uint64(table.shape[0] - 1)
+    s = _slot(k, mask)
+    while table[s] != _EMPTY:
+        if table[s] == k:
+            return True
+        s = (s + np.uint64(1)) & mask
+    return False
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def uncertain_triangles(x_fix, y_fix, valid, tri, clipped, width, height, cull_back_faces, delta_in, delta_out,
+                        src_out, tri_out, x_out, y_out, area2_out, bbox_out, delta_out_px, flags_out,
+                        shared_out):
+    """Twin of ``tolerance._uncertain_triangles`` (with its :func:`shared_edges`).
+
+    ``x_fix, y_fix`` (V,) int64, ``valid`` (V,) bool: the draw's window vertices; ``tri``
+    (T, 3) int64, ``clipped`` (T,) bool: its triangles; ``delta_in`` / ``delta_out``: the
+    margin in fixed point, ``margin_px * ONE`` and ``(margin_px + CLIP_SLACK_PX) * ONE``.
+    Writes the triangles whose widened box holds a pixel centre, in order, into the first
+    ``n`` rows of the outputs (each ``(T, ...)``): ``src_out`` the row in ``tri``, corners swapped as ``setup.swap_corners``
+    does (``tri_out``, ``x_out``, ``y_out`` int64), ``area2_out`` (> 0), ``bbox_out`` (T, 4),
+    ``delta_out_px`` float64, ``flags_out`` uint8 (:data:`FRONT`, :data:`SURE_FACING`,
+    :data:`WIDE`) and ``shared_out`` (T, 3) bool. Returns ``n``.
+    """
+    n_tri = tri.shape[0]
+    reach_in = np.int64(np.ceil(3 * delta_in))
+    reach_out = np.int64(np.ceil(3 * delta_out))
+    w_fix, h_fix = width * ONE, height * ONE
+    back = np.empty(3 * n_tri, np.uint64)  # reversed edges of the kept triangles of sure facing
+    n_back = 0
+    n = 0
+    for t in range(n_tri):
+        i0, i1, i2 = tri[t, 0], tri[t, 1], tri[t, 2]
+        if not (valid[i0] and valid[i1] and valid[i2]):
+            continue
+        x0, x1, x2 = x_fix[i0], x_fix[i1], x_fix[i2]
+        y0, y1, y2 = y_fix[i0], y_fix[i1], y_fix[i2]
+        area2 = (x1 - x0) * (y2 - y0) - (y1 - y0) * (x2 - x0)
+        if area2 == 0:
+            continue
+        outside = (x0 < 0 or x0 > w_fix or y0 < 0 or y0 > h_fix or x1 < 0 or x1 > w_fix or y1 < 0 or y1 > h_fix
+                   or x2 < 0 or x2 > w_fix or y2 < 0 or y2 > h_fix)
+        wide = clipped[t] or outside
+        delta = delta_out if wide else delta_in
+        perimeter1 = (abs(x1 - x0) + abs(x2 - x1) + abs(x0 - x2)) + (abs(y1 - y0) + abs(y2 - y1) + abs(y0 - y2))
+        sure_facing = abs(area2) > 2 * delta * perimeter1
+        front = area2 < 0
+        if cull_back_faces and not (front or not sure_facing):  # a back face of sure facing
+            continue
+        if front:  # setup.swap_corners
+            i1, i2, x1, x2, y1, y2 = i2, i1, x2, x1, y2, y1
+        if sure_facing:  # its edges, run backwards, as tolerance._shared_edges keys them
+            back[n_back] = _edge_key(x2, y2, x1, y1)
+            back[n_back + 1] = _edge_key(x0, y0, x2, y2)
+            back[n_back + 2] = _edge_key(x1, y1, x0, y0)
+            n_back += 3
+        reach = reach_out if wide else reach_in
+        bx0 = max(_first_centre(min(min(x0, x1), x2) - reach), 0)
+        bx1 = min(_last_centre(max(max(x0, x1), x2) + reach), width - 1)
+        if bx0 > bx1:
+            continue
+        by0 = max(_first_centre(min(min(y0, y1), y2) - reach), 0)
+        by1 = min(_last_centre(max(max(y0, y1), y2) + reach), height - 1)
+        if by0 > by1:
+            continue
+        src_out[n] = t
+        tri_out[n, 0], tri_out[n, 1], tri_out[n, 2] = i0, i1, i2
+        x_out[n, 0], x_out[n, 1], x_out[n, 2] = x0, x1, x2
+        y_out[n, 0], y_out[n, 1], y_out[n, 2] = y0, y1, y2
+        area2_out[n] = abs(area2)
+        bbox_out[n, 0], bbox_out[n, 1], bbox_out[n, 2], bbox_out[n, 3] = bx0, bx1, by0, by1
+        delta_out_px[n] = delta
+        flags_out[n] = (FRONT if front else 0) | (SURE_FACING if sure_facing else 0) | (WIDE if wide else 0)
+        n += 1
+    shared_edges(back, n_back, x_out, y_out, flags_out, n, shared_out)
+    return n
+
+
+@njit(cache=True, error_model="numpy")
+def shared_edges(back, n_back, x, y, flags, n, shared):
+    """Twin of ``tolerance._shared_edges``: ``shared[t, i]`` for the first ``n`` triangles
+    (``x``, ``y`` (T, 3) int64 corners): edge ``i`` of a triangle of sure facing is, by its
+    64-bit key, among ``back[:n_back]`` (every kept triangle of sure facing's edges run the
+    other way, whether or not its box holds a centre)."""
+    table, has_zero = _key_table(back, n_back)
+    for t in range(n):
+        for i in range(3):
+            if flags[t] & SURE_FACING:
+                s, e = (i + 1) % 3, (i + 2) % 3
+                shared[t, i] = _in_table(table, has_zero, _edge_key(x[t, s], y[t, s], x[t, e], y[t, e]))
+            else:
+                shared[t, i] = False
+
+
+@njit(cache=True, inline="always")
+def _row_span(a, b, c, bias, x0, x1, py):
+    """``raster._row_columns`` for one row of one triangle: the first and last column whose
+    centre every edge admits (``E + bias >= 0``), within ``x0 .. x1``."""
+    first, last = x0, x1
+    cy = py * ONE + HALF
+    for i in range(3):
+        need = -(b[i] * cy + c[i] + bias[i] + a[i] * HALF)
+        q = a[i] * ONE
+        if q > 0:
+            first = max(first, -((-need) // q))
+        elif q < 0:
+            last = min(last, need // q)
+        elif need > 0:
+            first = max(first, x1 + 1)
+    return first, last
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def tolerant_fragments(x, y, tri, area2, bbox, delta, flags, shared, z_win, n, width, delta_in, interp_reach,
+                       depth_slack, a_out, b_out, reach_out, z_slack_out):
+    """Twin of ``tolerance._fragments``' per-draw work (``setup.edge_coefficients`` with
+    llvmpipe's tie rule, the slack, ``raster.rasterize`` with it, ``sure`` and ``blocks``,
+    the window depth) for the first ``n`` triangles that :func:`uncertain_triangles` wrote.
+
+    Writes per triangle ``a_out``, ``b_out`` (T, 3) int64 (edge coefficients),
+    ``reach_out`` (the attribute planes' reach, fixed point) and ``z_slack_out`` float64.
+    Returns the fragments ``(ftri (F,) int64, pix (F,) int64, edge (F, 3) int64, sure (F,)
+    bool, blocks (F,) bool, z (F,) float64)``, in the definition's order.
+    """
+    c_all = np.empty((n, 3), np.int64)
+    bias_all = np.empty((n, 3), np.int64)
+    slack_all = np.empty((n, 3), np.int64)
+    total = 0
+    for t in range(n):
+        for i in range(3):  # edge i runs from corner i+1 to corner i+2
+            s, e = (i + 1) % 3, (i + 2) % 3
+            dx, dy = x[t, e] - x[t, s], y[t, e] - y[t, s]
+            a_out[t, i], b_out[t, i] = -dy, dx
+            c_all[t, i] = dy * x[t, s] - dx * y[t, s]
+            owns = dy < 0 or (dy == 0 and dx < 0)
+            slack = np.int64(np.ceil(3 * delta[t] * (abs(-dy) + abs(dx))))
+            slack_all[t, i] = slack
+            bias_all[t, i] = (1 if owns else 0) - 1 + slack
+        reach_out[t] = interp_reach + (delta[t] - delta_in)
+        z0, z1, z2 = np.float64(z_win[tri[t, 0]]), np.float64(z_win[tri[t, 1]]), np.float64(z_win[tri[t, 2]])
+        za = a_out[t, 0] * z0 + a_out[t, 1] * z1 + a_out[t, 2] * z2
+        zb = b_out[t, 0] * z0 + b_out[t, 1] * z1 + b_out[t, 2] * z2
+        grad = (abs(za) + abs(zb)) / area2[t]
+        z_slack_out[t] = depth_slack + 2 * delta[t] * grad
+        for py in range(bbox[t, 2], bbox[t, 3] + 1):
+            first, last = _row_span(a_out[t], b_out[t], c_all[t], bias_all[t], bbox[t, 0], bbox[t, 1], py)
+            if last >= first:
+                total += last - first + 1
+    ftri = np.empty(total, np.int64)
+    pix = np.empty(total, np.int64)
+    edge = np.empty((total, 3), np.int64)
+    sure = np.empty(total, np.bool_)
+    blocks = np.empty(total, np.bool_)
+    z = np.empty(total, np.float64)
+    f = 0
+    for t in range(n):
+        a, b, c = a_out[t], b_out[t], c_all[t]
+        sure_facing = (flags[t] & SURE_FACING) != 0
+        area = np.float64(area2[t])
+        z0, z1, z2 = z_win[tri[t, 0]], z_win[tri[t, 1]], z_win[tri[t, 2]]
+        for py in range(bbox[t, 2], bbox[t, 3] + 1):
+            first, last = _row_span(a, b, c, bias_all[t], bbox[t, 0], bbox[t, 1], py)
+            cy = py * ONE + HALF
+            for px in range(first, last + 1):
+                cx = px * ONE + HALF
+                inside, n_near, near_unshared = True, 0, False
+                for i in range(3):
+                    ei = a[i] * cx + b[i] * cy + c[i]
+                    edge[f, i] = ei
+                    inside = inside and ei >= 0
+                    if not ei - slack_all[t, i] > 0:  # near edge i
+                        n_near += 1
+                        near_unshared = near_unshared or not shared[t, i]
+                ftri[f] = t
+                pix[f] = py * width + px
+                s = sure_facing and n_near == 0
+                sure[f] = s
+                blocks[f] = s or (sure_facing and inside and n_near == 1 and not near_unshared)
+                b0, b1, b2 = edge[f, 0] / area, edge[f, 1] / area, edge[f, 2] / area
+                z[f] = b0 * np.float64(z0) + b1 * np.float64(z1) + b2 * np.float64(z2)
+                f += 1
+    return ftri, pix, edge, sure, blocks, z
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def pass1_blockers(ftri, pix, sure, blocks, z, z_slack, seq, depth_test, paired, blocker_z, farthest_z, blocker_s,
+                   farthest_s):
+    """Twin of ``compute_tolerance``'s pass 1 on one draw's fragments: ``paired`` where a
+    pair of neighbours must draw, the nearest sure and farthest unsure key per pixel
+    (depth test: ``z + z_slack``, into ``blocker_z`` / ``farthest_z``; else the submission
+    index ``seq``, latest sure and earliest unsure, into ``blocker_s`` / ``farthest_s``)."""
+    for f in range(pix.shape[0]):
+        p, t = pix[f], ftri[f]
+        if blocks[f] and not sure[f]:
+            paired[p] = True
+        if depth_test:
+            key = z[f] + z_slack[t]
+            if sure[f]:
+                blocker_z[p] = _np_minimum(blocker_z[p], key)
+            else:
+                farthest_z[p] = _np_maximum(farthest_z[p], key)
+        else:
+            key_s = seq[t]
+            if sure[f]:
+                blocker_s[p] = max(blocker_s[p], key_s)
+            else:
+                farthest_s[p] = min(farthest_s[p], key_s)
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def candidates(ftri, pix, z, z_slack, seq, depth_test, blocker_z, blocker_s):
+    """Twin of ``compute_tolerance``'s pass-2 selection: ``(C,) int64`` indices of the
+    fragments that the blocker does not certainly hide, in order."""
+    out = np.empty(pix.shape[0], np.int64)
+    n = 0
+    for f in range(pix.shape[0]):
+        t = ftri[f]
+        if depth_test:
+            keep = z[f] - z_slack[t] <= blocker_z[pix[f]]
+        else:
+            keep = seq[t] >= blocker_s[pix[f]]
+        if keep:
+            out[n] = f
+            n += 1
+    return out[:n]
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def pass2_accumulate(pix, sure, umin, umax, interp, edge_flag, lo, hi, reason, n_sure):
+    """Twin of ``compute_tolerance``'s pass-2 accumulation for candidates ``pix`` (C,)
+    int64 with ``sure`` (C,) bool and codes ``umin``, ``umax`` (C, 3) float64: ``lo`` /
+    ``hi`` (N, 3) float64 spans, ``reason`` (N,) uint8 (``interp``, ``edge_flag``: the
+    INTERP and EDGE bits), ``n_sure`` (N,) int32."""
+    for k in range(pix.shape[0]):
+        p = pix[k]
+        spread = False
+        for ch in range(3):
+            lo[p, ch] = _np_minimum(lo[p, ch], umin[k, ch])
+            hi[p, ch] = _np_maximum(hi[p, ch], umax[k, ch])
+            spread = spread or umax[k, ch] - umin[k, ch] > 0.5
+        if spread:
+            reason[p] |= interp
+        if sure[k]:
+            n_sure[p] += 1
+        else:
+            reason[p] |= edge_flag
+
+
+KERNELS = (uncertain_triangles, tolerant_fragments, pass1_blockers, candidates, pass2_accumulate)
