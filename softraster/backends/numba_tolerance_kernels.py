@@ -22,6 +22,7 @@ import numpy as np
 from numba import njit
 
 from ..pipeline.setup import HALF, ONE, SUBPIXEL_BITS
+from .numba_kernels import np_maximum
 
 #: flag bits of :func:`uncertain_triangles`' ``flags``
 FRONT, SURE_FACING, WIDE = 1, 2, 4
@@ -35,14 +36,6 @@ _EMPTY = np.uint64(0)
 def _np_minimum(a, b):
     """``np.minimum(a, b)`` for scalars (NaN propagates; of equal values, the second)."""
     if a < b or a != a:
-        return a
-    return b
-
-
-@njit(cache=True, inline="always")
-def _np_maximum(a, b):
-    """``np.maximum(a, b)`` for scalars (NaN propagates; of equal values, the second)."""
-    if a > b or a != a:
         return a
     return b
 
@@ -301,7 +294,7 @@ def pass1_blockers(ftri, pix, sure, blocks, z, z_slack, seq, depth_test, paired,
             if sure[f]:
                 blocker_z[p] = _np_minimum(blocker_z[p], key)
             else:
-                farthest_z[p] = _np_maximum(farthest_z[p], key)
+                farthest_z[p] = np_maximum(farthest_z[p], key)
         else:
             key_s = seq[t]
             if sure[f]:
@@ -339,7 +332,7 @@ def pass2_accumulate(pix, sure, umin, umax, interp, edge_flag, lo, hi, reason, n
         spread = False
         for ch in range(3):
             lo[p, ch] = _np_minimum(lo[p, ch], umin[k, ch])
-            hi[p, ch] = _np_maximum(hi[p, ch], umax[k, ch])
+            hi[p, ch] = np_maximum(hi[p, ch], umax[k, ch])
             spread = spread or umax[k, ch] - umin[k, ch] > 0.5
         if spread:
             reason[p] |= interp

@@ -12,6 +12,7 @@ A test takes the ``softraster_check`` fixture::
     --softraster-baseline-dir=DIR   where stored references live (default: baseline/ beside each test file)
     --softraster-results-dir=DIR    this session's reports (default: ROOTDIR/.softraster-results)
     --softraster-summary=html,json  one page / file for the session with every check
+    --softraster-backend=numpy      references and bounds by the NumPy definition (default: numba, the same bits)
 
 The work is done by :class:`softraster.testing.session.CheckSession`; this module wires it
 to pytest: the options, the session's start and end, the test now running, the fixture, and a
@@ -44,6 +45,9 @@ def pytest_addoption(parser):
     group.addoption("--softraster-results-dir", metavar="DIR", type=Path,
                     help=f"this session's results: one folder per failing check with its report, thumbnails and the "
                     f"summary; replaced at each session start (default: ROOTDIR/{RESULTS_DIR})")  # fmt: skip
+    group.addoption("--softraster-backend", choices=("numba", "numpy"), default="numba",
+                    help="renders references and their bounds: numba (default: the same bits as the NumPy "
+                    "definition, compiled) or numpy (the definition itself, slower)")  # fmt: skip
     group.addoption("--softraster-summary", metavar="FORMATS", default="",
                     help="write summary.html and/or summary.json into the results folder: every check with its "
                     "status, counts, thumbnails and a link to its report (html, json or html,json)")  # fmt: skip
@@ -58,7 +62,7 @@ def pytest_configure(config):
     except ValueError as exc:
         raise pytest.UsageError(str(exc)) from None
     session = CheckSession(config.rootpath, opt.softraster_results_dir or config.rootpath / RESULTS_DIR,
-                           opt.softraster_baseline_dir, opt.softraster_generate, formats)
+                           opt.softraster_baseline_dir, opt.softraster_generate, formats, opt.softraster_backend)
     config.stash[_SESSION] = session
     reference._SESSIONS.append(session)
 

@@ -148,11 +148,12 @@ def failure_message(label: str, result: CrosscheckResult, report: Path | None, c
     return "\n".join(lines)
 
 
-def render_reference(scene: Scene, subpixel_bits: int):
-    """The reference frame of ``scene`` with its bounds (``frame.tolerance``), by the NumPy definition."""
+def render_reference(scene: Scene, subpixel_bits: int, backend: str = "numba"):
+    """The reference frame of ``scene`` with its bounds (``frame.tolerance``), by ``backend``:
+    ``"numba"`` (the same bits as the NumPy definition, compiled) or ``"numpy"`` (the definition)."""
     from ..render import render  # looked up at each call, so that a test can count the calls
 
-    return render(scene, "numpy", tolerance=subpixel_bits)
+    return render(scene, backend, tolerance=subpixel_bits)
 
 
 def assert_matches_reference(image, scene, subpixel_bits: int = 8, report_dir=None, max_unexplained: int = 0, *,

@@ -101,8 +101,10 @@ class CheckSession:
         Summary files to write at :meth:`finish` (thumbnails are made only when asked).
     """
 
-    def __init__(self, rootdir, results_dir, baseline_dir=None, generate: bool = False, summary=()):
+    def __init__(self, rootdir, results_dir, baseline_dir=None, generate: bool = False, summary=(),
+                 backend: str = "numba"):
         self.rootdir = Path(rootdir)
+        self.backend = backend  # renders references and their bounds: "numba" (the same bits) or "numpy"
         self.results_dir = Path(results_dir)
         self.baseline_dir = Path(baseline_dir) if baseline_dir is not None else None
         self.generate = generate
@@ -185,7 +187,7 @@ class CheckSession:
 
         stem = self.baseline_stem(path, nodeid, name)
         if examples:  # hypothesis draws a new scene each time: nothing to store
-            reference, how, note = render_reference(scene, subpixel_bits), EXAMPLE, ""
+            reference, how, note = render_reference(scene, subpixel_bits, self.backend), EXAMPLE, ""
         else:
             reference, how, note = self._reference(stem, scene, scene_sha256(scene, self._meshes), subpixel_bits, label)
         result = crosscheck(scene, other, other_name=other_name, subpixel_bits=subpixel_bits, reference=reference,
@@ -253,16 +255,16 @@ class CheckSession:
         from .baseline import StaleBaseline, load_baseline, save_baseline
 
         if self.generate:
-            frame = render_reference(scene, subpixel_bits)
+            frame = render_reference(scene, subpixel_bits, self.backend)
             save_baseline(stem, frame.color, frame.covered, frame.tolerance, scene_hash=digest, version=__version__,
                           label=label, renderer=frame.renderer)
             return frame, GENERATED, ""
         try:
             stored = load_baseline(stem, scene_hash=digest, version=__version__, subpixel_bits=subpixel_bits)
         except StaleBaseline as exc:
-            return render_reference(scene, subpixel_bits), STALE, str(exc)
+            return render_reference(scene, subpixel_bits, self.backend), STALE, str(exc)
         if stored is None:
-            return render_reference(scene, subpixel_bits), RENDERED, ""
+            return render_reference(scene, subpixel_bits, self.backend), RENDERED, ""
         return stored, STORED, ""
 
     def _link(self, path: Path) -> str:
