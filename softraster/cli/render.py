@@ -14,7 +14,8 @@ import numpy as np
 from ..backends import BACKENDS
 from ..figures import FIGURES, MODES, SHEETS, figure_scene
 from ..scene import SHADINGS, Draw, Scene
-from ._args import plural, side
+from ..wording import plural
+from ._args import side
 from ._output import RULE_FILES, check_new_files, exit_status_help
 
 
@@ -121,6 +122,15 @@ def resolve_scene(args) -> Job:
     if args.shading:
         job.views = [(v, _with_shading(s, args.shading)) for v, s in job.views]
     return job
+
+
+def render_with_gl(scene: Scene) -> tuple[np.ndarray, str]:
+    """What ``--against gl`` checks (crosscheck, explain): ``scene`` rendered by the GL backend
+    here, as its ``(H, W, 3) uint8`` colour and the GL renderer string that made it."""
+    from ..render import render
+
+    frame = render(scene, "gl")
+    return frame.color, frame.renderer
 
 
 def _figure(name: str, args) -> Scene:
