@@ -64,10 +64,15 @@ def load_bases(manifest) -> dict:
     return bases
 
 
-def scene_digests(manifest, bases: dict) -> dict:
-    """id -> :func:`~softraster.digest.scene_sha256` of each entry's scene."""
+def entry_scenes(manifest, bases: dict) -> dict:
+    """id -> each entry's scene, built from its base (:func:`~softraster.batch.task.entry_scene`)."""
+    return {e.id: entry_scene(bases[e.source].scene(), e) for e in manifest.entries}
+
+
+def scene_digests(scenes: dict) -> dict:
+    """id -> :func:`~softraster.digest.scene_sha256` of each scene of :func:`entry_scenes`."""
     memo: dict = {}  # each mesh hashed once, however many entries draw it
-    return {e.id: scene_sha256(entry_scene(bases[e.source].scene(), e), memo) for e in manifest.entries}
+    return {i: scene_sha256(scene, memo) for i, scene in scenes.items()}
 
 
 @dataclass
@@ -136,7 +141,7 @@ def render_corpus(manifest, out_dir, executor, options: Options | None = None, f
     options = options or Options()
     out = Path(out_dir)
     bases = load_bases(manifest)  # scene files checked before the folder is touched
-    digests = scene_digests(manifest, bases)
+    digests = scene_digests(entry_scenes(manifest, bases))
     _prepare_folder(out, force)
     index = out / INDEX
     old = _read_index(index, force)
@@ -204,20 +209,21 @@ class CheckOutcome:
 def _gpu_image(entry, scene, gpu_dir: Path):
     """``(png bytes, None)`` or ``(None, (status, message))`` for ``gpu_dir/<id>.png``.
 
-    The file is read once, as a regular file, and its bytes decoded with ``load_image``'s
-    checks (8 bits per channel, the pixel limit): the worker decodes the same bytes."""
-    from ..compare import decode_image
+    The file is read once, as a regular file, and its header checked as ``load_image``
+    checks it (8 bits per channel, the pixel limit) and for the entry's size; the pixels are
+    decoded where they are compared, on the worker (which reports data that do not decode)."""
+    from ..compare import picture_size
 
     path = gpu_dir / f"{entry.id}.png"
     try:
         data = read_input(path, "image")
-        image = decode_image(data, str(path))
+        width, height = picture_size(data, str(path))
     except FileNotFoundError:
         return None, ("missing", f"no image {path.name} in {gpu_dir}")
     except (OSError, SoftrasterError) as exc:
         return None, ("unreadable", str(exc))
-    if image.shape[:2] != (scene.height, scene.width):
-        return None, ("unreadable", f"{path.name} is {image.shape[1]}x{image.shape[0]}, "
+    if (height, width) != (scene.height, scene.width):
+        return None, ("unreadable", f"{path.name} is {width}x{height}, "
                                     f"the entry is {scene.width}x{scene.height}")
     return data, None
 
@@ -260,10 +266,11 @@ def check_corpus(manifest, gpu_dir, report_dir, executor, options: Options | Non
     if corpus is not None and not Path(corpus).is_dir():
         raise FileNotFoundError(f"--corpus {corpus}: no such folder")
     bases = load_bases(manifest)
-    digests = scene_digests(manifest, bases) if corpus is not None else {}
+    scenes = entry_scenes(manifest, bases)
+    digests = scene_digests(scenes) if corpus is not None else {}
     rows, tasks = {}, []
     for entry in manifest.entries:
-        scene = entry_scene(bases[entry.source].scene(), entry)
+        scene = scenes[entry.id]
         row = {"id": entry.id, "parameters": entry.to_dict(), "image": str(gpu_dir / f"{entry.id}.png")}
         data, problem = _gpu_image(entry, scene, gpu_dir)
         if problem:
@@ -280,6 +287,9 @@ def check_corpus(manifest, gpu_dir, report_dir, executor, options: Options | Non
             row = rows[tasks[i][0].id]
             if isinstance(value, BaseException):
                 row.update(status="error", message=f"{type(value).__name__}: {value}")
+            elif value.unreadable:  # its pixels did not decode
+                del row["reference"]
+                row.update(status="unreadable", message=value.summary)
             else:
                 row.update(status="ok" if value.ok else "FAIL", message=value.summary, counts=value.counts,
                            unexplained=value.counts["unexplained"], differing=_differing(value.counts),
