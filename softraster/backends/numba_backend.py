@@ -52,16 +52,22 @@ from . import numba_kernels as K
 F32 = np.float32
 #: Pixel rows per band, as a power of two; bands are dealt to the threads in turn.
 BAND_SHIFT = 3
+#: Ranges per thread a parallel region is cut into (:func:`_in_threads`), at most.
+BLOCKS_PER_THREAD = 4
 #: Vertices / triangles per parallel work item, at least.
 MIN_CHUNK = 4096
 #: Vertex (and triangle) scratch entries a batch of draws may use: 12 bytes per vertex and
 #: 8 per triangle, at most 80 MiB in all.
 BATCH_VERTICES = 1 << 22
-#: Frames with less work than this (vertices + triangles + pixels / 4) run on one thread:
+#: Frames with less work than this (vertices + triangles + pixels) run on one thread:
 #: a parallel region costs more than it saves there (and much more when the cores are busy).
 SMALL_WORK = 1 << 18
-#: Batches that keep fewer triangles than this are rasterized and shaded on one thread.
+#: Batches that keep fewer triangles than this, whose pixel-centre boxes hold fewer pixels
+#: than ``SMALL_RASTER_PIXELS`` in all, are rasterized and shaded on one thread.
 SMALL_RASTER = 1 << 15
+SMALL_RASTER_PIXELS = 1 << 14
+#: The output stage runs on one thread where triangles wrote fewer pixels than this.
+SMALL_OUTPUT = 1 << 14
 RENDERER = "softraster numba"
 _SRGB_BUCKETS = K.srgb_buckets(output.SRGB_THRESHOLDS)
 
@@ -152,7 +158,7 @@ class _Frame:
         color = _filled((h, w), np.uint8, output.encode(clear_linear, scene.srgb)).reshape(h * w, 3)
         n = touched.shape[0]
         linear, primitive, key = np.empty((n, 3), F32), np.empty(n, np.int64), np.empty(n, np.uint64)
-        _in_threads(self.n_groups, n, K.finish_pixels, touched, pb.linear, pb.linear.view(np.uint32), pb.primitive, pb.key, pb.stamp,
+        _in_threads(self.n_groups if n >= SMALL_OUTPUT else 1, n, K.finish_pixels, touched, pb.linear, pb.linear.view(np.uint32), pb.primitive, pb.key, pb.stamp,
                         bool(scene.srgb), *_SRGB_BUCKETS, color, linear, primitive, key)
         _give_back(pb)
         self.pixels = None
@@ -206,7 +212,9 @@ class _Scratch:
             pos = mesh.positions
             columns = tuple(np.ascontiguousarray(pos[:, i]) for i in range(3))
             indices = mesh.indices if mesh.is_indexed else np.arange(mesh.vertex_count, dtype=np.uint32)
-            bounds = (pos.min(axis=0), pos.max(axis=0)) if pos.shape[0] else None
+            # (render.mesh_bounds, from the contiguous columns: a reduction along the rows of an
+            # (N, 3) array is some 20 times slower; the box only decides which draws to skip)
+            bounds = (np.array([c.min() for c in columns]), np.array([c.max() for c in columns])) if pos.shape[0] else None
             entry = self._meshes[id(mesh)] = (mesh, columns, indices, bounds)
         return entry[1:]
 
@@ -289,9 +297,12 @@ def thread_count() -> int:
 
 
 def _in_threads(n_threads: int, n_items: int, kernel, *args) -> None:
-    """``kernel(lo, hi, *args)`` on ``n_threads`` even ranges of ``range(n_items)`` at once:
-    the calling thread does the first, a pool's threads the others (the kernels release the
-    GIL and write disjoint outputs)."""
+    """``kernel(lo, hi, *args)`` on ranges of ``range(n_items)``, on up to ``n_threads``
+    threads at once: the calling thread and a pool's threads take the next of (at most
+    ``BLOCKS_PER_THREAD`` per thread) even ranges until none is left, so that a thread the OS
+    has not yet run (the cores busy with other processes) leaves its ranges to the others:
+    the calling thread cancels the pool's tasks that have not started by the time it runs
+    out of work. (The kernels release the GIL and write disjoint outputs.)"""
     n = min(n_threads, n_items)
     if n <= 1:
         kernel(0, n_items, *args)
@@ -301,18 +312,36 @@ def _in_threads(n_threads: int, n_items: int, kernel, *args) -> None:
         if _EXECUTOR is None or _EXECUTOR._max_workers < n - 1:
             _EXECUTOR = ThreadPoolExecutor(max_workers=n - 1, thread_name_prefix="softraster-numba")
         executor = _EXECUTOR
-    cuts = [n_items * k // n for k in range(n + 1)]
-    others = [executor.submit(kernel, cuts[k], cuts[k + 1], *args) for k in range(1, n)]
+    n_blocks = min(n_items, BLOCKS_PER_THREAD * n)
+    cuts = [n_items * k // n_blocks for k in range(n_blocks + 1)]
+    blocks = iter(range(n_blocks))  # (next() on it is atomic under the GIL)
+
+    def work():
+        for k in blocks:
+            kernel(cuts[k], cuts[k + 1], *args)
+
+    others = [executor.submit(work) for _ in range(n - 1)]
     try:
-        kernel(cuts[0], cuts[1], *args)
+        work()
     finally:
+        for f in others:
+            f.cancel()
         wait(others)
     for f in others:
-        f.result()  # (raises what a thread raised)
+        if not f.cancelled():
+            f.result()  # (raises what a thread raised)
 
 
 def _n_chunks(n_items: int, n_work: int) -> int:
     return int(max(1, min(4 * n_work, n_items // MIN_CHUNK)))
+
+
+def tolerance(scene: Scene, subpixel_bits: int = 8):
+    """The bounds of ``scene`` (:class:`~softraster.tolerance.Tolerance`), bit for bit
+    :func:`softraster.tolerance.compute_tolerance`'s (:mod:`.numba_tolerance`)."""
+    from .numba_tolerance import tolerance as numba_tolerance
+
+    return numba_tolerance(scene, subpixel_bits)
 
 
 def render(scene: Scene, progress=None, timer=None, **_options) -> Frame:
@@ -328,7 +357,7 @@ def render(scene: Scene, progress=None, timer=None, **_options) -> Frame:
     _say_if_compiling(K.KERNELS)
     timer = NO_TIMER if timer is None else timer
     offsets = draw_offsets(scene)
-    work = scene.width * scene.height // 4 + sum(d.mesh.vertex_count + d.mesh.triangle_count for d in scene.draws)
+    work = scene.width * scene.height + sum(d.mesh.vertex_count + d.mesh.triangle_count for d in scene.draws)
     n_groups = 1 if work < SMALL_WORK else thread_count()
     return _render(scene, progress, timer, offsets, n_groups)
 
@@ -415,9 +444,10 @@ def _render_batch(scene, batch, batch_id, view, fb, scratch, n_groups, timer):
         n_chunks = _n_chunks(n_tri, per_draw)
         rec_count = np.zeros((n_draws, n_chunks), np.int64)
         cross_count = np.zeros((n_draws, n_chunks), np.int64)
+        box_area = np.zeros((n_draws, n_chunks), np.int64)
         _in_threads(n_groups, n_draws * n_chunks, K.setup_triangles, indices, n_tri, scratch.xy, scratch.key, px, py,
-                    pz, mats, view.view, scene.cull_back_faces, n_chunks, scratch.rec, rec_count, scratch.crossing,
-                    cross_count)
+                    pz, mats, view.view, scene.cull_back_faces, width, height, n_chunks, scratch.rec, rec_count,
+                    scratch.crossing, cross_count, box_area)
         normal_mats = np.ascontiguousarray(np.array(batch.normal_mats, F32))
         pieces, piece_start = _EMPTY_PIECES, np.zeros(n_draws + 1, np.int64)
         extra_var, extra_depth = _EMPTY_VAR, _EMPTY_DEPTH
@@ -427,7 +457,7 @@ def _render_batch(scene, batch, batch_id, view, fb, scratch, n_groups, timer):
 
     # a few small triangles (the roll: some thousands a batch) are rasterized on one thread
     n_records = int(rec_count.sum()) + pieces.shape[0]
-    serial = n_groups > 1 and n_records < SMALL_RASTER
+    serial = n_groups > 1 and n_records < SMALL_RASTER and int(box_area.sum()) < SMALL_RASTER_PIXELS
     won_start, won_count = (fb.won_start_1, fb.won_count_1) if serial else (fb.won_start, fb.won_count)
     pb = fb.pixels
     n_raster = won_start.shape[0]

@@ -12,6 +12,7 @@ A test takes the ``softraster_check`` fixture::
     --softraster-baseline-dir=DIR   where stored references live (default: baseline/ beside each test file)
     --softraster-results-dir=DIR    this session's reports (default: ROOTDIR/.softraster-results)
     --softraster-summary=html,json  one page / file for the session with every check
+    --softraster-backend=numpy      references and bounds by the NumPy definition (default: numba, the same bits)
     --softraster-strict             a missing or stale stored reference fails its check
                                     (or, in an ini file: softraster_strict = true)
 
@@ -52,6 +53,9 @@ def pytest_addoption(parser):
                     "committed. Also the ini setting softraster_strict")  # fmt: skip
     parser.addini("softraster_strict", type="bool", default=False,
                   help="softraster: fail a check whose stored reference is missing or stale (as --softraster-strict)")
+    group.addoption("--softraster-backend", choices=("numba", "numpy"), default="numba",
+                    help="renders references and their bounds: numba (default: the same bits as the NumPy "
+                    "definition, compiled) or numpy (the definition itself, slower)")  # fmt: skip
     group.addoption("--softraster-summary", metavar="FORMATS", default="",
                     help="write summary.html and/or summary.json into the results folder: every check with its "
                     "status, counts, thumbnails and a link to its report (html, json or html,json)")  # fmt: skip
@@ -66,7 +70,7 @@ def pytest_configure(config):
     except ValueError as exc:
         raise pytest.UsageError(str(exc)) from None
     session = CheckSession(config.rootpath, opt.softraster_results_dir or config.rootpath / RESULTS_DIR,
-                           opt.softraster_baseline_dir, opt.softraster_generate, formats,
+                           opt.softraster_baseline_dir, opt.softraster_generate, formats, opt.softraster_backend,
                            strict=opt.softraster_strict or config.getini("softraster_strict"))
     config.stash[_SESSION] = session
     reference._SESSIONS.append(session)
