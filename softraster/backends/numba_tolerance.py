@@ -27,9 +27,10 @@ from types import SimpleNamespace
 import numpy as np
 
 from .. import tolerance as T
-from ..pipeline import raster, setup
+from ..pipeline import output, raster, setup
 from ..pipeline.render import draw_geometry, draw_offsets, draw_outside_frustum, mesh_bounds
 from ..scene import Scene
+from . import numba_backend
 from . import numba_tolerance_kernels as K
 
 
@@ -76,8 +77,14 @@ class _Corners:
 
 def tolerance(scene: Scene, subpixel_bits: int = 8) -> T.Tolerance:
     """Per-pixel admissible colour bounds of ``scene``, bit for bit those of
-    :func:`softraster.tolerance.compute_tolerance` (whole frame)."""
+    :func:`softraster.tolerance.compute_tolerance` (whole frame).
+
+    Draws are worked on by the backend's threads (:func:`~.numba_backend.thread_count`; one
+    for a small frame), a range of draws each: their fragments, then their candidates' codes;
+    the per-pixel reductions run on the calling thread, draw after draw, in order.
+    """
     margin_px = T._margin_px(subpixel_bits)  # validates
+    numba_backend._say_if_compiling(K.KERNELS)
     w, h = scene.width, scene.height
     n = w * h
     depth_test = bool(scene.depth_test)
@@ -86,30 +93,54 @@ def tolerance(scene: Scene, subpixel_bits: int = 8) -> T.Tolerance:
     blocker_z, farthest_z = (blocker, farthest) if depth_test else (none_z, none_z)
     blocker_s, farthest_s = (none_s, none_s) if depth_test else (blocker, farthest)
     offsets = draw_offsets(scene)
-    bounds, kept = {}, []
+    bounds, todo = {}, []
     for d, draw in enumerate(scene.draws):
         if id(draw.mesh) not in bounds:  # (the roll draws one mesh 400 times)
             bounds[id(draw.mesh)] = mesh_bounds(draw.mesh)
-        if draw_outside_frustum(scene, draw, bounds[id(draw.mesh)]):
-            continue
-        fr = _draw_fragments(scene, draw, int(offsets[d]), margin_px)
-        if fr is None:
-            continue
+        if not draw_outside_frustum(scene, draw, bounds[id(draw.mesh)]):
+            todo.append((draw, int(offsets[d])))
+    work = n // 4 + sum(draw.mesh.vertex_count + draw.mesh.triangle_count for draw, _ in todo)
+    n_threads = 1 if work < numba_backend.SMALL_WORK else numba_backend.thread_count()
+
+    kept = [None] * len(todo)
+
+    def fragments(lo_draw, hi_draw):
+        for k in range(lo_draw, hi_draw):
+            kept[k] = _draw_fragments(scene, *todo[k], margin_px)
+
+    numba_backend._in_threads(n_threads, len(todo), fragments)
+    kept = [fr for fr in kept if fr is not None]
+    for fr in kept:
         K.pass1_blockers(fr.ftri, fr.pix, fr.sure, fr.blocks, fr.z, fr.z_slack, fr.tris.seq, depth_test, paired,
                          blocker_z, farthest_z, blocker_s, farthest_s)
         fr.blocks = None  # (pass 2 does not read it)
-        kept.append(fr)
     T._resolve_pairs(blocker, farthest, paired, depth_test)
 
+    shaded = [None] * len(kept)
+
+    def shade(lo_draw, hi_draw):
+        for k in range(lo_draw, hi_draw):
+            fr = kept[k]
+            cand = K.candidates(fr.ftri, fr.pix, fr.z, fr.z_slack, fr.tris.seq, depth_test, blocker_z, blocker_s)
+            if cand.size:
+                shaded[k] = (fr.pix[cand], fr.sure[cand], *_code_range(scene, fr, cand, subpixel_bits))
+
+    numba_backend._in_threads(n_threads, len(kept), shade)
     lo, hi, reason, n_sure = T._pass2_buffers(n)
-    for fr in kept:
-        cand = K.candidates(fr.ftri, fr.pix, fr.z, fr.z_slack, fr.tris.seq, depth_test, blocker_z, blocker_s)
-        if cand.size == 0:
-            continue
-        umin, umax = _code_range(scene, fr, cand, subpixel_bits)
-        K.pass2_accumulate(fr.pix[cand], fr.sure[cand], umin, umax, np.uint8(T.INTERP), np.uint8(T.EDGE), lo, hi,
-                           reason, n_sure)
-    return T._finish(scene, blocker, lo, hi, reason, n_sure, (h, w), subpixel_bits)
+    for item in shaded:
+        if item is not None:
+            K.pass2_accumulate(*item, np.uint8(T.INTERP), np.uint8(T.EDGE), lo, hi, reason, n_sure)
+    return _finish(scene, depth_test, blocker_z, blocker_s, lo, hi, reason, n_sure, subpixel_bits)
+
+
+def _finish(scene, depth_test, blocker_z, blocker_s, lo, hi, reason, n_sure, subpixel_bits) -> T.Tolerance:
+    """``tolerance._finish``, compiled: the depth reason, the clear colour, the rounding."""
+    h, w = scene.height, scene.width
+    clear = output.exact_codes(output.clamp01(scene.clear_color)[None], scene.srgb)[0]
+    lower, upper = np.empty((h * w, 3), np.uint8), np.empty((h * w, 3), np.uint8)
+    K.finish_bounds(0, h * w, lo, hi, reason, n_sure, depth_test, blocker_z, blocker_s, clear, np.uint8(T.DEPTH),
+                    T.ROUNDING_CODES + T.ARITHMETIC_CODES, lower, upper)
+    return T.Tolerance(lower.reshape(h, w, 3), upper.reshape(h, w, 3), reason.reshape(h, w), subpixel_bits)
 
 
 def _draw_fragments(scene: Scene, draw, first_seq: int, margin_px: float):
@@ -139,8 +170,8 @@ def _draw_fragments(scene: Scene, draw, first_seq: int, margin_px: float):
         scene.width, margin_px * setup.ONE, T.INTERP_REACH_STEPS, T.DEPTH_SLACK, a, b, reach, z_slack)
     if pix.size == 0:
         return None
-    used, local = np.unique(tri_out[:n], return_inverse=True)
-    tris = setup.Triangles(local.reshape(n, 3), geom.seq[src[:n]], x_out[:n], y_out[:n], area2[:n], bbox[:n])
+    used, local = K.used_corners(tri_out, n, win.x_fix.shape[0])
+    tris = setup.Triangles(local, geom.seq[src[:n]], x_out[:n], y_out[:n], area2[:n], bbox[:n])
     return _DrawFragments(draw, _Corners(geom, used), tris, a, b, reach, z_slack, ftri, pix, edge, sure, blocks, z)
 
 

@@ -9,8 +9,8 @@ every per-pixel reduction sees them in the same order.
 
 One draw's triangles at a time: :func:`uncertain_triangles` sets up the tolerant pass
 (the cheap test first: a triangle whose widened box holds no pixel centre costs its corner
-loads, its area and, when its facing is sure, its three edges' keys for
-:func:`shared_edges`), :func:`tolerant_fragments` rasterizes them with their slack. The
+loads, its area and, when its facing is sure, its three edges' keys, streamed past the
+few that :func:`shared_edges` asks about), :func:`tolerant_fragments` rasterizes them with their slack. The
 passes then run on the stored fragments (:func:`pass1_blockers`, :func:`candidates`,
 :func:`pass2_accumulate`): neither pass redoes the geometry. Every kernel releases the GIL
 (``nogil``) and has one signature (its arrays have one dtype each).
@@ -68,39 +68,15 @@ def _slot(key, mask):
     return (key ^ (key >> np.uint64(29))) & mask
 
 
-@njit(cache=True)
-def _key_table(keys, n):
-    """Open-addressing set of ``keys[:n]`` (uint64): ``(table, has_zero)``; slots hold 0
-    when empty (key 0 itself is recorded in ``has_zero``)."""
-    size = 16
-    while size < 2 * n:
-        size *= 2
-    table = np.zeros(size, np.uint64)
-    mask = np.uint64(size - 1)
-    has_zero = False
-    for i in range(n):
-        k = keys[i]
-        if k == _EMPTY:
-            has_zero = True
-            continue
-        s = _slot(k, mask)
-        while table[s] != _EMPTY and table[s] != k:
-            s = (s + np.uint64(1)) & mask
-        table[s] = k
-    return table, has_zero
-
-
 @njit(cache=True, inline="always")
-def _in_table(table, has_zero, k):
-    if k == _EMPTY:
-        return has_zero
+def _find(table, k):
+    """Slot of key ``k`` in an open-addressing ``table`` (uint64; slot value 0: empty, so key 0
+    is kept aside by the caller), or the empty slot where it would go."""
     mask = np.uint64(table.shape[0] - 1)
     s = _slot(k, mask)
-    while table[s] != _EMPTY:
-        if table[s] == k:
-            return True
+    while table[s] != _EMPTY and table[s] != k:
         s = (s + np.uint64(1)) & mask
-    return False
+    return s
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
@@ -177,15 +153,39 @@ def shared_edges(back, n_back, x, y, flags, n, shared):
     """Twin of ``tolerance._shared_edges``: ``shared[t, i]`` for the first ``n`` triangles
     (``x``, ``y`` (T, 3) int64 corners): edge ``i`` of a triangle of sure facing is, by its
     64-bit key, among ``back[:n_back]`` (every kept triangle of sure facing's edges run the
-    other way, whether or not its box holds a centre)."""
-    table, has_zero = _key_table(back, n_back)
+    other way, whether or not its box holds a centre). The set held is that of the few
+    keys asked about (it stays in cache); the many others are streamed past it."""
+    size = 16
+    while size < 6 * n:
+        size *= 2
+    table = np.zeros(size, np.uint64)
+    found = np.zeros(size, np.bool_)
+    zero_asked, zero_found = False, False
+    for t in range(n):
+        if flags[t] & SURE_FACING:
+            for i in range(3):
+                s, e = (i + 1) % 3, (i + 2) % 3
+                k = _edge_key(x[t, s], y[t, s], x[t, e], y[t, e])
+                if k == _EMPTY:
+                    zero_asked = True
+                else:
+                    table[_find(table, k)] = k
+    if n > 0:
+        for j in range(n_back):
+            k = back[j]
+            if k == _EMPTY:
+                zero_found = zero_asked
+            else:
+                slot = _find(table, k)
+                if table[slot] == k:
+                    found[slot] = True
     for t in range(n):
         for i in range(3):
+            shared[t, i] = False
             if flags[t] & SURE_FACING:
                 s, e = (i + 1) % 3, (i + 2) % 3
-                shared[t, i] = _in_table(table, has_zero, _edge_key(x[t, s], y[t, s], x[t, e], y[t, e]))
-            else:
-                shared[t, i] = False
+                k = _edge_key(x[t, s], y[t, s], x[t, e], y[t, e])
+                shared[t, i] = zero_found if k == _EMPTY else found[_find(table, k)]
 
 
 @njit(cache=True, inline="always")
@@ -278,6 +278,28 @@ def tolerant_fragments(x, y, tri, area2, bbox, delta, flags, shared, z_win, n, w
     return ftri, pix, edge, sure, blocks, z
 
 
+@njit(cache=True, nogil=True)
+def used_corners(tri, n, n_vertices):
+    """``np.unique(tri[:n], return_inverse=True)``: the vertices ``(L,) int64`` the first
+    ``n`` triangles use, ascending, and ``tri[:n]`` renumbered into them ``(n, 3) int64``."""
+    number = np.zeros(n_vertices, np.int64)
+    for t in range(n):
+        for i in range(3):
+            number[tri[t, i]] = 1
+    n_used = 0
+    for v in range(n_vertices):
+        if number[v]:
+            number[v] = n_used
+            n_used += 1
+    used = np.empty(n_used, np.int64)
+    local = np.empty((n, 3), np.int64)
+    for t in range(n):
+        for i in range(3):
+            local[t, i] = number[tri[t, i]]
+            used[local[t, i]] = tri[t, i]
+    return used, local
+
+
 @njit(cache=True, nogil=True, error_model="numpy")
 def pass1_blockers(ftri, pix, sure, blocks, z, z_slack, seq, depth_test, paired, blocker_z, farthest_z, blocker_s,
                    farthest_s):
@@ -342,4 +364,27 @@ def pass2_accumulate(pix, sure, umin, umax, interp, edge_flag, lo, hi, reason, n
             reason[p] |= edge_flag
 
 
-KERNELS = (uncertain_triangles, tolerant_fragments, pass1_blockers, candidates, pass2_accumulate)
+@njit(cache=True, nogil=True, error_model="numpy")
+def finish_bounds(lo_item, hi_item, lo, hi, reason, n_sure, depth_test, blocker_z, blocker_s, clear, depth_flag,
+                  allowance, lower, upper):
+    """Twin of ``tolerance._finish`` on pixels ``lo_item .. hi_item``: the DEPTH bit
+    (``depth_flag``) where several sure candidates meet (depth test on), the clear codes
+    ``clear`` (3,) float64 where nothing must be drawn, and ``lower`` / ``upper`` (N, 3)
+    uint8: ``ceil(lo - allowance)`` and ``floor(hi + allowance)`` clipped to 0..255 (the
+    spans are finite or, where no candidate reached, +-inf)."""
+    for p in range(lo_item, hi_item):
+        if depth_test:
+            if n_sure[p] > 1:
+                reason[p] |= depth_flag
+            unblocked = not np.isfinite(blocker_z[p])
+        else:
+            unblocked = blocker_s[p] < 0
+        for ch in range(3):
+            a, b = lo[p, ch], hi[p, ch]
+            if unblocked:
+                a, b = _np_minimum(a, clear[ch]), np_maximum(b, clear[ch])
+            lower[p, ch] = np.uint8(min(max(np.ceil(a - allowance), 0.0), 255.0))
+            upper[p, ch] = np.uint8(min(max(np.floor(b + allowance), 0.0), 255.0))
+
+
+KERNELS = (uncertain_triangles, tolerant_fragments, used_corners, pass1_blockers, candidates, pass2_accumulate, finish_bounds)
