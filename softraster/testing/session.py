@@ -7,7 +7,8 @@ which only wires it to pytest's options, hooks and fixture. Per check it
    of the wrong size before rendering anything;
 2. takes the reference from the check's stored baseline (:mod:`softraster.testing.baseline`)
    while the scene's content hash, the softraster version and the sub-pixel bits match;
-   renders it where there is none or it is stale (and with ``generate``, stores it);
+   renders it where there is none or it is stale (and with ``generate``, stores it; with
+   ``strict``, the check then fails, naming the command that stores it);
 3. cross-checks, writes the report of a failing check into its own subfolder of the results
    folder, and records the outcome for the session's summary.
 
@@ -27,14 +28,14 @@ from __future__ import annotations
 
 import hashlib
 import re
+import shlex
 import shutil
 import time
 import warnings
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
-from .reference import (ReferenceMismatch, check_size, failure_message, image_under_test, likely_causes,
-                        render_reference, resolve_scene, scene_name)
+from .reference import prepare_check, render_reference
 
 #: the file that marks a folder as a results folder this plugin may replace
 MARKER = ".softraster-results"
@@ -45,6 +46,11 @@ STORED, GENERATED, STALE, RENDERED, EXAMPLE = "stored", "generated", "stale", "r
 
 class StaleReferenceWarning(UserWarning):
     """A stored reference no longer matches its scene (or this softraster); it was rendered afresh."""
+
+
+class NoStoredReference(AssertionError):
+    """With ``strict``: the check has no stored reference, or a stale one (the message says
+    which, and the command that stores it)."""
 
 
 @dataclass
@@ -99,14 +105,21 @@ class CheckSession:
         Render every reference and store it (replacing what is stored).
     summary : sequence of {"html", "json"}
         Summary files to write at :meth:`finish` (thumbnails are made only when asked).
+    strict : bool
+        A check without an up-to-date stored reference fails (:class:`NoStoredReference`), after
+        being checked against a fresh render as without it; a hypothesis test's examples, which
+        store nothing, are exempt.
     """
 
-    def __init__(self, rootdir, results_dir, baseline_dir=None, generate: bool = False, summary=()):
+    def __init__(self, rootdir, results_dir, baseline_dir=None, generate: bool = False, summary=(),
+                 backend: str = "numba", strict: bool = False):
         self.rootdir = Path(rootdir)
+        self.backend = backend  # renders references and their bounds: "numba" (the same bits) or "numpy"
         self.results_dir = Path(results_dir)
         self.baseline_dir = Path(baseline_dir) if baseline_dir is not None else None
         self.generate = generate
         self.summary = tuple(summary)
+        self.strict = strict
         self.records: list[CheckRecord] = []
         #: ``(node id, test file path, driven by hypothesis)`` of the test now running, set by the plugin
         self.current: tuple[str, Path, bool] | None = None
@@ -153,6 +166,13 @@ class CheckSession:
         rel = self._relative(path).with_suffix("")
         return self.baseline_dir.joinpath(*(safe_name(p) for p in rel.parts)) / leaf
 
+    def generate_command(self, path: Path, nodeid: str) -> str:
+        """The command that stores the references of test ``nodeid`` (in ``path``), from any folder."""
+        test = nodeid.split("::", 1)[1] if "::" in nodeid else None
+        target = f"{path.resolve()}::{test}" if test else str(path.resolve())
+        folder = f" --softraster-baseline-dir {shlex.quote(str(self.baseline_dir.resolve()))}" if self.baseline_dir else ""
+        return f"pytest --softraster-generate{folder} {shlex.quote(target)}"
+
     def check_key(self, path: Path, nodeid: str, name: str | None) -> str:
         """The check's file-safe id: its results subfolder and thumbnail names."""
         test = nodeid.split("::", 1)[1] if "::" in nodeid else nodeid
@@ -165,7 +185,6 @@ class CheckSession:
               width=None, height=None, mode=None):
         """Check ``image`` against ``scene`` in the current test; see :func:`assert_matches_reference`."""
         __tracebackhide__ = True
-        from ..crosscheck import crosscheck, write_report
         from ..digest import scene_sha256
 
         if self.current is None:
@@ -179,44 +198,50 @@ class CheckSession:
             raise ValueError(f"this test already made a check named {name!r}: give each check in one test its own "
                              "name=... (it names the stored reference)")
         used.add(name)
-        label, scene = resolve_scene(scene, width, height, mode)
-        other_name, other = image_under_test(image, origin)
-        check_size(other, scene, label)
+        check = prepare_check(image, scene, origin, width, height, mode)
+        label, scene = check.label, check.scene
 
         stem = self.baseline_stem(path, nodeid, name)
         if examples:  # hypothesis draws a new scene each time: nothing to store
-            reference, how, note = render_reference(scene, subpixel_bits), EXAMPLE, ""
+            reference, how, note = render_reference(scene, subpixel_bits, self.backend), EXAMPLE, ""
         else:
             reference, how, note = self._reference(stem, scene, scene_sha256(scene, self._meshes), subpixel_bits, label)
-        result = crosscheck(scene, other, other_name=other_name, subpixel_bits=subpixel_bits, reference=reference,
-                            tolerance=reference.tolerance, scene_name=scene_name(label))
+        result = check.crosscheck(reference, subpixel_bits)
         ok = result.unexplained <= max_unexplained
+        unstored = self.strict and how in (STALE, RENDERED)  # (never with generate, nor for examples)
         key = self.check_key(path, nodeid, name)
-        record = CheckRecord(nodeid, name, key, label, scene.width, scene.height, "passed" if ok else "failed", how,
-                             note, result.counts, result.summary(), 0.0)
+        record = CheckRecord(nodeid, name, key, label, scene.width, scene.height,
+                             "passed" if ok and not unstored else "failed", how, note, result.counts, result.summary(), 0.0)
         report = None
         if not ok:
             folder = Path(report_dir) if report_dir is not None else self._results() / key
             if examples:
                 # hypothesis fails many examples while it shrinks; the last is the one it reports:
                 # diagnose and write that one only, when the test is over (end_test)
-                self._pending[key] = (result, scene, image, folder, record)
+                self._pending[key] = (check, result, folder, record)
                 report = folder / "index.html"
                 record.diagnosis = []
             else:
-                record.diagnosis = likely_causes(result, scene, image)
-                report = write_report(result, folder, overwrite=True)
+                report, record.diagnosis = check.report(result, folder)
             record.report = self._link(report)
         if self._record(record, examples) and self.summary:
             self._thumbnails(record, result)
         record.seconds = time.perf_counter() - t0
+        if unstored:
+            problem = (f"the stored reference {stem}.png is stale: {note}" if how == STALE else
+                       f"no stored reference for this check ({stem}.png and .npz)")
+            message = (f"{problem}; --softraster-strict makes that a failure. Store it with: "
+                       f"{self.generate_command(path, nodeid)}")
+            if not ok:  # and the image's own verdict
+                message += "\n" + str(check.mismatch(result, report, record.diagnosis))
+            raise NoStoredReference(message)
         if how == STALE:
             warnings.warn(StaleReferenceWarning(
                 f"the stored reference {stem}.png is stale: {note}; it was rendered afresh. Run pytest with "
                 "--softraster-generate to store it again"), stacklevel=3)  # the test's line: test -> fixture -> here
         if not ok:
             causes = record.diagnosis or ["diagnosis: in the report, written for hypothesis' last failing example"]
-            raise ReferenceMismatch(failure_message(label, result, report, causes), result, report)
+            raise check.mismatch(result, report, causes)
         return result
 
     def _record(self, record: CheckRecord, examples: bool) -> bool:
@@ -240,12 +265,9 @@ class CheckSession:
 
     def end_test(self) -> None:
         """After a test: diagnose and report the last failing example of each of its hypothesis checks."""
-        from ..crosscheck import write_report
-
         pending, self._pending = self._pending, {}
-        for result, scene, image, folder, record in pending.values():
-            record.diagnosis = likely_causes(result, scene, image)
-            write_report(result, folder, overwrite=True)
+        for check, result, folder, record in pending.values():
+            _, record.diagnosis = check.report(result, folder)
 
     def _reference(self, stem: Path, scene, digest: str, subpixel_bits: int, label: str):
         """``(reference, how, note)``: stored, or rendered (and stored when generating)."""
@@ -253,16 +275,16 @@ class CheckSession:
         from .baseline import StaleBaseline, load_baseline, save_baseline
 
         if self.generate:
-            frame = render_reference(scene, subpixel_bits)
+            frame = render_reference(scene, subpixel_bits, self.backend)
             save_baseline(stem, frame.color, frame.covered, frame.tolerance, scene_hash=digest, version=__version__,
                           label=label, renderer=frame.renderer)
             return frame, GENERATED, ""
         try:
             stored = load_baseline(stem, scene_hash=digest, version=__version__, subpixel_bits=subpixel_bits)
         except StaleBaseline as exc:
-            return render_reference(scene, subpixel_bits), STALE, str(exc)
+            return render_reference(scene, subpixel_bits, self.backend), STALE, str(exc)
         if stored is None:
-            return render_reference(scene, subpixel_bits), RENDERED, ""
+            return render_reference(scene, subpixel_bits, self.backend), RENDERED, ""
         return stored, STORED, ""
 
     def _link(self, path: Path) -> str:
@@ -318,6 +340,10 @@ class CheckSession:
             lines.append("  run pytest with --softraster-generate to store them again")
         elif by[RENDERED]:
             lines.append("run pytest with --softraster-generate to store the references, so that later runs need not render them")
+        if self.strict and (stale or by[RENDERED]):
+            n_unstored = len(stale) + by[RENDERED]
+            lines.append(f"--softraster-strict: {'that check fails' if n_unstored == 1 else f'those {n_unstored} checks fail'}"
+                         " for want of an up-to-date stored reference")
         reports = [r for r in self.records if r.report]
         for r in reports[:10]:
             lines.append(f"failed: {r.test}{f' [{r.name}]' if r.name else ''}: report {self._absolute(r.report)}")
