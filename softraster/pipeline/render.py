@@ -5,6 +5,9 @@ Reading this module top to bottom follows a pixel from the scene to the PNG.
 
 from __future__ import annotations
 
+import os
+from collections import deque
+from concurrent.futures import ThreadPoolExecutor
 from contextlib import nullcontext
 from dataclasses import dataclass
 from time import perf_counter
@@ -36,6 +39,11 @@ class StageTimer:
 
     def __call__(self, stage: str):
         return _Timed(self.seconds, stage)
+
+    def add(self, other) -> None:
+        """Add another timer's seconds to these (a worker thread's; :data:`NO_TIMER` adds none)."""
+        for stage, seconds in getattr(other, "seconds", {}).items():
+            self.seconds[stage] += seconds
 
     def iterate(self, stage: str, items: Iterable) -> Iterator:
         it = iter(items)
@@ -73,6 +81,9 @@ class _NoTimer:
 
     def iterate(self, stage: str, items: Iterable) -> Iterable:
         return items
+
+    def add(self, other) -> None:
+        pass
 
 
 NO_TIMER = _NoTimer()
@@ -241,22 +252,34 @@ def draw_outside_frustum(scene: Scene, draw: Draw, bounds=False) -> bool:
     return clip.bounds_outside_frustum(*bounds, proj_camera_world, clip.clip_planes(scene.width, scene.height))
 
 
+def set_up_draw(scene: Scene, draw: Draw, first_seq: int, variant: Variant = REFERENCE, timer=NO_TIMER,
+                bounds=False) -> tuple[DrawGeometry, setup.Triangles] | None:
+    """Stages 1-3 of one draw up to its set-up triangles: ``(geom, tris)``, or ``None`` when
+    the draw covers no pixel centre (``bounds``: :func:`mesh_bounds` of its mesh, if known)."""
+    with timer("clip and setup"):
+        if draw_outside_frustum(scene, draw, bounds):
+            return None
+    geom = draw_geometry(scene, draw, first_seq, timer, variant)
+
+    # 3. (cont.) facing, culling, bounding boxes
+    with timer("clip and setup"):
+        tris = setup.setup_triangles(geom.win, geom.tri, geom.seq, scene.cull_back_faces, scene.width, scene.height)
+    return (geom, tris) if len(tris) else None
+
+
 def render_draw(scene: Scene, draw: Draw, first_seq: int, fb: FrameBuffers, timer=NO_TIMER, bounds=False) -> None:
     """Run one draw call through every stage into ``fb`` (``timer``: a :class:`StageTimer`;
     ``bounds``: :func:`mesh_bounds` of the draw's mesh, if known; ``fb.variant``: the legal
     implementation to be, :mod:`softraster.variants`)."""
-    with timer("clip and setup"):
-        if draw_outside_frustum(scene, draw, bounds):
-            return
-    variant = fb.variant
-    geom = draw_geometry(scene, draw, first_seq, timer, variant)
-    win = geom.win
+    set_up = set_up_draw(scene, draw, first_seq, fb.variant, timer, bounds)
+    if set_up is not None:
+        draw_fragments(scene, draw, *set_up, fb, timer)
 
-    # 3. (cont.) facing, culling, bounding boxes
-    with timer("clip and setup"):
-        tris = setup.setup_triangles(win, geom.tri, geom.seq, scene.cull_back_faces, scene.width, scene.height)
-    if len(tris) == 0:
-        return
+
+def draw_fragments(scene: Scene, draw: Draw, geom: DrawGeometry, tris: setup.Triangles, fb: FrameBuffers,
+                   timer=NO_TIMER) -> None:
+    """Stages 4-6 of one draw (:func:`set_up_draw`'s triangles) into ``fb``."""
+    variant, win = fb.variant, geom.win
     shader = fragment_shader(scene, draw)
     # A fragment's depth is finite and in [0, 1] but for two variants: a homogeneous rasterizer
     # clips by depth (d24 = -1), and unsnapped set-up corners of a degenerate triangle give NaN.
@@ -267,11 +290,11 @@ def render_draw(scene: Scene, draw: Draw, first_seq: int, fb: FrameBuffers, time
     # read at their triangle's corners is gathered once per set-up triangle ((T, 3) arrays),
     # then per fragment by its triangle.
     with timer("raster"):
-        corner_z = np.take(win.z_win, tris.tri)
+        corner_z = win.at("z_win", tris.tri)
         if variant.setup_corners != "snapped":
             corner_x, corner_y = np.take(win.x_win, tris.tri), scene.height - np.take(win.y_win, tris.tri)
     with timer("shade"):
-        corner_inv_w = np.take(win.inv_w, tris.tri)
+        corner_inv_w = win.at("inv_w", tris.tri)
         corner_varyings = geom.corner_varyings(tris.tri)  # (T, 3, 6)
         dtype = np.float64 if variant.shader_precision == "float64" else F32
     for frags in timer.iterate("raster", raster.rasterize(tris, scene.width, tie_x=variant.tie_x, tie_y=variant.tie_y)):
@@ -306,6 +329,22 @@ def write_rows(dest: np.ndarray, idx: np.ndarray, rows: np.ndarray) -> None:
         dest[:, k][idx] = rows[:, k]
 
 
+#: Threads that set up draws ahead of the one being rasterized (:func:`render_numpy`).
+SET_UP_THREADS = max(1, min(len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1, 4))
+
+
+def _in_order(pool: ThreadPoolExecutor, task: Callable, n: int, ahead: int) -> Iterator:
+    """``task(0), task(1), ... task(n - 1)``'s results in order, each run on ``pool`` while
+    at most ``ahead`` of them wait to be taken (so that memory stays bounded)."""
+    waiting = deque()
+    for i in range(n):
+        waiting.append(pool.submit(task, i))
+        if len(waiting) > ahead:
+            yield waiting.popleft().result()
+    while waiting:
+        yield waiting.popleft().result()
+
+
 def render_numpy(scene: Scene, progress=None, timer=None, variant: Variant | None = None, **_options) -> Frame:
     """Render ``scene`` with the reference pipeline; ``progress(i, n)`` is called per draw.
 
@@ -317,12 +356,24 @@ def render_numpy(scene: Scene, progress=None, timer=None, variant: Variant | Non
     offsets = draw_offsets(scene)
     fb = FrameBuffers(scene, REFERENCE if variant is None else variant)
     bounds = {}  # id(mesh) -> mesh_bounds(mesh): the roll draws one mesh 400 times
-    for i, draw in enumerate(scene.draws):
-        key = id(draw.mesh)
-        if key not in bounds:
-            bounds[key] = mesh_bounds(draw.mesh)
-        render_draw(scene, draw, int(offsets[i]), fb, timer, bounds[key])
-        if progress is not None:
-            progress(i + 1, len(scene.draws))
+    for draw in scene.draws:
+        if id(draw.mesh) not in bounds:
+            bounds[id(draw.mesh)] = mesh_bounds(draw.mesh)
+
+    def set_up(i: int):  # on a worker thread: stages 1-3 of draw i, with its own timer
+        draw, own_timer = scene.draws[i], (NO_TIMER if timer is NO_TIMER else StageTimer())
+        return set_up_draw(scene, draw, int(offsets[i]), fb.variant, own_timer, bounds[id(draw.mesh)]), own_timer
+
+    # Worker threads set up the next draws while this thread draws the fragments of the
+    # current one (NumPy lets go of the GIL inside its loops, so they run at once). The
+    # image cannot depend on it: each set-up is a function of its draw alone, and fragments
+    # reach the frame buffers here, one draw after another in submission order.
+    with ThreadPoolExecutor(SET_UP_THREADS) as pool:
+        for i, (set_up_i, own_timer) in enumerate(_in_order(pool, set_up, len(scene.draws), 2 * SET_UP_THREADS)):
+            timer.add(own_timer)
+            if set_up_i is not None:
+                draw_fragments(scene, scene.draws[i], *set_up_i, fb, timer)
+            if progress is not None:
+                progress(i + 1, len(scene.draws))
     with timer("output"):
         return fb.to_frame(scene, offsets, "softraster numpy")

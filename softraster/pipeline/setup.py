@@ -24,7 +24,10 @@ ONE = 1 << SUBPIXEL_BITS  # one pixel in fixed point
 HALF = ONE >> 1  # a pixel centre is at i * ONE + HALF
 
 
-@dataclass
+#: the fields of :class:`WindowVertices` that :func:`to_window` leaves to be computed when read
+DEFERRED_FIELDS = ("x_fix", "y_fix", "z_win", "inv_w")
+
+
 class WindowVertices:
     """Per-vertex window-space data of one draw.
 
@@ -34,15 +37,35 @@ class WindowVertices:
     valid : (V,) bool -- finite, w > 0, inside the guard band (others are never rasterized)
     x_win, y_win : (V,) float32 -- the unsnapped window position, GL orientation (y up); the
         tolerance model uses it (many GPUs set up attribute planes on unsnapped corners)
+
+    From :func:`to_window`, the four :data:`DEFERRED_FIELDS` are computed when first read,
+    and :meth:`at` gives one of them at some vertices only. Each is a function of its own
+    vertex alone, so the values are the same bits either way; the set-up of a distant mesh
+    needs them at a few hundred of its half-million vertices.
     """
 
-    x_fix: np.ndarray
-    y_fix: np.ndarray
-    z_win: np.ndarray
-    inv_w: np.ndarray
-    valid: np.ndarray
-    x_win: np.ndarray
-    y_win: np.ndarray
+    def __init__(self, x_fix, y_fix, z_win, inv_w, valid, x_win, y_win, deferred=None):
+        self.valid, self.x_win, self.y_win = valid, x_win, y_win
+        self._fields = {"x_fix": x_fix, "y_fix": y_fix, "z_win": z_win, "inv_w": inv_w}
+        self._deferred = deferred  # name, idx -> values at idx (None: every vertex), for fields given as None
+
+    x_fix = property(lambda self: self._whole("x_fix"))
+    y_fix = property(lambda self: self._whole("y_fix"))
+    z_win = property(lambda self: self._whole("z_win"))
+    inv_w = property(lambda self: self._whole("inv_w"))
+
+    def _whole(self, name: str) -> np.ndarray:
+        if self._fields[name] is None:
+            self._fields[name] = self._deferred(name, None)
+        return self._fields[name]
+
+    def at(self, name: str, idx: np.ndarray) -> np.ndarray:
+        """Field ``name`` (one of :data:`DEFERRED_FIELDS`) at vertices ``idx`` (int array, any
+        shape): gathered from the whole field, or computed at ``idx`` alone when that is
+        fewer vertices and the field has not been computed yet."""
+        if self._fields[name] is not None or idx.size >= self.valid.size:
+            return np.take(self._whole(name), idx)
+        return self._deferred(name, idx)
 
 
 def to_window(pos_clip: np.ndarray, width: int, height: int, guard_px: int, used_inside: bool = False, *,
@@ -60,10 +83,14 @@ def to_window(pos_clip: np.ndarray, width: int, height: int, guard_px: int, used
     ``snap_rounding`` ``"half-even"`` or ``"half-up"``, ``viewport`` the float formula
     (:data:`VIEWPORT_FORMULAS`), and ``clamp_depth=False`` keeps window depths outside
     ``[0, 1]`` (a homogeneous rasterizer clips those per fragment).
+
+    The window position and ``valid`` are computed here for every vertex; the snapped
+    position, depth and ``1/w`` when they are read (:class:`WindowVertices`).
     """
+    _snap(np.zeros(0, F32), bits=subpixel_bits, rounding=snap_rounding)  # bad options fail here, not when read
     x, y, z, w = (pos_clip[:, i] for i in range(4))
+    inv_w = z_win = None
     with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
-        inv_w = F32(1.0) / w
         if viewport == "divide":
             # (x / w + 1) * W/2, in place (the same float32 operations, fewer temporaries)
             x_win = np.divide(x, w)
@@ -72,29 +99,53 @@ def to_window(pos_clip: np.ndarray, width: int, height: int, guard_px: int, used
             y_win = np.divide(y, w)
             y_win += F32(1.0)
             y_win *= F32(height / 2)
-            z_win = np.divide(z, w)
-            z_win *= F32(0.5)
-            z_win += F32(0.5)
         else:
-            x_win, y_win, z_win = (_viewport(c, inv_w, half, viewport)
-                                   for c, half in ((x, width / 2), (y, height / 2), (z, 0.5)))
+            inv_w = F32(1.0) / w
+            x_win, y_win = (_viewport(c, inv_w, half, viewport) for c, half in ((x, width / 2), (y, height / 2)))
         if used_inside:
             valid = w > 0
             everything = True  # (unused vertices' junk coordinates are never read)
         else:
             # a guard-band vertex is inside the band up to rounding; allow one extra pixel
+            z_unclamped = _window_depth(z, w, inv_w, viewport)
             valid = (
                 (w > 0)
                 & (np.abs(x_win - F32(width / 2)) <= width / 2 + guard_px + 1)
                 & (np.abs(y_win - F32(height / 2)) <= height / 2 + guard_px + 1)
-                & np.isfinite(z_win)
+                & np.isfinite(z_unclamped)
             )
             everything = bool(valid.all())
-        snap = dict(bits=subpixel_bits, rounding=snap_rounding)
-        x_fix = _snap(x_win if everything else np.where(valid, x_win, F32(0)), **snap)
-        y_fix = height * ONE - _snap(y_win if everything else np.where(valid, y_win, F32(0)), **snap)
-    z_win = np.clip(z_win, 0, 1).astype(F32) if clamp_depth else z_win.astype(F32)
-    return WindowVertices(x_fix, y_fix, z_win, inv_w.astype(F32), valid, x_win, y_win)
+            z_win = np.clip(z_unclamped, 0, 1).astype(F32) if clamp_depth else z_unclamped
+
+    def deferred(name: str, idx):
+        """Field ``name`` at vertices ``idx`` (``None``: all), by the formulas above."""
+        def at(a):
+            return a if idx is None else np.take(a, idx)
+
+        with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+            if name in ("x_fix", "y_fix"):
+                c_win = at(x_win if name == "x_fix" else y_win)
+                if not everything:  # vertices that are not valid snap as 0 (their values may not fit)
+                    c_win = np.where(at(valid), c_win, F32(0))
+                c_fix = _snap(c_win, bits=subpixel_bits, rounding=snap_rounding)
+                return c_fix if name == "x_fix" else height * ONE - c_fix
+            if name == "inv_w":
+                return F32(1.0) / at(w)
+            depth = _window_depth(at(z), at(w), None if inv_w is None else at(inv_w), viewport)
+            return np.clip(depth, 0, 1).astype(F32, copy=False) if clamp_depth else depth
+
+    return WindowVertices(None, None, z_win, inv_w, valid, x_win, y_win, deferred)
+
+
+def _window_depth(z: np.ndarray, w: np.ndarray, inv_w, viewport: str) -> np.ndarray:
+    """``(V,) float32`` window depth ``z_ndc / 2 + 1/2``, unclamped (``inv_w``: ``1 / w``, needed
+    by the formulas other than ``"divide"``)."""
+    if viewport == "divide":
+        z_win = np.divide(z, w)
+        z_win *= F32(0.5)
+        z_win += F32(0.5)
+        return z_win
+    return _viewport(z, inv_w, 0.5, viewport)
 
 
 #: ``to_window``'s float formulas for ``(c, 1/w) -> c_win`` (``half`` = W/2, H/2 or 1/2):
@@ -218,14 +269,14 @@ def setup_triangles(win: WindowVertices, tri: np.ndarray, seq: np.ndarray, cull_
     # Corner-major (3, T) arrays: row k holds corner k of every triangle, so that each test
     # reads contiguous rows. Each is gathered once and narrowed with the triangles it keeps.
     corner = np.ascontiguousarray(tri.T)
-    x = np.take(win.x_fix, corner)
+    x = win.at("x_fix", corner)
     x0, x1 = centre_range(x.min(axis=0), x.max(axis=0), width)
     keep = x0 <= x1
     if not win.valid.all():
         keep &= np.take(win.valid, corner).all(axis=0)
     corner, x, x0, x1, seq = select(keep, corner, x, x0, x1, seq)
 
-    y = np.take(win.y_fix, corner)
+    y = win.at("y_fix", corner)
     y0, y1 = centre_range(y.min(axis=0), y.max(axis=0), height)
     corner, x, y, x0, x1, y0, y1, seq = select(y0 <= y1, corner, x, y, x0, x1, y0, y1, seq)
 
