@@ -163,10 +163,10 @@ def _running_range():
     from softraster.backends.numba_bounds_shade import _keep
 
     @njit
-    def running(c, srgb):
-        k_lo, k_hi, c_lo, c_hi = np.inf, -np.inf, np.float32(0.0), np.float32(0.0)
+    def running(c, knee):
+        k_lo, k_hi, c_lo, c_hi = np.float32(np.inf), np.float32(-np.inf), np.float32(0.0), np.float32(0.0)
         for i in range(c.shape[0]):
-            k_lo, c_lo, k_hi, c_hi = _keep(c[i], srgb, k_lo, c_lo, k_hi, c_hi)
+            k_lo, c_lo, k_hi, c_hi = _keep(c[i], knee, k_lo, c_lo, k_hi, c_hi)
         return c_lo, c_hi
 
     return running
@@ -179,6 +179,8 @@ def test_running_range_across_the_srgb_knee(steps, negative_zero):
     code ``widen``'s ``np.minimum`` / ``np.maximum`` keep, for colours within a few float32
     steps of the sRGB branch point, where the exact code is not increasing in the colour,
     and for zeros of both signs."""
+    from softraster.backends.numba_bounds_shade import knee_keys
+
     running = _running_range()
     knee = int(F32(0.0031308).view(np.uint32))
     c = (knee + np.array(steps)).astype(np.uint32).view(F32)
@@ -190,37 +192,49 @@ def test_running_range_across_the_srgb_knee(steps, negative_zero):
         for value in c:
             u = output.exact_codes(np.full((1, 3), value, F32), srgb)
             umin, umax = np.minimum(umin, u), np.maximum(umax, u)
-        c_lo, c_hi = running(c, srgb)
+        c_lo, c_hi = running(c, knee_keys(srgb))
         assert output.exact_codes(np.full((1, 3), c_lo, F32), srgb).view(np.uint64)[0, 0] == umin.view(np.uint64)[0, 0]
         assert output.exact_codes(np.full((1, 3), c_hi, F32), srgb).view(np.uint64)[0, 0] == umax.view(np.uint64)[0, 0]
 
 
 def test_code_key_orders_like_exact_codes():
     """The kernels compare colours by ``code_key``: it must order as ``output.exact_codes``
-    does, across the sRGB branch point (where the exact code steps down) and elsewhere, and lie
-    within ``CODE_KEY_SLACK`` of it."""
+    does, across the sRGB branch point (where the exact code steps down) and elsewhere."""
     from numba import njit
 
-    from softraster.backends.numba_bounds_shade import CODE_KEY_SLACK, code_key
+    from softraster.backends.numba_bounds_shade import code_key, knee_keys
 
     @njit
-    def keys(c, srgb):
-        out = np.empty(c.shape[0])
+    def keys(c, knee):
+        out = np.empty(c.shape[0], np.float32)
         for i in range(c.shape[0]):
-            out[i] = code_key(c[i], srgb)
+            out[i] = code_key(c[i], knee)
         return out
 
     knee = int(F32(0.0031308).view(np.uint32))
     rng = np.random.default_rng(1)
     bits = np.concatenate([np.arange(knee - 200, knee + 200), rng.integers(0, int(F32(1.0).view(np.uint32)) + 1, 200_000),
-                           np.float32([0.0, 1.0]).view(np.uint32)]).astype(np.uint32)
+                           np.float32([0.0, -0.0, 1.0]).view(np.uint32)]).astype(np.uint32)
     c = bits.view(F32)
     for srgb in (True, False):
-        exact, key = output.exact_codes(c, srgb), keys(c, srgb)
+        exact, key = output.exact_codes(c, srgb), keys(c, knee_keys(srgb))
         assert np.array_equal(np.argsort(exact, kind="stable"), np.argsort(key, kind="stable"))
-        assert np.abs(exact - key).max() <= CODE_KEY_SLACK
-        exact_too = ~srgb | (c.astype(np.float64) < 0.0031308)  # no pow: the same bits
-        np.testing.assert_array_equal(key[exact_too].view(np.uint64), exact[exact_too].view(np.uint64))
+        assert np.array_equal(exact[:, None] == exact[None, :400], key[:, None] == key[None, :400])  # ties alike
+    assert knee_keys(True).shape[1] > 10 and knee_keys(False).shape == (2, 0)
     # the step down is there: the reason the kernels cannot compare colours as floats
     step = output.exact_codes(np.arange(knee - 1, knee + 1, dtype=np.uint32).view(F32), True)
     assert step[1] < step[0]
+
+
+def test_threads():
+    """Candidates shaded on several threads (disjoint ranges) give the same bits."""
+    scene = figure_scene("fig2-default", width=480, height=270)
+    n = 0
+    for bt in tolerance._fragments(scene, 8):
+        cand = np.ones(bt.frags.tri.shape[0], dtype=bool)
+        expected = tolerance._code_range(scene, bt, cand, 8)
+        actual = code_range(scene, bt, cand, 8, 3)
+        for e, a in zip(expected, actual):
+            np.testing.assert_array_equal(a.view(np.uint64), e.view(np.uint64))
+        n += cand.size
+    assert n > 3 * 4096  # (enough for three threads)

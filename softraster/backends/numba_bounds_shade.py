@@ -11,12 +11,13 @@ and greatest, and :func:`code_range` converts those with ``output.exact_codes`` 
 Why: with sRGB, ``exact_codes`` calls ``np.power`` on float64, and NumPy's ``power`` may be a
 vector library's (SVML on AVX-512 machines) that differs from libm's ``pow`` -- what Numba
 calls -- in the last bit (on 5 % of the float32 values in [0.0031308, 1] on this project's
-machine). So no compiled code gives those codes bit for bit; but the exact code is a strictly
+machine). So no compiled code gives those codes bit for bit. But the exact code is a strictly
 increasing function of the float32 colour, except across the sRGB formula's branch point,
-where it steps *down* by 6.5e-6 codes. The kernels therefore compare colours by
-:func:`code_key` (which orders like ``exact_codes`` on every float32), keep the colour, and
-the least code is ``exact_codes`` of the colour kept: the same bits as the reference's
-running ``np.minimum``.
+where it steps *down* by 6.5e-6 codes: a few float32 colours each side of it are out of
+order. The kernels compare colours by :func:`code_key`, the colour itself with those few
+relabelled (:func:`knee_keys`, from NumPy's own codes), which orders exactly as
+``exact_codes`` does; so the least code is ``exact_codes`` of the colour kept, the same bits
+as the reference's running ``np.minimum``, and no ``pow`` is evaluated per fragment.
 
 Ties: ``np.minimum(held, new)`` and ``np.maximum`` return ``new`` when the two are equal
 (visible only as the sign of a zero: the normals shader gives ``-0.0``); the kernels keep the
@@ -28,6 +29,8 @@ others, as the Numba renderer does.
 
 from __future__ import annotations
 
+from functools import lru_cache
+
 import numpy as np
 from numba import njit
 
@@ -35,34 +38,57 @@ from ..pipeline import output
 from ..tolerance import VIEWPORT_ROUNDING
 from .numba_kernels import _normalize3, clamp01, np_maximum
 
+F32 = np.float32
 #: The sRGB formula's branch point (``output.linear_to_srgb``).
 _SRGB_KNEE = 0.0031308
-#: How far :func:`code_key` may lie from ``output.exact_codes`` (codes): libm's and a vector
-#: library's ``pow`` differ by an ulp or so (5.7e-14 codes, measured over every float32); an
-#: in-kernel decision on codes (``umax - umin > 0.5``, ``ceil(lo - 1.0625)``) made from keys is
-#: certain when the keys clear its edge by this much per key, else recompute it with NumPy.
-CODE_KEY_SLACK = 1e-9
 #: jittered samples, in the reference's order (``_code_range``)
 _JITTER = ((0, 0), (1, 1), (1, -1), (-1, 1), (-1, -1))
 
 
-@njit(cache=True, inline="always")
-def code_key(c, srgb):
-    """``float64`` key of a clamped float32 colour ``c`` that orders as ``output.exact_codes``
-    does (and equals it without sRGB, and below the sRGB branch point). Above it, it is
-    libm's ``255 (1.055 c^(1/2.4) - 0.055)``: within :data:`CODE_KEY_SLACK` of NumPy's."""
-    x = np.float64(c)
+@lru_cache(maxsize=2)
+def knee_keys(srgb: bool) -> np.ndarray:
+    """``(2, K) float32``: the colours (row 0, ascending, consecutive float32) whose exact
+    codes are out of order with their neighbours', and the key (row 1) each compares by:
+    the colours of the same span, relabelled in the order of their codes. Empty without sRGB.
+
+    Found from ``output.exact_codes`` itself (NumPy's ``pow``, whichever it is), among 64
+    float32 each side of the branch point; outside the span the codes increase with the
+    colour (checked here; :mod:`tests.test_numba_code_range` checks every float32 sample).
+    """
     if not srgb:
-        return 255.0 * x
-    if x < _SRGB_KNEE:
-        return 255.0 * (12.92 * x)
-    return 255.0 * (1.055 * x ** (1 / 2.4) - 0.055)
+        return np.zeros((2, 0), F32)
+    # the first float32 on the power branch, and 64 colours each side
+    knee = int(F32(_SRGB_KNEE).view(np.uint32))
+    knee += int(np.float64(F32(_SRGB_KNEE)) < _SRGB_KNEE)
+    colours = np.arange(knee - 64, knee + 64, dtype=np.uint32).view(F32)
+    codes = output.exact_codes(colours, True)
+    first = int(np.argmax(codes >= codes[64]))  # the first linear-branch colour coded above the knee's
+    last = 63 + int(np.flatnonzero(codes[64:] <= codes[63])[-1]) + 1  # the last power-branch one coded below
+    span = slice(first, last + 1)
+    ordered = np.concatenate([codes[:first], np.sort(codes[span]), codes[last + 1:]])
+    if first == 0 or last == colours.size - 1 or np.any(np.diff(ordered) <= 0):
+        raise RuntimeError("knee_keys: the sRGB codes are out of order beyond the span searched")
+    keys = np.empty(last + 1 - first, F32)
+    keys[np.argsort(codes[span], kind="stable")] = colours[span]
+    return np.stack([colours[span], keys])
 
 
 @njit(cache=True, inline="always")
-def _keep(c, srgb, k_lo, c_lo, k_hi, c_hi):
+def code_key(c, knee):
+    """``float32`` key of a clamped colour ``c`` that orders as ``output.exact_codes`` does:
+    ``c`` itself, or its relabelling in ``knee`` (:func:`knee_keys`)."""
+    n = knee.shape[1]
+    if n > 0 and knee[0, 0] <= c <= knee[0, n - 1]:
+        for j in range(n):
+            if knee[0, j] == c:
+                return knee[1, j]
+    return c
+
+
+@njit(cache=True, inline="always")
+def _keep(c, knee, k_lo, c_lo, k_hi, c_hi):
     """One channel of ``widen``'s ``np.minimum`` / ``np.maximum`` (the newer wins a tie)."""
-    k = code_key(c, srgb)
+    k = code_key(c, knee)
     if k <= k_lo:
         k_lo, c_lo = k, c
     if k >= k_hi:
@@ -71,14 +97,14 @@ def _keep(c, srgb, k_lo, c_lo, k_hi, c_hi):
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def shade_candidate(b0, b1, b2, iw, v0, v1, v2, lit, light_dir, diffuse, ambient):
+def shade_candidate(b0, b1, b2, iw, v0, v1, v2, lit, light):
     """Clamped colour ``(r, g, b)`` float32 of one fragment with screen weights ``b0, b1, b2``
     (float64): twin of ``widen``'s ``np.nan_to_num``, ``shade.perspective_weights``,
     ``shade.interpolate``, the seed's fragment shaders (``shade.shade_lit`` /
     ``shade.shade_normals``, ``render.fragment_shader``) and ``output.clamp01``.
 
     ``iw`` UniTuple(float32, 3): the corners' ``1/w``; ``v0, v1, v2`` UniTuple(float32, 6):
-    their v2fColor and v2fNormal. (``nan_to_num`` turns inf into the largest float64, which
+    their v2fColor and v2fNormal; ``light`` (3, 3) float32 (:func:`light_rows`). (``nan_to_num`` turns inf into the largest float64, which
     the float32 cast turns back into inf: only NaN needs handling.)
     """
     if b0 != b0:
@@ -101,9 +127,9 @@ def shade_candidate(b0, b1, b2, iw, v0, v1, v2, lit, light_dir, diffuse, ambient
     cr = (w0 * v0[0] + w1 * v1[0]) + w2 * v2[0]
     cg = (w0 * v0[1] + w1 * v1[1]) + w2 * v2[1]
     cb = (w0 * v0[2] + w1 * v1[2]) + w2 * v2[2]
-    n_dot_l = np_maximum(np.float32(0.0), (nx * light_dir[0] + ny * light_dir[1]) + nz * light_dir[2])
-    return (clamp01((ambient[0] + n_dot_l * diffuse[0]) * cr), clamp01((ambient[1] + n_dot_l * diffuse[1]) * cg),
-            clamp01((ambient[2] + n_dot_l * diffuse[2]) * cb))
+    n_dot_l = np_maximum(np.float32(0.0), (nx * light[0, 0] + ny * light[0, 1]) + nz * light[0, 2])
+    return (clamp01((light[2, 0] + n_dot_l * light[1, 0]) * cr), clamp01((light[2, 1] + n_dot_l * light[1, 1]) * cg),
+            clamp01((light[2, 2] + n_dot_l * light[1, 2]) * cb))
 
 
 @njit(cache=True, inline="always", error_model="numpy")
@@ -130,8 +156,19 @@ def snap_choices(c_win, half, grid):
 
 
 @njit(cache=True, inline="always", error_model="numpy")
+def _widen(b0, b1, b2, iw, v0, v1, v2, lit, light, knee, held):
+    """``widen`` of one fragment's weights: shade, and keep the least and greatest colour of
+    each channel; ``held`` is ``(k_lo, c_lo, k_hi, c_hi)`` of r, g and b in turn."""
+    r, g, bl = shade_candidate(b0, b1, b2, iw, v0, v1, v2, lit, light)
+    r_ = _keep(r, knee, held[0], held[1], held[2], held[3])
+    g_ = _keep(g, knee, held[4], held[5], held[6], held[7])
+    b_ = _keep(bl, knee, held[8], held[9], held[10], held[11])
+    return r_ + g_ + b_
+
+
+@njit(cache=True, inline="always", error_model="numpy")
 def candidate_colour_range(px, py, edge, a, b, reach, area2, xw, yw, iw, v0, v1, v2, width, height, subpixel_bits,
-                           lit, light_dir, diffuse, ambient, srgb):
+                           lit, light, knee):
     """The colours of one candidate fragment whose exact codes are ``tolerance._code_range``'s
     ``umin`` and ``umax`` rows: ``(lo_r, lo_g, lo_b, hi_r, hi_g, hi_b)`` float32
     (``output.exact_codes`` of them gives those rows bit for bit).
@@ -145,32 +182,26 @@ def candidate_colour_range(px, py, edge, a, b, reach, area2, xw, yw, iw, v0, v1,
         and ``1/w``, in the set-up (oriented) corner order
     v0, v1, v2 : UniTuple(float32, 6) -- the corners' v2fColor and v2fNormal
     width, height, subpixel_bits : int; lit : bool (``default.frag``, else the normals shader);
-    light_dir, diffuse, ambient : (3,) float32; srgb : bool
+    light : (3, 3) float32, rows direction, diffuse, ambient (:func:`light_rows`);
+    knee : :func:`knee_keys` of the scene's ``srgb``
     """
-    inf = np.inf
-    kl0 = kl1 = kl2 = inf
-    kh0 = kh1 = kh2 = -inf
-    cl0 = cl1 = cl2 = ch0 = ch1 = ch2 = np.float32(0.0)
+    inf = np.float32(np.inf)
+    zero = np.float32(0.0)
+    held = (inf, zero, -inf, zero, inf, zero, -inf, zero, inf, zero, -inf, zero)
     # the reference's triangle, the sample jittered
     area = np.float64(area2)
     for j in range(5):
         sx, sy = _JITTER[j]
-        bary0 = (np.float64(edge[0]) + np.float64(a[0] * sx + b[0] * sy) * reach) / area
-        bary1 = (np.float64(edge[1]) + np.float64(a[1] * sx + b[1] * sy) * reach) / area
-        bary2 = (np.float64(edge[2]) + np.float64(a[2] * sx + b[2] * sy) * reach) / area
-        r, g, bl = shade_candidate(bary0, bary1, bary2, iw, v0, v1, v2, lit, light_dir, diffuse, ambient)
-        kl0, cl0, kh0, ch0 = _keep(r, srgb, kl0, cl0, kh0, ch0)
-        kl1, cl1, kh1, ch1 = _keep(g, srgb, kl1, cl1, kh1, ch1)
-        kl2, cl2, kh2, ch2 = _keep(bl, srgb, kl2, cl2, kh2, ch2)
+        held = _widen((np.float64(edge[0]) + np.float64(a[0] * sx + b[0] * sy) * reach) / area,
+                      (np.float64(edge[1]) + np.float64(a[1] * sx + b[1] * sy) * reach) / area,
+                      (np.float64(edge[2]) + np.float64(a[2] * sx + b[2] * sy) * reach) / area,
+                      iw, v0, v1, v2, lit, light, knee, held)
     # float corners (the centre in pixels, image orientation); non-finite weights are shaded
     fx, fy = np.float64(px) + 0.5, np.float64(py) + 0.5
     hf = np.float64(height)
-    bary0, bary1, bary2 = point_barycentrics(fx, fy, np.float64(xw[0]), np.float64(xw[1]), np.float64(xw[2]),
-                                             hf - np.float64(yw[0]), hf - np.float64(yw[1]), hf - np.float64(yw[2]))
-    r, g, bl = shade_candidate(bary0, bary1, bary2, iw, v0, v1, v2, lit, light_dir, diffuse, ambient)
-    kl0, cl0, kh0, ch0 = _keep(r, srgb, kl0, cl0, kh0, ch0)
-    kl1, cl1, kh1, ch1 = _keep(g, srgb, kl1, cl1, kh1, ch1)
-    kl2, cl2, kh2, ch2 = _keep(bl, srgb, kl2, cl2, kh2, ch2)
+    b0, b1, b2 = point_barycentrics(fx, fy, np.float64(xw[0]), np.float64(xw[1]), np.float64(xw[2]),
+                                    hf - np.float64(yw[0]), hf - np.float64(yw[1]), hf - np.float64(yw[2]))
+    held = _widen(b0, b1, b2, iw, v0, v1, v2, lit, light, knee, held)
     # every snapping the implementation under test may reach: combination ``sub`` takes the
     # second choice of the coordinates whose bits are set (x0 x1 x2 y0 y1 y2), in increasing
     # order of ``sub`` as the reference visits them
@@ -188,67 +219,84 @@ def candidate_colour_range(px, py, edge, a, b, reach, area2, xw, yw, iw, v0, v1,
     for sub in range(64):
         if sub & ~mask:
             continue
-        bary0, bary1, bary2 = point_barycentrics(
+        b0, b1, b2 = point_barycentrics(
             fx, fy, sx0 if sub & 1 else fx0, sx1 if sub & 2 else fx1, sx2 if sub & 4 else fx2,
             sy0 if sub & 8 else fy0, sy1 if sub & 16 else fy1, sy2 if sub & 32 else fy2)
         # a snapping that collapses the triangle draws nothing: no candidate colour
-        if not (np.isfinite(bary0) and np.isfinite(bary1) and np.isfinite(bary2)):
-            continue
-        r, g, bl = shade_candidate(bary0, bary1, bary2, iw, v0, v1, v2, lit, light_dir, diffuse, ambient)
-        kl0, cl0, kh0, ch0 = _keep(r, srgb, kl0, cl0, kh0, ch0)
-        kl1, cl1, kh1, ch1 = _keep(g, srgb, kl1, cl1, kh1, ch1)
-        kl2, cl2, kh2, ch2 = _keep(bl, srgb, kl2, cl2, kh2, ch2)
-    return cl0, cl1, cl2, ch0, ch1, ch2
+        if np.isfinite(b0) and np.isfinite(b1) and np.isfinite(b2):
+            held = _widen(b0, b1, b2, iw, v0, v1, v2, lit, light, knee, held)
+    return held[1], held[5], held[9], held[3], held[7], held[11]
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def colour_range_kernel(pix, width, height, edge, a, b, reach, area2, x_win, y_win, inv_w, varyings, subpixel_bits, lit,
-                        light_dir, diffuse, ambient, srgb, lo, hi):
-    """:func:`candidate_colour_range` for ``C`` candidates of one draw.
+def colour_range_kernel(lo_item, hi_item, cand, ftri, pix, edge, tri, a, b, reach, area2, x_win, y_win, inv_w,
+                        varyings, width, height, subpixel_bits, lit, light, knee, lo, hi):
+    """:func:`candidate_colour_range` of candidates ``lo_item .. hi_item - 1`` of one draw,
+    straight from its arrays (no gathers; the call releases the GIL, for threads).
 
-    pix (C,) int64 flat pixel; edge, a, b (C, 3) int64; reach (C,) float64; area2 (C,) int64;
-    x_win, y_win, inv_w (C, 3) float32 and varyings (C, 3, 6) float32 at the candidates'
-    corners (set-up order); lo, hi (C, 3) float32, out.
+    cand (C,) int64 -- candidate ``i`` is fragment ``cand[i]``; ftri (F,) int64, pix (F,)
+    int64 (flat pixel), edge (F, 3) int64 -- each fragment's triangle, pixel and edge values;
+    tri (T, 3) int64 -- each triangle's corners (set-up order), indices into the per-vertex
+    x_win, y_win, inv_w (L,) float32 and varyings (L, 6) float32; a, b (T, 3) int64, reach
+    (T,) float64, area2 (T,) int64 per triangle; light (3, 3) float32; knee (2, K) float32;
+    lo, hi (C, 3) float32, out (row ``i``).
     """
-    for f in range(pix.shape[0]):
-        xw = (x_win[f, 0], x_win[f, 1], x_win[f, 2])
-        yw = (y_win[f, 0], y_win[f, 1], y_win[f, 2])
-        iw = (inv_w[f, 0], inv_w[f, 1], inv_w[f, 2])
-        v = varyings[f]
-        v0 = (v[0, 0], v[0, 1], v[0, 2], v[0, 3], v[0, 4], v[0, 5])
-        v1 = (v[1, 0], v[1, 1], v[1, 2], v[1, 3], v[1, 4], v[1, 5])
-        v2 = (v[2, 0], v[2, 1], v[2, 2], v[2, 3], v[2, 4], v[2, 5])
+    for i in range(lo_item, hi_item):
+        f = cand[i]
+        t = ftri[f]
+        c0, c1, c2 = tri[t, 0], tri[t, 1], tri[t, 2]
+        p = pix[f]
         out = candidate_colour_range(
-            pix[f] % width, pix[f] // width, (edge[f, 0], edge[f, 1], edge[f, 2]), (a[f, 0], a[f, 1], a[f, 2]),
-            (b[f, 0], b[f, 1], b[f, 2]), reach[f], area2[f], xw, yw, iw, v0, v1, v2, width, height, subpixel_bits, lit,
-            light_dir, diffuse, ambient, srgb)
-        lo[f, 0], lo[f, 1], lo[f, 2] = out[0], out[1], out[2]
-        hi[f, 0], hi[f, 1], hi[f, 2] = out[3], out[4], out[5]
+            p % width, p // width, (edge[f, 0], edge[f, 1], edge[f, 2]), (a[t, 0], a[t, 1], a[t, 2]),
+            (b[t, 0], b[t, 1], b[t, 2]), reach[t], area2[t], (x_win[c0], x_win[c1], x_win[c2]),
+            (y_win[c0], y_win[c1], y_win[c2]), (inv_w[c0], inv_w[c1], inv_w[c2]), _row6(varyings, c0),
+            _row6(varyings, c1), _row6(varyings, c2), width, height, subpixel_bits, lit, light, knee)
+        lo[i, 0], lo[i, 1], lo[i, 2] = out[0], out[1], out[2]
+        hi[i, 0], hi[i, 1], hi[i, 2] = out[3], out[4], out[5]
 
 
-def colour_range(scene, batch, cand: np.ndarray, subpixel_bits: int) -> tuple[np.ndarray, np.ndarray]:
-    """``(lo, hi)``, each ``(C, 3) float32``: the clamped colours of the candidates
-    (``cand``, (F,) bool over ``batch``'s fragments) whose exact codes are the least and the
-    greatest (see :func:`candidate_colour_range`)."""
-    draw = batch.draw
+@njit(cache=True, inline="always")
+def _row6(v, i):
+    """Row ``i`` of an ``(L, 6)`` array as a tuple."""
+    return v[i, 0], v[i, 1], v[i, 2], v[i, 3], v[i, 4], v[i, 5]
+
+
+def light_rows(scene) -> np.ndarray:
+    """``(3, 3) float32``: the scene light's direction, diffuse and ambient colours."""
+    light = scene.light
+    return np.stack([light.direction, light.diffuse, light.ambient]).astype(F32)
+
+
+def draw_code_range(scene, draw, cand, ftri, pix, edge, tri, a, b, reach, area2, x_win, y_win, inv_w, varyings,
+                    subpixel_bits: int, n_threads: int = 1) -> tuple[np.ndarray, np.ndarray]:
+    """``tolerance._code_range`` of candidates ``cand`` ((C,) int64 fragment rows) of one
+    draw, from the draw's arrays as :func:`colour_range_kernel` takes them (no gathers), on up
+    to ``n_threads`` threads: ``(umin, umax)``, each ``(C, 3) float64``, bit for bit."""
     if not draw.seed_shader:
         raise ValueError("numba_bounds_shade shades the seed's fragment shaders only (Draw.seed_shader)")
-    geom, tris = batch.geom, batch.tris
-    t = batch.frags.tri[cand]
-    corners = tris.tri[t]
-    a, b, reach = (v[cand] for v in batch.jitter)
-    lo = np.empty((t.size, 3), np.float32)
-    hi = np.empty((t.size, 3), np.float32)
-    light = scene.light
-    colour_range_kernel(batch.frags.pix[cand], scene.width, scene.height, batch.frags.edge[cand], a, b, reach,
-                        tris.area2[t], geom.win.x_win[corners], geom.win.y_win[corners], geom.win.inv_w[corners],
-                        geom.varyings_at(corners), subpixel_bits, draw.shading == "lit", light.direction,
-                        light.diffuse, light.ambient, scene.srgb, lo, hi)
-    return lo, hi
+    from .numba_backend import _in_threads
 
-
-def code_range(scene, batch, cand: np.ndarray, subpixel_bits: int) -> tuple[np.ndarray, np.ndarray]:
-    """Twin of :func:`softraster.tolerance._code_range` (same arguments): unrounded codes
-    ``(umin, umax)``, each ``(C, 3) float64``, bit for bit."""
-    lo, hi = colour_range(scene, batch, cand, subpixel_bits)
+    lo = np.empty((cand.size, 3), F32)
+    hi = np.empty((cand.size, 3), F32)
+    # (about half a microsecond a candidate: ranges of a few thousand are worth a thread)
+    _in_threads(min(n_threads, cand.size // 4096 + 1), cand.size, colour_range_kernel, cand, ftri, pix, edge, tri, a,
+                b, reach, area2, x_win, y_win, inv_w, varyings, scene.width, scene.height, subpixel_bits,
+                draw.shading == "lit", light_rows(scene), knee_keys(bool(scene.srgb)), lo, hi)
     return output.exact_codes(lo, scene.srgb), output.exact_codes(hi, scene.srgb)
+
+
+def code_range(scene, batch, cand: np.ndarray, subpixel_bits: int, n_threads: int = 1) -> tuple[np.ndarray, np.ndarray]:
+    """Twin of :func:`softraster.tolerance._code_range` (same arguments; ``batch`` a
+    ``tolerance._Batch``): unrounded codes ``(umin, umax)``, each ``(C, 3) float64``, bit for bit."""
+    geom, frags = batch.geom, batch.frags
+    rows = np.flatnonzero(cand)
+    # the batch's jitter is per fragment: give each candidate a triangle row of its own, and
+    # the corners' attributes of the vertices it uses only
+    corners = batch.tris.tri[frags.tri[rows]]
+    used, local = np.unique(corners, return_inverse=True)
+    win = geom.win
+    a, b, reach = (v[rows] for v in batch.jitter)
+    every = np.arange(rows.size, dtype=np.int64)
+    return draw_code_range(scene, batch.draw, every, every, frags.pix[rows], frags.edge[rows], local.reshape(-1, 3), a,
+                           b, reach, batch.tris.area2[frags.tri[rows]], win.x_win[used], win.y_win[used],
+                           win.inv_w[used], geom.varyings_at(used), subpixel_bits, n_threads)
