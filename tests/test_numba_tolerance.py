@@ -110,3 +110,15 @@ def test_render_with_tolerance_uses_the_backends_bounds(monkeypatch):
     frame = sr.render(scene, "numba", tolerance=6)
     assert len(calls) == 1 and frame.tolerance.subpixel_bits == 6
     np.testing.assert_array_equal(frame.tolerance.lower, sr.render(scene, "numpy", tolerance=6).tolerance.lower)
+
+
+def test_a_mistaken_programs_shaders_are_shaded_by_the_definition():
+    """``softraster diagnose`` re-checks scenes whose shaders are not the seed's (normals not
+    renormalised, a gamma on the output): their candidates take the NumPy shading, the same bits."""
+    from dataclasses import replace
+
+    scene = figure_scene("fig3-lit-front", **SMALL)
+    for change in (dict(renormalize=False), dict(output_gamma=2.2)):
+        mistaken = scene.replace(draws=[replace(d, **change) for d in scene.draws])
+        assert not any(d.seed_shader for d in mistaken.draws)
+        assert_same_bounds(mistaken)

@@ -15,7 +15,8 @@ frustum is skipped, as the renderer does: it has no triangle there):
    they are kept, with the corners' attributes, for pass 2 (no geometry is redone).
 
 Pass 2 selects the candidates of every draw against the final blockers, and shades them
-(``_code_range``: every attribute set-up the bounds allow) into the per-pixel spans; the
+(``_code_range``: every attribute set-up the bounds allow; compiled by
+:mod:`~softraster.backends.numba_bounds_shade`) into the per-pixel spans; the
 clear colour and the final rounding are the definition's own code (``tolerance._finish``).
 """
 
@@ -30,7 +31,7 @@ from .. import tolerance as T
 from ..pipeline import output, raster, setup
 from ..pipeline.render import draw_geometry, draw_offsets, draw_outside_frustum, mesh_bounds
 from ..scene import Scene
-from . import numba_backend
+from . import numba_backend, numba_bounds_shade
 from . import numba_tolerance_kernels as K
 
 
@@ -84,7 +85,7 @@ def tolerance(scene: Scene, subpixel_bits: int = 8) -> T.Tolerance:
     the per-pixel reductions run on the calling thread, draw after draw, in order.
     """
     margin_px = T._margin_px(subpixel_bits)  # validates
-    numba_backend._say_if_compiling(K.KERNELS)
+    numba_backend._say_if_compiling(K.KERNELS + (numba_bounds_shade.colour_range_kernel,))
     w, h = scene.width, scene.height
     n = w * h
     depth_test = bool(scene.depth_test)
@@ -177,8 +178,11 @@ def _draw_fragments(scene: Scene, draw, first_seq: int, margin_px: float):
 
 def _code_range(scene: Scene, fr: _DrawFragments, cand: np.ndarray, subpixel_bits: int):
     """``tolerance._code_range`` of the candidate fragments ``cand`` ((C,) int64) of one
-    draw: ``(umin, umax)``, each ``(C, 3) float64``."""
+    draw: ``(umin, umax)``, each ``(C, 3) float64``; compiled
+    (:func:`~.numba_bounds_shade.code_range`) for the seed's shaders, the definition's own
+    code for the others (a mistaken program's, as ``softraster diagnose`` makes)."""
     t = fr.ftri[cand]
     batch = T._Batch(fr.draw, fr.corners, fr.tris, raster.Fragments(t, fr.pix[cand], fr.edge[cand]), None, None,
                      None, None, None, (fr.a[t], fr.b[t], fr.reach[t]))
-    return T._code_range(scene, batch, np.ones(cand.size, bool), subpixel_bits)
+    code_range = numba_bounds_shade.code_range if fr.draw.seed_shader else T._code_range
+    return code_range(scene, batch, np.ones(cand.size, bool), subpixel_bits)
