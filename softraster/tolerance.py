@@ -90,7 +90,8 @@ class Tolerance:
 
     def admits(self, image: np.ndarray) -> np.ndarray:
         """``(H, W) bool``: pixels of ``(H, W, 3) uint8`` ``image`` within the bounds."""
-        return np.all((image >= self.lower) & (image <= self.upper), axis=2)
+        ok = (image >= self.lower) & (image <= self.upper)
+        return ok[..., 0] & ok[..., 1] & ok[..., 2]  # (np.all over 3 channels is slower)
 
     def loose(self) -> np.ndarray:
         """``(H, W) bool``: pixels that admit more than +-1 around one value."""

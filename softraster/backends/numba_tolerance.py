@@ -63,6 +63,10 @@ class _DrawFragments:
     z: np.ndarray
 
 
+#: candidates per work item of pass 2's shading (the threads take items in turn)
+CANDIDATE_CHUNK = 1 << 13
+
+
 class _Corners:
     """The few vertices a draw's kept triangles use, in the shape ``tolerance._code_range``
     reads a draw's geometry: ``win.inv_w``, ``win.x_win``, ``win.y_win``, ``varyings_at``."""
@@ -115,32 +119,41 @@ def tolerance(scene: Scene, subpixel_bits: int = 8) -> T.Tolerance:
         K.pass1_blockers(fr.ftri, fr.pix, fr.sure, fr.blocks, fr.z, fr.z_slack, fr.tris.seq, depth_test, paired,
                          blocker_z, farthest_z, blocker_s, farthest_s)
         fr.blocks = None  # (pass 2 does not read it)
-    T._resolve_pairs(blocker, farthest, paired, depth_test)
+    K.resolve_pairs(paired, depth_test, blocker_z, farthest_z, blocker_s, farthest_s)
 
-    shaded = [None] * len(kept)
+    # pass 2, on work items of about CANDIDATE_CHUNK candidates (a draw's, or part of them)
+    chosen = [K.candidates(fr.ftri, fr.pix, fr.z, fr.z_slack, fr.tris.seq, depth_test, blocker_z, blocker_s)
+              for fr in kept]
+    items = [(fr, cand[k:k + CANDIDATE_CHUNK]) for fr, cand in zip(kept, chosen)
+             for k in range(0, cand.size, CANDIDATE_CHUNK)]
+    shaded = [None] * len(items)
 
-    def shade(lo_draw, hi_draw):
-        for k in range(lo_draw, hi_draw):
-            fr = kept[k]
-            cand = K.candidates(fr.ftri, fr.pix, fr.z, fr.z_slack, fr.tris.seq, depth_test, blocker_z, blocker_s)
-            if cand.size:
-                shaded[k] = (fr.pix[cand], fr.sure[cand], *_code_range(scene, fr, cand, subpixel_bits))
+    def shade(lo_item, hi_item):
+        for i in range(lo_item, hi_item):
+            fr, cand = items[i]
+            shaded[i] = (fr.pix[cand], fr.sure[cand], *_code_range(scene, fr, cand, subpixel_bits))
 
-    numba_backend._in_threads(n_threads, len(kept), shade)
-    lo, hi, reason, n_sure = T._pass2_buffers(n)
+    numba_backend._in_threads(n_threads, len(items), shade)
+    slot = np.full(n, -1, np.int32)  # the pixel's row in the spans, once a candidate reached it
+    n_slots = np.zeros(1, np.int64)
+    span_lo, span_hi = np.empty((sum(c.size for c in chosen), 3)), np.empty((sum(c.size for c in chosen), 3))
+    reason, n_sure = np.zeros(n, np.uint8), np.zeros(n, np.int32)
     for item in shaded:
-        if item is not None:
-            K.pass2_accumulate(*item, np.uint8(T.INTERP), np.uint8(T.EDGE), lo, hi, reason, n_sure)
-    return _finish(scene, depth_test, blocker_z, blocker_s, lo, hi, reason, n_sure, subpixel_bits)
+        K.pass2_accumulate(*item, np.uint8(T.INTERP), np.uint8(T.EDGE), slot, n_slots, span_lo, span_hi, reason,
+                           n_sure)
+    return _finish(scene, depth_test, blocker_z, blocker_s, slot, span_lo, span_hi, reason, n_sure, subpixel_bits,
+                   n_threads)
 
 
-def _finish(scene, depth_test, blocker_z, blocker_s, lo, hi, reason, n_sure, subpixel_bits) -> T.Tolerance:
+def _finish(scene, depth_test, blocker_z, blocker_s, slot, span_lo, span_hi, reason, n_sure, subpixel_bits,
+            n_threads) -> T.Tolerance:
     """``tolerance._finish``, compiled: the depth reason, the clear colour, the rounding."""
     h, w = scene.height, scene.width
     clear = output.exact_codes(output.clamp01(scene.clear_color)[None], scene.srgb)[0]
     lower, upper = np.empty((h * w, 3), np.uint8), np.empty((h * w, 3), np.uint8)
-    K.finish_bounds(0, h * w, lo, hi, reason, n_sure, depth_test, blocker_z, blocker_s, clear, np.uint8(T.DEPTH),
-                    T.ROUNDING_CODES + T.ARITHMETIC_CODES, lower, upper)
+    numba_backend._in_threads(n_threads, h * w, K.finish_bounds, slot, span_lo, span_hi, reason, n_sure, depth_test,
+                              blocker_z, blocker_s, clear, np.uint8(T.DEPTH), T.ROUNDING_CODES + T.ARITHMETIC_CODES,
+                              lower, upper)
     return T.Tolerance(lower.reshape(h, w, 3), upper.reshape(h, w, 3), reason.reshape(h, w), subpixel_bits)
 
 

@@ -344,17 +344,37 @@ def candidates(ftri, pix, z, z_slack, seq, depth_test, blocker_z, blocker_s):
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def pass2_accumulate(pix, sure, umin, umax, interp, edge_flag, lo, hi, reason, n_sure):
+def resolve_pairs(paired, depth_test, blocker_z, farthest_z, blocker_s, farthest_s):
+    """Twin of ``tolerance._resolve_pairs``: where ``paired``, the farthest unsure key blocks
+    if it blocks less (depth test off: the earliest submission), in place."""
+    for p in range(paired.shape[0]):
+        if paired[p]:
+            if depth_test:
+                blocker_z[p] = _np_minimum(blocker_z[p], farthest_z[p])
+            else:
+                blocker_s[p] = max(blocker_s[p], farthest_s[p])
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def pass2_accumulate(pix, sure, umin, umax, interp, edge_flag, slot, n_slots, span_lo, span_hi, reason, n_sure):
     """Twin of ``compute_tolerance``'s pass-2 accumulation for candidates ``pix`` (C,)
-    int64 with ``sure`` (C,) bool and codes ``umin``, ``umax`` (C, 3) float64: ``lo`` /
-    ``hi`` (N, 3) float64 spans, ``reason`` (N,) uint8 (``interp``, ``edge_flag``: the
-    INTERP and EDGE bits), ``n_sure`` (N,) int32."""
+    int64 with ``sure`` (C,) bool and codes ``umin``, ``umax`` (C, 3) float64: the spans
+    (the definition's ``lo`` / ``hi``, ``inf`` / ``-inf`` where no candidate came) of the
+    pixels candidates reach, in rows ``slot[p]`` (N,) int32 of ``span_lo`` / ``span_hi``
+    (a new pixel takes row ``n_slots[0]``); ``reason`` (N,) uint8 (``interp``,
+    ``edge_flag``: the INTERP and EDGE bits), ``n_sure`` (N,) int32."""
     for k in range(pix.shape[0]):
         p = pix[k]
+        s = slot[p]
+        if s < 0:
+            s = slot[p] = n_slots[0]
+            n_slots[0] += 1
+            for ch in range(3):
+                span_lo[s, ch], span_hi[s, ch] = np.inf, -np.inf
         spread = False
         for ch in range(3):
-            lo[p, ch] = _np_minimum(lo[p, ch], umin[k, ch])
-            hi[p, ch] = np_maximum(hi[p, ch], umax[k, ch])
+            span_lo[s, ch] = _np_minimum(span_lo[s, ch], umin[k, ch])
+            span_hi[s, ch] = np_maximum(span_hi[s, ch], umax[k, ch])
             spread = spread or umax[k, ch] - umin[k, ch] > 0.5
         if spread:
             reason[p] |= interp
@@ -365,13 +385,14 @@ def pass2_accumulate(pix, sure, umin, umax, interp, edge_flag, lo, hi, reason, n
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def finish_bounds(lo_item, hi_item, lo, hi, reason, n_sure, depth_test, blocker_z, blocker_s, clear, depth_flag,
-                  allowance, lower, upper):
-    """Twin of ``tolerance._finish`` on pixels ``lo_item .. hi_item``: the DEPTH bit
-    (``depth_flag``) where several sure candidates meet (depth test on), the clear codes
-    ``clear`` (3,) float64 where nothing must be drawn, and ``lower`` / ``upper`` (N, 3)
-    uint8: ``ceil(lo - allowance)`` and ``floor(hi + allowance)`` clipped to 0..255 (the
-    spans are finite or, where no candidate reached, +-inf)."""
+def finish_bounds(lo_item, hi_item, slot, span_lo, span_hi, reason, n_sure, depth_test, blocker_z, blocker_s, clear,
+                  depth_flag, allowance, lower, upper):
+    """Twin of ``tolerance._finish`` on pixels ``lo_item .. hi_item`` (spans as
+    :func:`pass2_accumulate` keeps them): the DEPTH bit (``depth_flag``) where several sure
+    candidates meet (depth test on), the clear codes ``clear`` (3,) float64 where nothing
+    must be drawn, and ``lower`` / ``upper`` (N, 3) uint8: ``ceil(lo - allowance)`` and
+    ``floor(hi + allowance)`` clipped to 0..255 (the spans are finite or, where no
+    candidate came, +-inf)."""
     for p in range(lo_item, hi_item):
         if depth_test:
             if n_sure[p] > 1:
@@ -379,12 +400,14 @@ def finish_bounds(lo_item, hi_item, lo, hi, reason, n_sure, depth_test, blocker_
             unblocked = not np.isfinite(blocker_z[p])
         else:
             unblocked = blocker_s[p] < 0
+        s = slot[p]
         for ch in range(3):
-            a, b = lo[p, ch], hi[p, ch]
+            a, b = (span_lo[s, ch], span_hi[s, ch]) if s >= 0 else (np.inf, -np.inf)
             if unblocked:
                 a, b = _np_minimum(a, clear[ch]), np_maximum(b, clear[ch])
             lower[p, ch] = np.uint8(min(max(np.ceil(a - allowance), 0.0), 255.0))
             upper[p, ch] = np.uint8(min(max(np.floor(b + allowance), 0.0), 255.0))
 
 
-KERNELS = (uncertain_triangles, tolerant_fragments, used_corners, pass1_blockers, candidates, pass2_accumulate, finish_bounds)
+KERNELS = (uncertain_triangles, tolerant_fragments, used_corners, pass1_blockers, resolve_pairs, candidates,
+           pass2_accumulate, finish_bounds)
