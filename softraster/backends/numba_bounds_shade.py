@@ -36,7 +36,7 @@ from numba import njit
 
 from ..pipeline import output
 from ..tolerance import VIEWPORT_ROUNDING
-from .numba_kernels import _normalize3, clamp01, np_maximum
+from .numba_kernels import _LOOP_PASSES, _normalize3, clamp01, np_maximum
 
 F32 = np.float32
 #: The sRGB formula's branch point (``output.linear_to_srgb``).
@@ -166,45 +166,40 @@ def _widen(b0, b1, b2, iw, v0, v1, v2, lit, light, knee, held):
     return r_ + g_ + b_
 
 
-@njit(cache=True, inline="always", error_model="numpy")
-def candidate_colour_range(px, py, edge, a, b, reach, area2, xw, yw, iw, v0, v1, v2, width, height, subpixel_bits,
-                           lit, light, knee):
-    """The colours of one candidate fragment whose exact codes are ``tolerance._code_range``'s
-    ``umin`` and ``umax`` rows: ``(lo_r, lo_g, lo_b, hi_r, hi_g, hi_b)`` float32
-    (``output.exact_codes`` of them gives those rows bit for bit).
+#: weights of a candidate shaded for every fragment: the 5 jittered samples, the float corners
+_FIXED = 6
+#: candidates shaded together by :func:`colour_range_kernel` (their fixed weights in
+#: vectorised loops)
+_BLOCK = 64
+_INF = np.float32(np.inf)
+_ZERO = np.float32(0.0)
+#: ``held`` before anything is kept: ``(k_lo, c_lo, k_hi, c_hi)`` of r, g and b
+_EMPTY = (_INF, _ZERO, -_INF, _ZERO, _INF, _ZERO, -_INF, _ZERO, _INF, _ZERO, -_INF, _ZERO)
 
-    px, py : int -- the pixel (column, row; row 0 at the top)
-    edge, a, b : UniTuple(int64, 3) -- the fragment's edge values and its triangle's edge
-        coefficients (``setup.edge_coefficients``)
-    reach : float64 -- the interpolation reach (``_Batch.jitter``'s third), fixed point
-    area2 : int64 -- the set-up triangle's doubled area (> 0)
-    xw, yw, iw : UniTuple(float32, 3) -- the corners' unsnapped window x, y (GL orientation)
-        and ``1/w``, in the set-up (oriented) corner order
-    v0, v1, v2 : UniTuple(float32, 6) -- the corners' v2fColor and v2fNormal
-    width, height, subpixel_bits : int; lit : bool (``default.frag``, else the normals shader);
-    light : (3, 3) float32, rows direction, diffuse, ambient (:func:`light_rows`);
-    knee : :func:`knee_keys` of the scene's ``srgb``
-    """
-    inf = np.float32(np.inf)
-    zero = np.float32(0.0)
-    held = (inf, zero, -inf, zero, inf, zero, -inf, zero, inf, zero, -inf, zero)
-    # the reference's triangle, the sample jittered
-    area = np.float64(area2)
-    for j in range(5):
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _fixed_weights(j, px, py, edge, a, b, reach, area2, xw, yw, height):
+    """Screen weights ``j`` (0-4: the reference's triangle with the sample jittered, as
+    ``_code_range`` orders them; 5: the float corners, the centre in pixels, image
+    orientation; non-finite there for a degenerate triangle) of one candidate, float64."""
+    if j < 5:
         sx, sy = _JITTER[j]
-        held = _widen((np.float64(edge[0]) + np.float64(a[0] * sx + b[0] * sy) * reach) / area,
-                      (np.float64(edge[1]) + np.float64(a[1] * sx + b[1] * sy) * reach) / area,
-                      (np.float64(edge[2]) + np.float64(a[2] * sx + b[2] * sy) * reach) / area,
-                      iw, v0, v1, v2, lit, light, knee, held)
-    # float corners (the centre in pixels, image orientation); non-finite weights are shaded
+        area = np.float64(area2)
+        return ((np.float64(edge[0]) + np.float64(a[0] * sx + b[0] * sy) * reach) / area,
+                (np.float64(edge[1]) + np.float64(a[1] * sx + b[1] * sy) * reach) / area,
+                (np.float64(edge[2]) + np.float64(a[2] * sx + b[2] * sy) * reach) / area)
+    hf = np.float64(height)
+    return point_barycentrics(np.float64(px) + 0.5, np.float64(py) + 0.5, np.float64(xw[0]), np.float64(xw[1]),
+                              np.float64(xw[2]), hf - np.float64(yw[0]), hf - np.float64(yw[1]), hf - np.float64(yw[2]))
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _widen_snapped(px, py, xw, yw, iw, v0, v1, v2, width, height, subpixel_bits, lit, light, knee, held):
+    """``held`` widened by every snapping the implementation under test may reach:
+    combination ``sub`` takes the second choice of the coordinates whose bits are set (x0 x1
+    x2 y0 y1 y2), in increasing order of ``sub`` as the reference visits them."""
     fx, fy = np.float64(px) + 0.5, np.float64(py) + 0.5
     hf = np.float64(height)
-    b0, b1, b2 = point_barycentrics(fx, fy, np.float64(xw[0]), np.float64(xw[1]), np.float64(xw[2]),
-                                    hf - np.float64(yw[0]), hf - np.float64(yw[1]), hf - np.float64(yw[2]))
-    held = _widen(b0, b1, b2, iw, v0, v1, v2, lit, light, knee, held)
-    # every snapping the implementation under test may reach: combination ``sub`` takes the
-    # second choice of the coordinates whose bits are set (x0 x1 x2 y0 y1 y2), in increasing
-    # order of ``sub`` as the reference visits them
     grid = np.float64(1 << subpixel_bits)
     half_w, half_h = width / 2, height / 2
     fx0, sx0, bx0 = snap_choices(xw[0], half_w, grid)
@@ -225,14 +220,57 @@ def candidate_colour_range(px, py, edge, a, b, reach, area2, xw, yw, iw, v0, v1,
         # a snapping that collapses the triangle draws nothing: no candidate colour
         if np.isfinite(b0) and np.isfinite(b1) and np.isfinite(b2):
             held = _widen(b0, b1, b2, iw, v0, v1, v2, lit, light, knee, held)
+    return held
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def candidate_colour_range(px, py, edge, a, b, reach, area2, xw, yw, iw, v0, v1, v2, width, height, subpixel_bits,
+                           lit, light, knee):
+    """The colours of one candidate fragment whose exact codes are ``tolerance._code_range``'s
+    ``umin`` and ``umax`` rows: ``(lo_r, lo_g, lo_b, hi_r, hi_g, hi_b)`` float32
+    (``output.exact_codes`` of them gives those rows bit for bit).
+
+    px, py : int -- the pixel (column, row; row 0 at the top)
+    edge, a, b : UniTuple(int64, 3) -- the fragment's edge values and its triangle's edge
+        coefficients (``setup.edge_coefficients``)
+    reach : float64 -- the interpolation reach (``_Batch.jitter``'s third), fixed point
+    area2 : int64 -- the set-up triangle's doubled area (> 0)
+    xw, yw, iw : UniTuple(float32, 3) -- the corners' unsnapped window x, y (GL orientation)
+        and ``1/w``, in the set-up (oriented) corner order
+    v0, v1, v2 : UniTuple(float32, 6) -- the corners' v2fColor and v2fNormal
+    width, height, subpixel_bits : int; lit : bool (``default.frag``, else the normals shader);
+    light : (3, 3) float32, rows direction, diffuse, ambient (:func:`light_rows`);
+    knee : :func:`knee_keys` of the scene's ``srgb``
+    """
+    held = _EMPTY
+    for j in range(_FIXED):
+        b0, b1, b2 = _fixed_weights(j, px, py, edge, a, b, reach, area2, xw, yw, height)
+        held = _widen(b0, b1, b2, iw, v0, v1, v2, lit, light, knee, held)
+    held = _widen_snapped(px, py, xw, yw, iw, v0, v1, v2, width, height, subpixel_bits, lit, light, knee, held)
     return held[1], held[5], held[9], held[3], held[7], held[11]
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
+@njit(cache=True, inline="always", error_model="numpy")
+def _shade_block(n, bary, iw, var, lit, light, colour):
+    """:func:`shade_candidate` of ``n`` candidates at once (a loop the compiler vectorises):
+    weights ``bary`` (3, B) float64, corners' ``iw`` (3, B) and ``var`` (18, B) float32 (row
+    ``6 k + q``: corner ``k``'s varying ``q``) -> ``colour`` (3, B) float32."""
+    for i in range(n):
+        r, g, bl = shade_candidate(bary[0, i], bary[1, i], bary[2, i], (iw[0, i], iw[1, i], iw[2, i]),
+                                   (var[0, i], var[1, i], var[2, i], var[3, i], var[4, i], var[5, i]),
+                                   (var[6, i], var[7, i], var[8, i], var[9, i], var[10, i], var[11, i]),
+                                   (var[12, i], var[13, i], var[14, i], var[15, i], var[16, i], var[17, i]),
+                                   lit, light)
+        colour[0, i], colour[1, i], colour[2, i] = r, g, bl
+
+
+@njit(cache=True, nogil=True, parallel=_LOOP_PASSES, error_model="numpy")
 def colour_range_kernel(lo_item, hi_item, cand, ftri, pix, edge, tri, a, b, reach, area2, x_win, y_win, inv_w,
                         varyings, width, height, subpixel_bits, lit, light, knee, lo, hi):
     """:func:`candidate_colour_range` of candidates ``lo_item .. hi_item - 1`` of one draw,
-    straight from its arrays (no gathers; the call releases the GIL, for threads).
+    straight from its arrays (no gathers; the call releases the GIL, for threads). Blocks of
+    :data:`_BLOCK` candidates are shaded together at their fixed weights; their snappings
+    (fewer, and a varying number) one candidate after another.
 
     cand (C,) int64 -- candidate ``i`` is fragment ``cand[i]``; ftri (F,) int64, pix (F,)
     int64 (flat pixel), edge (F, 3) int64 -- each fragment's triangle, pixel and edge values;
@@ -241,18 +279,57 @@ def colour_range_kernel(lo_item, hi_item, cand, ftri, pix, edge, tri, a, b, reac
     (T,) float64, area2 (T,) int64 per triangle; light (3, 3) float32; knee (2, K) float32;
     lo, hi (C, 3) float32, out (row ``i``).
     """
-    for i in range(lo_item, hi_item):
-        f = cand[i]
-        t = ftri[f]
-        c0, c1, c2 = tri[t, 0], tri[t, 1], tri[t, 2]
-        p = pix[f]
-        out = candidate_colour_range(
-            p % width, p // width, (edge[f, 0], edge[f, 1], edge[f, 2]), (a[t, 0], a[t, 1], a[t, 2]),
-            (b[t, 0], b[t, 1], b[t, 2]), reach[t], area2[t], (x_win[c0], x_win[c1], x_win[c2]),
-            (y_win[c0], y_win[c1], y_win[c2]), (inv_w[c0], inv_w[c1], inv_w[c2]), _row6(varyings, c0),
-            _row6(varyings, c1), _row6(varyings, c2), width, height, subpixel_bits, lit, light, knee)
-        lo[i, 0], lo[i, 1], lo[i, 2] = out[0], out[1], out[2]
-        hi[i, 0], hi[i, 1], hi[i, 2] = out[3], out[4], out[5]
+    bary = np.empty((_FIXED, 3, _BLOCK))
+    colour = np.empty((_FIXED, 3, _BLOCK), np.float32)
+    iw_block = np.empty((3, _BLOCK), np.float32)
+    var_block = np.empty((18, _BLOCK), np.float32)
+    for start in range(lo_item, hi_item, _BLOCK):
+        n = min(_BLOCK, hi_item - start)
+        for k in range(n):  # gather the block's corners and fixed weights
+            f = cand[start + k]
+            t = ftri[f]
+            for c in range(3):
+                v = tri[t, c]
+                iw_block[c, k] = inv_w[v]
+                for q in range(6):
+                    var_block[6 * c + q, k] = varyings[v, q]
+            p = pix[f]
+            xw, yw = _corner3(x_win, tri, t), _corner3(y_win, tri, t)
+            for j in range(_FIXED):
+                bary[j, 0, k], bary[j, 1, k], bary[j, 2, k] = _fixed_weights(
+                    j, p % width, p // width, _row3(edge, f), _row3(a, t), _row3(b, t), reach[t], area2[t], xw, yw,
+                    height)
+        for j in range(_FIXED):
+            _shade_block(n, bary[j], iw_block, var_block, lit, light, colour[j])
+        for k in range(n):  # keep, in the reference's order, then the snappings
+            f = cand[start + k]
+            t = ftri[f]
+            p = pix[f]
+            held = _EMPTY
+            for j in range(_FIXED):
+                r_ = _keep(colour[j, 0, k], knee, held[0], held[1], held[2], held[3])
+                g_ = _keep(colour[j, 1, k], knee, held[4], held[5], held[6], held[7])
+                b_ = _keep(colour[j, 2, k], knee, held[8], held[9], held[10], held[11])
+                held = r_ + g_ + b_
+            c0, c1, c2 = tri[t, 0], tri[t, 1], tri[t, 2]
+            held = _widen_snapped(p % width, p // width, _corner3(x_win, tri, t), _corner3(y_win, tri, t),
+                                  _corner3(inv_w, tri, t), _row6(varyings, c0), _row6(varyings, c1),
+                                  _row6(varyings, c2), width, height, subpixel_bits, lit, light, knee, held)
+            i = start + k
+            lo[i, 0], lo[i, 1], lo[i, 2] = held[1], held[5], held[9]
+            hi[i, 0], hi[i, 1], hi[i, 2] = held[3], held[7], held[11]
+
+
+@njit(cache=True, inline="always")
+def _row3(v, i):
+    """Row ``i`` of an ``(N, 3)`` array as a tuple."""
+    return v[i, 0], v[i, 1], v[i, 2]
+
+
+@njit(cache=True, inline="always")
+def _corner3(per_vertex, tri, t):
+    """``per_vertex`` at triangle ``t``'s three corners, a tuple."""
+    return per_vertex[tri[t, 0]], per_vertex[tri[t, 1]], per_vertex[tri[t, 2]]
 
 
 @njit(cache=True, inline="always")
