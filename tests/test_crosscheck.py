@@ -210,6 +210,24 @@ def test_cli_crosscheck_against_gl(tmp_path):
         assert report["ok"] is True and report["reference"] == "softraster numba" and report["other"]
 
 
+@pytest.mark.gl
+def test_cli_crosscheck_by_the_definition(tmp_path, capsys):
+    """--backend numpy: the reference and its bounds by the NumPy definition, the same verdict."""
+    verdicts = {}
+    for backend in ("numba", "numpy"):
+        folder = tmp_path / backend
+        assert main(["crosscheck", "fig2-top", "--width", "160", "--height", "90", "--backend", backend,
+                     "--report", str(folder)]) == 0
+        report = json.loads((folder / "report.json").read_text())
+        assert report.pop("reference") == f"softraster {backend}"
+        report["diagnosis"].pop("seconds")
+        verdicts[backend] = report
+    assert verdicts["numba"] == verdicts["numpy"]
+    with pytest.raises(SystemExit) as exit_:
+        main(["crosscheck", "fig2-top", "--backend", "gl", "--no-report"])
+    assert exit_.value.code == 2 and "--backend" in capsys.readouterr().err
+
+
 def test_report_is_written_atomically_and_refuses_to_overwrite(tmp_path):
     scene = _scene("fig2-bottom")
     result = crosscheck(scene, sr.render(scene).color)

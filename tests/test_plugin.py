@@ -75,7 +75,7 @@ def test_view(softraster_check):
 def test_options_appear_in_help(pytester):
     out = pytester.runpytest("--help").stdout.str()
     for option in ("--softraster-generate", "--softraster-baseline-dir", "--softraster-results-dir", "--softraster-summary",
-                   "--softraster-strict", "softraster_strict"):
+                   "--softraster-strict", "softraster_strict", "--softraster-backend"):
         assert option in out
 
 
@@ -99,6 +99,21 @@ def test_generate_stores_the_reference_and_later_runs_load_it(suite):
     before = png.read_bytes(), npz.read_bytes()
     _run(suite, "--softraster-generate").assert_outcomes(passed=1)
     assert (png.read_bytes(), npz.read_bytes()) == before
+
+
+def test_the_backend_option_chooses_who_computes_the_reference_and_its_bounds(suite):
+    """numba by default, numpy with --softraster-backend numpy: the same stored bits."""
+    _test_file(suite, PASSING)
+    npz = suite.path / "baseline" / "test_gpu" / "test_view.npz"
+    stored = {}
+    for option in ((), ("--softraster-backend", "numpy")):
+        _run(suite, "--softraster-generate", *option).assert_outcomes(passed=1)
+        with np.load(npz) as data:
+            meta = json.loads(str(data["meta"]))
+            stored[meta["renderer"]] = [data[k].copy() for k in ("lower", "upper", "reason")]
+    assert sorted(stored) == ["softraster numba", "softraster numpy"]
+    for a, b in zip(stored["softraster numba"], stored["softraster numpy"]):
+        np.testing.assert_array_equal(a, b)
 
 
 def test_without_a_stored_reference_the_check_renders_and_says_how_to_store(suite):
