@@ -254,14 +254,15 @@ def vertex_flags(v, px, py, pz, m, view):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def window_depth(v, n_vert, px, py, pz, mats, extra_depth):
-    """``(z_win, inv_w)`` float32 of batch vertex ``v`` (draw ``v // V``'s vertex ``v % V``):
+def window_depth(v, b, n_vert, px, py, pz, mats, extra_depth):
+    """``(z_win, inv_w)`` float32 of batch vertex ``v`` of draw ``b`` (its vertex ``v - b V``):
     twin of ``setup.to_window``'s ``np.clip(z_win, 0, 1)`` and ``1 / w``. Vertices that
-    clipping made (``v >= B V``) have theirs in ``extra_depth``."""
+    clipping made (``v >= B V``) have theirs in ``extra_depth``. (The caller knows the draw:
+    an integer division per corner costs the raster and shade loops dearly.)"""
     n_batch = mats.shape[0] * n_vert
     if v >= n_batch:
         return extra_depth[v - n_batch, 0], extra_depth[v - n_batch, 1]
-    b, u = v // n_vert, v % n_vert
+    u = v - b * n_vert
     x, y, z = px[u], py[u], pz[u]
     cz, cw = _clip_position(x, y, z, mats[b], 2), _clip_position(x, y, z, mats[b], 3)
     z_win = np.float32(0.5) * (cz / cw) + np.float32(0.5)
@@ -474,8 +475,13 @@ def _doubled_area(xa, ya, xb, yb, xc, yc):
 def _record(s, n_mesh_rec, n_tri, rec, indices, n_vert, pieces):
     """Corners (swapped as set up), draw in the batch and triangle index of record ``s``: a
     mesh triangle (``s < B T``, entry ``s`` of ``rec``) or a piece (``pieces[s - B T]``)."""
+    return _record_of_draw(s, s // n_tri, n_mesh_rec, n_tri, rec, indices, n_vert, pieces)
+
+
+@njit(cache=True, inline="always")
+def _record_of_draw(s, b, n_mesh_rec, n_tri, rec, indices, n_vert, pieces):
+    """:func:`_record` of a record of draw ``b`` (known to the caller: no division)."""
     if s < n_mesh_rec:
-        b = s // n_tri
         r = np.int64(rec[s])
         t = r if r >= 0 else ~r
         i0, i1, i2 = _corners(indices, t, b * n_vert)
@@ -532,7 +538,7 @@ def rasterize(lo_group, hi_group, indices, n_tri, xy, rec, rec_count, pieces, pi
                 else:  # then its pieces
                     s_lo, s_hi = n_mesh_rec + piece_start[b], n_mesh_rec + piece_start[b + 1]
                 for s in range(s_lo, s_hi):
-                    i0, i1, i2, _, t = _record(s, n_mesh_rec, n_tri, rec, indices, n_vert, pieces)
+                    i0, i1, i2, _, t = _record_of_draw(s, b, n_mesh_rec, n_tri, rec, indices, n_vert, pieces)
                     p0, p1, p2 = xy[i0], xy[i1], xy[i2]
                     x0, x1, y0, y1 = _box(p0, p1, p2, width, height)
                     row0 = y0  # the first row of this group's bands at or below y0
@@ -572,9 +578,9 @@ def rasterize(lo_group, hi_group, indices, n_tri, xy, rec, rec_count, pieces, pi
                             for col in range(col_lo, col_hi + 1):
                                 if e0 + t0 >= 0 and e1 + t1 >= 0 and e2 + t2 >= 0:
                                     if za < 0.0:  # (a tiny triangle's box may hold a centre it misses)
-                                        za = np.float64(window_depth(i0, n_vert, px, py, pz, mats, extra_depth)[0])
-                                        zb = np.float64(window_depth(i1, n_vert, px, py, pz, mats, extra_depth)[0])
-                                        zc = np.float64(window_depth(i2, n_vert, px, py, pz, mats, extra_depth)[0])
+                                        za = np.float64(window_depth(i0, b, n_vert, px, py, pz, mats, extra_depth)[0])
+                                        zb = np.float64(window_depth(i1, b, n_vert, px, py, pz, mats, extra_depth)[0])
+                                        zc = np.float64(window_depth(i2, b, n_vert, px, py, pz, mats, extra_depth)[0])
                                     # raster.barycentrics, raster.depth24: ((b0 z0 + b1 z1) + b2 z2)
                                     z = (np.float64(e0) / area2 * za + np.float64(e1) / area2 * zb) \
                                         + np.float64(e2) / area2 * zc
@@ -619,7 +625,7 @@ def _varyings(v, n_vert, n_batch_vert, b, colors, normals, nms, extra_var):
     """v2fColor and v2fNormal of batch vertex ``v`` (of draw ``b``): a mesh vertex (``colors``
     as is, and the twin of ``vertex.transform_normals``) or one that clipping made."""
     if v < n_batch_vert:
-        u = v % n_vert
+        u = v - b * n_vert
         nm = nms[b]
         x, y, z = normals[u, 0], normals[u, 1], normals[u, 2]
         nx = (nm[0, 0] * x + nm[0, 1] * y) + nm[0, 2] * z
@@ -681,9 +687,9 @@ def shade_pixels(lo_group, hi_group, indices, n_tri, xy, rec, pieces, winner, wo
                 xb, yb = (p1 << 32) >> 32, p1 >> 32
                 xc, yc = (p2 << 32) >> 32, p2 >> 32
                 area2 = np.float64(_doubled_area(xa, ya, xb, yb, xc, yc))
-                iw0 = window_depth(i0, n_vert, px, py, pz, mats, extra_depth)[1]
-                iw1 = window_depth(i1, n_vert, px, py, pz, mats, extra_depth)[1]
-                iw2 = window_depth(i2, n_vert, px, py, pz, mats, extra_depth)[1]
+                iw0 = window_depth(i0, b, n_vert, px, py, pz, mats, extra_depth)[1]
+                iw1 = window_depth(i1, b, n_vert, px, py, pz, mats, extra_depth)[1]
+                iw2 = window_depth(i2, b, n_vert, px, py, pz, mats, extra_depth)[1]
                 r0, g0, bl0, nx0, ny0, nz0 = _varyings(i0, n_vert, n_batch_vert, b, colors, normals, nms, extra_var)
                 r1, g1, bl1, nx1, ny1, nz1 = _varyings(i1, n_vert, n_batch_vert, b, colors, normals, nms, extra_var)
                 r2, g2, bl2, nx2, ny2, nz2 = _varyings(i2, n_vert, n_batch_vert, b, colors, normals, nms, extra_var)
