@@ -516,3 +516,34 @@ def test_wide_triangles_with_edges_through_pixel_centres():
     for cull in (False, True):
         check(Scene([Draw(mesh), Draw(to_indexed(mesh), shading="normals")], width=160, height=90,
                     projection=ortho, camera=OrbitCamera(0.0, 0.0, 1.0), cull_back_faces=cull))
+
+
+def test_uniforms_of_all_draws_are_each_draws_own():
+    """The backend's uniforms of every draw at once (one stack of inverses) are
+    ``scene.uniforms`` of each draw, bit for bit; a singular or non-finite model matrix
+    among them raises the error the draw's own ``normal_matrix`` raises."""
+    from softraster.backends import numba_backend as nb
+    from softraster.errors import SingularMatrixError
+
+    mesh = figure_scene("fig2-top", width=16, height=16).draws[0].mesh
+    rng = np.random.default_rng(3)
+    raised = 0
+    for trial in range(60):
+        mats = [(rng.normal(size=(4, 4)) * 10.0 ** rng.integers(-4, 5, (4, 4))).astype(F32) for _ in range(12)]
+        if trial % 5 == 0:
+            mats[int(rng.integers(0, 12))][:, 1] = 0.0  # singular
+        draws = [Draw(mesh, m) for m in mats]
+        draws.append(Draw(mesh, normal_matrix_override=np.eye(3, dtype=F32) * 2))
+        scene = Scene(draws, width=16, height=16)
+        try:
+            want = [scene.uniforms(d) for d in scene.draws]
+        except SingularMatrixError as exc:
+            raised += 1
+            with pytest.raises(SingularMatrixError, match=re.escape(str(exc))):
+                nb._draw_uniforms(scene)
+            continue
+        got = nb._draw_uniforms(scene)
+        for (a, b), (c, d) in zip(got, want):
+            assert a.dtype == c.dtype == b.dtype == d.dtype == F32
+            assert np.array_equal(a, c) and np.array_equal(b, d)
+    assert 10 <= raised < 60  # both kinds of case were met

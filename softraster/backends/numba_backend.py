@@ -43,6 +43,7 @@ from concurrent.futures import ThreadPoolExecutor, wait
 import numba
 import numpy as np
 
+from .. import vmlib
 from ..frame import Deferred, Frame
 from ..pipeline import clip, depth, output, setup, vertex
 from ..pipeline.render import NO_TIMER, draw_offsets
@@ -369,7 +370,7 @@ def _render(scene, progress, timer, offsets, n_groups):
     view = _View(scene.width, scene.height)
     n_draws = len(scene.draws)
     with timer("clip and setup"):
-        uniforms = [scene.uniforms(draw) for draw in scene.draws]
+        uniforms = _draw_uniforms(scene)
         skip = _outside_frustum(scene, uniforms, scratch, view)
     batch, n_batches, reported = None, 0, 0
     for i, draw in enumerate(scene.draws):
@@ -391,6 +392,49 @@ def _render(scene, progress, timer, offsets, n_groups):
     _report(progress, reported, n_draws, n_draws)
     with timer("output"):
         return fb.to_frame(scene, offsets)
+
+
+def _draw_uniforms(scene) -> list:
+    """``scene.uniforms(draw)`` of every draw, the same bits: the projection and camera
+    matrices made once (``P @ C @ M`` is ``(P @ C) @ M``), the normal matrices inverted as
+    one stack (:func:`_normal_matrices`). (Draw by draw they cost the roll's 400 draws some
+    40 ms of Python a frame.)"""
+    projection_camera = scene.projection_matrix @ scene.world2camera
+    proj_camera_world = [(projection_camera @ draw.model2world).astype(F32) for draw in scene.draws]
+    return list(zip(proj_camera_world, _normal_matrices(scene.draws)))
+
+
+def _normal_matrices(draws) -> list:
+    """``draw.normal_matrix()`` of each draw (``vmlib.normal_matrix`` of ``model2world``, or
+    the override), the same bits: :func:`vmlib.invert`'s test and inverse on the stack of
+    matrices at once (NumPy's stacked ``cond`` and ``inv`` are its per-matrix routines, in a
+    loop). Where a matrix fails the test, the draws' own method raises the error it raises."""
+    out = [draw.normal_matrix_override for draw in draws]
+    todo = [i for i, m in enumerate(out) if m is None]
+    if not todo:
+        return out
+    m64 = np.array([draws[i].model2world for i in todo], np.float64)
+    ok = bool(np.all(np.isfinite(m64)))
+    if ok:  # vmlib._equilibrated_condition, matrix by matrix in the stack
+        a = m64.copy()
+        for axis in (2, 1):  # rows, then columns
+            peak = np.abs(a).max(axis=axis, keepdims=True)
+            ok = ok and not np.any(peak == 0)
+            a = a * np.ldexp(1.0, -np.frexp(peak)[1])
+        if ok:
+            with np.errstate(divide="ignore", invalid="ignore"):
+                cond = np.linalg.cond(a)
+            ok = bool(np.all(np.isfinite(cond)) and np.all(cond <= vmlib.MAX_CONDITION))
+    if ok:
+        with np.errstate(over="ignore"):
+            inv = np.linalg.inv(m64).astype(F32)
+        ok = bool(np.all(np.isfinite(inv)))
+    if not ok:
+        return [draw.normal_matrix() for draw in draws]  # (raises for the first that fails)
+    normal = np.ascontiguousarray(inv.transpose(0, 2, 1)[:, :3, :3])
+    for k, i in enumerate(todo):
+        out[i] = normal[k]
+    return out
 
 
 def _outside_frustum(scene, uniforms, scratch, view) -> np.ndarray:
