@@ -14,7 +14,8 @@ Flipping y flips orientation: a triangle that is counter-clockwise in GL's windo
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from typing import Callable
 
 import numpy as np
 
@@ -28,6 +29,7 @@ HALF = ONE >> 1  # a pixel centre is at i * ONE + HALF
 DEFERRED_FIELDS = ("x_fix", "y_fix", "z_win", "inv_w")
 
 
+@dataclass
 class WindowVertices:
     """Per-vertex window-space data of one draw.
 
@@ -37,6 +39,8 @@ class WindowVertices:
     valid : (V,) bool -- finite, w > 0, inside the guard band (others are never rasterized)
     x_win, y_win : (V,) float32 -- the unsnapped window position, GL orientation (y up); the
         tolerance model uses it (many GPUs set up attribute planes on unsnapped corners)
+    deferred : ``(name, idx) -> values`` -- computes the :data:`DEFERRED_FIELDS` given as
+        ``None`` (at vertices ``idx``, or all for ``None``)
 
     From :func:`to_window`, the four :data:`DEFERRED_FIELDS` are computed when first read,
     and :meth:`at` gives one of them at some vertices only. Each is a function of its own
@@ -44,28 +48,35 @@ class WindowVertices:
     needs them at a few hundred of its half-million vertices.
     """
 
-    def __init__(self, x_fix, y_fix, z_win, inv_w, valid, x_win, y_win, deferred=None):
-        self.valid, self.x_win, self.y_win = valid, x_win, y_win
-        self._fields = {"x_fix": x_fix, "y_fix": y_fix, "z_win": z_win, "inv_w": inv_w}
-        self._deferred = deferred  # name, idx -> values at idx (None: every vertex), for fields given as None
+    x_fix: np.ndarray | None
+    y_fix: np.ndarray | None
+    z_win: np.ndarray | None
+    inv_w: np.ndarray | None
+    valid: np.ndarray
+    x_win: np.ndarray
+    y_win: np.ndarray
+    deferred: Callable | None = field(default=None, repr=False, compare=False)
 
-    x_fix = property(lambda self: self._whole("x_fix"))
-    y_fix = property(lambda self: self._whole("y_fix"))
-    z_win = property(lambda self: self._whole("z_win"))
-    inv_w = property(lambda self: self._whole("inv_w"))
+    def __post_init__(self):
+        for name in DEFERRED_FIELDS:
+            if getattr(self, name) is None:
+                delattr(self, name)  # computed when first read, by __getattr__
 
-    def _whole(self, name: str) -> np.ndarray:
-        if self._fields[name] is None:
-            self._fields[name] = self._deferred(name, None)
-        return self._fields[name]
+    def __getattr__(self, name: str):
+        # called only for an attribute that is not set: a deferred field not read yet
+        if name in DEFERRED_FIELDS and self.__dict__.get("deferred") is not None:
+            value = self.deferred(name, None)
+            setattr(self, name, value)
+            return value
+        raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
 
     def at(self, name: str, idx: np.ndarray) -> np.ndarray:
         """Field ``name`` (one of :data:`DEFERRED_FIELDS`) at vertices ``idx`` (int array, any
         shape): gathered from the whole field, or computed at ``idx`` alone when that is
         fewer vertices and the field has not been computed yet."""
-        if self._fields[name] is not None or idx.size >= self.valid.size:
-            return np.take(self._whole(name), idx)
-        return self._deferred(name, idx)
+        if name in self.__dict__ or idx.size >= self.valid.size:
+            return np.take(getattr(self, name), idx)
+        return self.deferred(name, idx)
 
 
 def to_window(pos_clip: np.ndarray, width: int, height: int, guard_px: int, used_inside: bool = False, *,
