@@ -60,13 +60,13 @@ MIN_CHUNK = 4096
 #: Vertex (and triangle) scratch entries a batch of draws may use: 12 bytes per vertex and
 #: 8 per triangle, at most 80 MiB in all.
 BATCH_VERTICES = 1 << 22
-#: Frames with less work than this (vertices + triangles + pixels) run on one thread:
+#: Frames with less work than this (vertices + triangles + pixels / 4) run on one thread:
 #: a parallel region costs more than it saves there (and much more when the cores are busy).
 SMALL_WORK = 1 << 18
-#: Batches that keep fewer triangles than this, whose pixel-centre boxes hold fewer pixels
-#: than ``SMALL_RASTER_PIXELS`` in all, are rasterized and shaded on one thread.
+#: Batches that keep fewer triangles than this are rasterized and shaded on one thread.
+#: (Also those that cover much of a frame: the pixel loops run as fast on one thread as on
+#: two on this project's 2-CPU machine, and slower when other processes hold a CPU.)
 SMALL_RASTER = 1 << 15
-SMALL_RASTER_PIXELS = 1 << 14
 #: The output stage runs on one thread where triangles wrote fewer pixels than this.
 SMALL_OUTPUT = 1 << 14
 RENDERER = "softraster numba"
@@ -358,7 +358,7 @@ def render(scene: Scene, progress=None, timer=None, **_options) -> Frame:
     _say_if_compiling(K.KERNELS)
     timer = NO_TIMER if timer is None else timer
     offsets = draw_offsets(scene)
-    work = scene.width * scene.height + sum(d.mesh.vertex_count + d.mesh.triangle_count for d in scene.draws)
+    work = scene.width * scene.height // 4 + sum(d.mesh.vertex_count + d.mesh.triangle_count for d in scene.draws)
     n_groups = 1 if work < SMALL_WORK else thread_count()
     return _render(scene, progress, timer, offsets, n_groups)
 
@@ -488,10 +488,9 @@ def _render_batch(scene, batch, batch_id, view, fb, scratch, n_groups, timer):
         n_chunks = _n_chunks(n_tri, per_draw)
         rec_count = np.zeros((n_draws, n_chunks), np.int64)
         cross_count = np.zeros((n_draws, n_chunks), np.int64)
-        box_area = np.zeros((n_draws, n_chunks), np.int64)
         _in_threads(n_groups, n_draws * n_chunks, K.setup_triangles, indices, n_tri, scratch.xy, scratch.key, px, py,
-                    pz, mats, view.view, scene.cull_back_faces, width, height, n_chunks, scratch.rec, rec_count,
-                    scratch.crossing, cross_count, box_area)
+                    pz, mats, view.view, scene.cull_back_faces, n_chunks, scratch.rec, rec_count, scratch.crossing,
+                    cross_count)
         normal_mats = np.ascontiguousarray(np.array(batch.normal_mats, F32))
         pieces, piece_start = _EMPTY_PIECES, np.zeros(n_draws + 1, np.int64)
         extra_var, extra_depth = _EMPTY_VAR, _EMPTY_DEPTH
@@ -501,7 +500,7 @@ def _render_batch(scene, batch, batch_id, view, fb, scratch, n_groups, timer):
 
     # a few small triangles (the roll: some thousands a batch) are rasterized on one thread
     n_records = int(rec_count.sum()) + pieces.shape[0]
-    serial = n_groups > 1 and n_records < SMALL_RASTER and int(box_area.sum()) < SMALL_RASTER_PIXELS
+    serial = n_groups > 1 and n_records < SMALL_RASTER
     won_start, won_count = (fb.won_start_1, fb.won_count_1) if serial else (fb.won_start, fb.won_count)
     pb = fb.pixels
     n_raster = won_start.shape[0]

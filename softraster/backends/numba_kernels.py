@@ -312,19 +312,17 @@ def _classify_slow(i0, i1, i2, v_first, px, py, pz, m, view):
 
 
 @njit(cache=True, error_model="numpy")
-def _setup_range(idx, n, t_first, v_first, xy, key, px, py, pz, m, view, cull_back_faces, width, height, out, crossing):
+def _setup_range(idx, n, t_first, v_first, xy, key, px, py, pz, m, view, cull_back_faces, out, crossing):
     """:func:`setup_triangles` on ``n`` triangles of one draw, ``t_first ..``.
 
     ``idx`` is the index buffer from triangle ``t_first`` on; ``xy`` and ``key`` start at the
     draw's first vertex, mesh vertex ``v_first``; so every index is non-negative from 0 (no
     wrap-around tests in the loop). Triangle ``t`` is kept as ``t``, or ``~t`` when it is a
-    front face. Returns the numbers of kept and crossing triangles and the kept triangles'
-    pixel-centre boxes' total area (the raster's work). (The body is written out in the loop:
-    a call per triangle with array arguments costs more than the triangle.)
+    front face. Returns the numbers of kept and crossing triangles. (The body is written out
+    in the loop: a call per triangle with array arguments costs more than the triangle.)
     """
     n_out = 0
     n_cross = 0
-    box_area = 0
     for k in range(n):
         i0, i1, i2 = idx[3 * k], idx[3 * k + 1], idx[3 * k + 2]  # primitive assembly
         # setup.pixel_bbox is empty in x (or y) iff the corners' kx (ky) are equal and even
@@ -346,16 +344,12 @@ def _setup_range(idx, n, t_first, v_first, xy, key, px, py, pz, m, view, cull_ba
         elif not cull_back_faces and area2 != 0:
             out[n_out] = t_first + k
             n_out += 1
-        else:
-            continue
-        x0, x1, y0, y1 = _box(p0, p1, p2, width, height)
-        box_area += max(x1 - x0 + 1, 0) * max(y1 - y0 + 1, 0)
-    return n_out, n_cross, box_area
+    return n_out, n_cross
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def setup_triangles(lo_item, hi_item, indices, n_tri, xy, key, px, py, pz, mats, view, cull_back_faces, width, height,
-                    n_chunks, rec, rec_count, crossing, crossing_count, box_area):
+def setup_triangles(lo_item, hi_item, indices, n_tri, xy, key, px, py, pz, mats, view, cull_back_faces, n_chunks, rec, rec_count,
+                    crossing, crossing_count):
     """Classify and set up the triangles of a batch of draws; keep those that can cover a
     pixel centre.
 
@@ -377,8 +371,6 @@ def setup_triangles(lo_item, hi_item, indices, n_tri, xy, key, px, py, pz, mats,
         ``~t`` when it is a front face (``setup_triangles`` swaps two corners)
     crossing : (>= B T,) int32, out -- triangles that cross a clip plane and must be
         clipped, laid out as ``rec``, ``crossing_count[b, c]`` of them
-    box_area : (B, C) int64, out -- the pixel-centre boxes' total area of the kept triangles
-        (how much work the raster has: the backend picks its threads by it)
     """
     n_vert = px.shape[0]
     for item in range(lo_item, hi_item):
@@ -386,12 +378,10 @@ def setup_triangles(lo_item, hi_item, indices, n_tri, xy, key, px, py, pz, mats,
         lo, hi = _chunk(c, n_tri, n_chunks)
         r = b * n_tri
         base = b * n_vert
-        n_out, n_cross, area = _setup_range(indices[3 * lo:3 * hi], hi - lo, lo, 0, xy[base:], key[base:], px, py, pz,
-                                            mats[b], view, cull_back_faces, width, height, rec[r + lo:r + hi],
-                                            crossing[r + lo:r + hi])
+        n_out, n_cross = _setup_range(indices[3 * lo:3 * hi], hi - lo, lo, 0, xy[base:], key[base:], px, py, pz,
+                                      mats[b], view, cull_back_faces, rec[r + lo:r + hi], crossing[r + lo:r + hi])
         rec_count[b, c] = n_out
         crossing_count[b, c] = n_cross
-        box_area[b, c] = area
 
 
 @njit(cache=True)
