@@ -693,12 +693,8 @@ def shade_pixels(lo_group, hi_group, indices, n_tri, xy, rec, pieces, winner, wo
             corner1 = (iw1, r1, g1, bl1, nx1, ny1, nz1)
             corner2 = (iw2, r2, g2, bl2, nx2, ny2, nz2)
             edges = (a0, b0 * cy + c0, a1, b1 * cy + c1, a2, b2 * cy + c2)
-            if lit[b]:  # (the shader picked outside the loop, so that the loop vectorises)
-                _shade_run(True, run, row_start, edges, area2, corner0, corner1, corner2, light_dir, diffuse, ambient,
-                           run_r, run_g, run_b)
-            else:
-                _shade_run(False, run, row_start, edges, area2, corner0, corner1, corner2, light_dir, diffuse, ambient,
-                           run_r, run_g, run_b)
+            _shade_run(lit[b], run, row_start, edges, area2, corner0, corner1, corner2, light_dir, diffuse, ambient,
+                       run_r, run_g, run_b)
             seq = first_seq[b] + t
             for k in range(run_end - j):
                 q = np.int64(run[k])
@@ -734,18 +730,18 @@ def _shade_run(lit, run, row_start, edges, area2, corner0, corner1, corner2, lig
         ny = (w0 * ny0 + w1 * ny1) + w2 * ny2
         nz = (w0 * nz0 + w1 * nz1) + w2 * nz2
         nx, ny, nz = _normalize3(nx, ny, nz)
-        if lit:  # shade.shade_lit
-            cr = (w0 * r0 + w1 * r1) + w2 * r2
-            cg = (w0 * g0 + w1 * g1) + w2 * g2
-            cb = (w0 * bl0 + w1 * bl1) + w2 * bl2
-            n_dot_l = np_maximum(np.float32(0.0), (nx * light_dir[0] + ny * light_dir[1]) + nz * light_dir[2])
-            out_r[k] = clamp01((ambient[0] + n_dot_l * diffuse[0]) * cr)
-            out_g[k] = clamp01((ambient[1] + n_dot_l * diffuse[1]) * cg)
-            out_b[k] = clamp01((ambient[2] + n_dot_l * diffuse[2]) * cb)
-        else:  # shade.shade_normals
-            out_r[k] = clamp01(nx)
-            out_g[k] = clamp01(ny)
-            out_b[k] = clamp01(nz)
+        # shade.shade_lit, then the pick (both computed: a select vectorises, and the loop is
+        # compiled once for both shaders)
+        cr = (w0 * r0 + w1 * r1) + w2 * r2
+        cg = (w0 * g0 + w1 * g1) + w2 * g2
+        cb = (w0 * bl0 + w1 * bl1) + w2 * bl2
+        n_dot_l = np_maximum(np.float32(0.0), (nx * light_dir[0] + ny * light_dir[1]) + nz * light_dir[2])
+        lr = (ambient[0] + n_dot_l * diffuse[0]) * cr
+        lg = (ambient[1] + n_dot_l * diffuse[1]) * cg
+        lb = (ambient[2] + n_dot_l * diffuse[2]) * cb
+        out_r[k] = clamp01(lr if lit else nx)  # else shade.shade_normals
+        out_g[k] = clamp01(lg if lit else ny)
+        out_b[k] = clamp01(lb if lit else nz)
 
 
 # ---- output --------------------------------------------------------------------------------
