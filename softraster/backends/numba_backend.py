@@ -20,8 +20,7 @@ region for many draws:
    interleaved bands of pixel rows (a wide box's rows narrowed to their covered columns
    first, exactly);
 5. ``shade_pixels``: the fragment shader, once per pixel the batch won (the shader is pure,
-   so shading the final winners equals the reference's shading of every winner), a run of
-   one row's pixels held by one triangle at a time in a loop that vectorises.
+   so shading the final winners equals the reference's shading of every winner).
 
 Then the output stage, on the pixels triangles wrote only (``finish_pixels``, the twin of
 ``output.encode``): the colour image is the encoded clear colour, row by row, with those

@@ -650,25 +650,17 @@ def shade_pixels(lo_group, hi_group, indices, n_tri, xy, rec, pieces, winner, wo
     n_batch_vert = n_batch * n_vert
     n_mesh_rec = n_batch * n_tri
     zero = np.float32(0.0)
-    run_r, run_g, run_b = np.empty(width, np.float32), np.empty(width, np.float32), np.empty(width, np.float32)
     for g in range(lo_group, hi_group):
-        # the winning record's corners, as of the last run (neighbouring runs mostly share one)
+        # the winning record's corners, as of the last pixel (neighbours mostly share one)
         held = np.int64(-1)
         b = t = xa = ya = xb = yb = xc = yc = np.int64(0)
         area2 = 0.0
         iw0 = iw1 = iw2 = r0 = g0 = bl0 = nx0 = ny0 = nz0 = r1 = g1 = bl1 = nx1 = ny1 = nz1 = zero
         r2 = g2 = bl2 = nx2 = ny2 = nz2 = zero
-        row = row_start = np.int64(0)  # the row of the last run, and its first pixel
-        j, end = won_start[g], won_start[g] + won_count[g]
-        while j < end:
-            pix = np.int64(won[j])
+        row = row_start = np.int64(0)  # the row of the last pixel, and its first pixel
+        for j in range(won_start[g], won_start[g] + won_count[g]):
+            pix = won[j]
             s = np.int64(winner[pix])
-            if pix < row_start or pix >= row_start + width:
-                row = pix // width
-                row_start = row * width
-            run_end = j + 1  # a run: the next pixels of this row that the same record holds
-            while run_end < end and winner[won[run_end]] == s and row_start <= won[run_end] < row_start + width:
-                run_end += 1
             if s != held:
                 held = s
                 i0, i1, i2, b, t = _record(s, n_mesh_rec, n_tri, rec, indices, n_vert, pieces)
@@ -683,65 +675,38 @@ def shade_pixels(lo_group, hi_group, indices, n_tri, xy, rec, pieces, winner, wo
                 r0, g0, bl0, nx0, ny0, nz0 = _varyings(i0, n_vert, n_batch_vert, b, colors, normals, nms, extra_var)
                 r1, g1, bl1, nx1, ny1, nz1 = _varyings(i1, n_vert, n_batch_vert, b, colors, normals, nms, extra_var)
                 r2, g2, bl2, nx2, ny2, nz2 = _varyings(i2, n_vert, n_batch_vert, b, colors, normals, nms, extra_var)
-            # raster.barycentrics' edge functions a cx + b cy + c, the row's part once (exact integers)
-            cy = row * ONE + HALF
-            a0, b0, c0, _ = _edge(xb, yb, xc, yc)
-            a1, b1, c1, _ = _edge(xc, yc, xa, ya)
-            a2, b2, c2, _ = _edge(xa, ya, xb, yb)
-            run = won[j:run_end]
-            corner0 = (iw0, r0, g0, bl0, nx0, ny0, nz0)
-            corner1 = (iw1, r1, g1, bl1, nx1, ny1, nz1)
-            corner2 = (iw2, r2, g2, bl2, nx2, ny2, nz2)
-            edges = (a0, b0 * cy + c0, a1, b1 * cy + c1, a2, b2 * cy + c2)
-            _shade_run(lit[b], run, row_start, edges, area2, corner0, corner1, corner2, light_dir, diffuse, ambient,
-                       run_r, run_g, run_b)
-            seq = first_seq[b] + t
-            for k in range(run_end - j):
-                q = np.int64(run[k])
-                linear[q, 0] = run_r[k]
-                linear[q, 1] = run_g[k]
-                linear[q, 2] = run_b[k]
-                primitive[q] = seq
-            j = run_end
-
-
-@njit(cache=True, inline="always", error_model="numpy")
-def _shade_run(lit, run, row_start, edges, area2, corner0, corner1, corner2, light_dir, diffuse, ambient, out_r, out_g,
-               out_b):
-    """The fragment shader of :func:`shade_pixels` on a run of pixels of one row held by one
-    triangle (``run``: their pixel indices, the row starting at pixel ``row_start``), into
-    ``out_r``, ``out_g``, ``out_b`` ``[0 .. len(run))``, clamped. ``edges``: each edge's ``a``
-    and ``b cy + c`` at the row; ``corner*``: each corner's ``(1/w, colour, normal)``;
-    ``lit``: ``default.frag``, else the normals shader."""
-    a0, k0, a1, k1, a2, k2 = edges
-    iw0, r0, g0, bl0, nx0, ny0, nz0 = corner0
-    iw1, r1, g1, bl1, nx1, ny1, nz1 = corner1
-    iw2, r2, g2, bl2, nx2, ny2, nz2 = corner2
-    for k in range(run.shape[0]):
-        cx = (np.int64(run[k]) - row_start) * ONE + HALF
-        # raster.barycentrics, then shade.perspective_weights: q = f32(b) * (1/w)
-        q0 = np.float32(np.float64(a0 * cx + k0) / area2) * iw0
-        q1 = np.float32(np.float64(a1 * cx + k1) / area2) * iw1
-        q2 = np.float32(np.float64(a2 * cx + k2) / area2) * iw2
-        total = (q0 + q1) + q2
-        w0, w1, w2 = q0 / total, q1 / total, q2 / total
-        # shade.interpolate: ((p0 f0 + p1 f1) + p2 f2), float32
-        nx = (w0 * nx0 + w1 * nx1) + w2 * nx2
-        ny = (w0 * ny0 + w1 * ny1) + w2 * ny2
-        nz = (w0 * nz0 + w1 * nz1) + w2 * nz2
-        nx, ny, nz = _normalize3(nx, ny, nz)
-        # shade.shade_lit, then the pick (both computed: a select vectorises, and the loop is
-        # compiled once for both shaders)
-        cr = (w0 * r0 + w1 * r1) + w2 * r2
-        cg = (w0 * g0 + w1 * g1) + w2 * g2
-        cb = (w0 * bl0 + w1 * bl1) + w2 * bl2
-        n_dot_l = np_maximum(np.float32(0.0), (nx * light_dir[0] + ny * light_dir[1]) + nz * light_dir[2])
-        lr = (ambient[0] + n_dot_l * diffuse[0]) * cr
-        lg = (ambient[1] + n_dot_l * diffuse[1]) * cg
-        lb = (ambient[2] + n_dot_l * diffuse[2]) * cb
-        out_r[k] = clamp01(lr if lit else nx)  # else shade.shade_normals
-        out_g[k] = clamp01(lg if lit else ny)
-        out_b[k] = clamp01(lb if lit else nz)
+            if pix < row_start or pix >= row_start + width:  # (a new row: neighbours mostly share one)
+                row = np.int64(pix) // width
+                row_start = row * width
+            cx, cy = (pix - row_start) * ONE + HALF, row * ONE + HALF
+            # raster.barycentrics, then shade.perspective_weights: q = f32(b) * (1/w)
+            a, bb_, c, _ = _edge(xb, yb, xc, yc)
+            q0 = np.float32(np.float64(a * cx + bb_ * cy + c) / area2) * iw0
+            a, bb_, c, _ = _edge(xc, yc, xa, ya)
+            q1 = np.float32(np.float64(a * cx + bb_ * cy + c) / area2) * iw1
+            a, bb_, c, _ = _edge(xa, ya, xb, yb)
+            q2 = np.float32(np.float64(a * cx + bb_ * cy + c) / area2) * iw2
+            total = (q0 + q1) + q2
+            w0, w1, w2 = q0 / total, q1 / total, q2 / total
+            # shade.interpolate: ((p0 f0 + p1 f1) + p2 f2), float32
+            cr = (w0 * r0 + w1 * r1) + w2 * r2
+            cg = (w0 * g0 + w1 * g1) + w2 * g2
+            cb = (w0 * bl0 + w1 * bl1) + w2 * bl2
+            nx = (w0 * nx0 + w1 * nx1) + w2 * nx2
+            ny = (w0 * ny0 + w1 * ny1) + w2 * ny2
+            nz = (w0 * nz0 + w1 * nz1) + w2 * nz2
+            nx, ny, nz = _normalize3(nx, ny, nz)
+            if lit[b]:  # shade.shade_lit
+                n_dot_l = np_maximum(np.float32(0.0), (nx * light_dir[0] + ny * light_dir[1]) + nz * light_dir[2])
+                out_r = (ambient[0] + n_dot_l * diffuse[0]) * cr
+                out_g = (ambient[1] + n_dot_l * diffuse[1]) * cg
+                out_b = (ambient[2] + n_dot_l * diffuse[2]) * cb
+            else:  # shade.shade_normals
+                out_r, out_g, out_b = nx, ny, nz
+            linear[pix, 0] = clamp01(out_r)
+            linear[pix, 1] = clamp01(out_g)
+            linear[pix, 2] = clamp01(out_b)
+            primitive[pix] = first_seq[b] + t
 
 
 # ---- output --------------------------------------------------------------------------------
