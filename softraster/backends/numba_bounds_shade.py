@@ -155,15 +155,20 @@ def snap_choices(c_win, half, grid):
     return first, (below + 1) / grid, both
 
 
+@njit(cache=True, inline="always")
+def _keep3(r, g, bl, knee, held):
+    """:func:`_keep` of a colour's three channels; ``held`` is ``(k_lo, c_lo, k_hi, c_hi)`` of
+    r, g and b in turn."""
+    return (_keep(r, knee, held[0], held[1], held[2], held[3]) + _keep(g, knee, held[4], held[5], held[6], held[7])
+            + _keep(bl, knee, held[8], held[9], held[10], held[11]))
+
+
 @njit(cache=True, inline="always", error_model="numpy")
 def _widen(b0, b1, b2, iw, v0, v1, v2, lit, light, knee, held):
     """``widen`` of one fragment's weights: shade, and keep the least and greatest colour of
-    each channel; ``held`` is ``(k_lo, c_lo, k_hi, c_hi)`` of r, g and b in turn."""
+    each channel (:func:`_keep3`)."""
     r, g, bl = shade_candidate(b0, b1, b2, iw, v0, v1, v2, lit, light)
-    r_ = _keep(r, knee, held[0], held[1], held[2], held[3])
-    g_ = _keep(g, knee, held[4], held[5], held[6], held[7])
-    b_ = _keep(bl, knee, held[8], held[9], held[10], held[11])
-    return r_ + g_ + b_
+    return _keep3(r, g, bl, knee, held)
 
 
 #: weights of a candidate shaded for every fragment: the 5 jittered samples, the float corners
@@ -224,33 +229,6 @@ def _widen_snapped(px, py, xw, yw, iw, v0, v1, v2, width, height, subpixel_bits,
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def candidate_colour_range(px, py, edge, a, b, reach, area2, xw, yw, iw, v0, v1, v2, width, height, subpixel_bits,
-                           lit, light, knee):
-    """The colours of one candidate fragment whose exact codes are ``tolerance._code_range``'s
-    ``umin`` and ``umax`` rows: ``(lo_r, lo_g, lo_b, hi_r, hi_g, hi_b)`` float32
-    (``output.exact_codes`` of them gives those rows bit for bit).
-
-    px, py : int -- the pixel (column, row; row 0 at the top)
-    edge, a, b : UniTuple(int64, 3) -- the fragment's edge values and its triangle's edge
-        coefficients (``setup.edge_coefficients``)
-    reach : float64 -- the interpolation reach (``_Batch.jitter``'s third), fixed point
-    area2 : int64 -- the set-up triangle's doubled area (> 0)
-    xw, yw, iw : UniTuple(float32, 3) -- the corners' unsnapped window x, y (GL orientation)
-        and ``1/w``, in the set-up (oriented) corner order
-    v0, v1, v2 : UniTuple(float32, 6) -- the corners' v2fColor and v2fNormal
-    width, height, subpixel_bits : int; lit : bool (``default.frag``, else the normals shader);
-    light : (3, 3) float32, rows direction, diffuse, ambient (:func:`light_rows`);
-    knee : :func:`knee_keys` of the scene's ``srgb``
-    """
-    held = _EMPTY
-    for j in range(_FIXED):
-        b0, b1, b2 = _fixed_weights(j, px, py, edge, a, b, reach, area2, xw, yw, height)
-        held = _widen(b0, b1, b2, iw, v0, v1, v2, lit, light, knee, held)
-    held = _widen_snapped(px, py, xw, yw, iw, v0, v1, v2, width, height, subpixel_bits, lit, light, knee, held)
-    return held[1], held[5], held[9], held[3], held[7], held[11]
-
-
-@njit(cache=True, inline="always", error_model="numpy")
 def _shade_block(n, bary, iw, var, lit, light, colour):
     """:func:`shade_candidate` of ``n`` candidates at once (a loop the compiler vectorises):
     weights ``bary`` (3, B) float64, corners' ``iw`` (3, B) and ``var`` (18, B) float32 (row
@@ -267,17 +245,21 @@ def _shade_block(n, bary, iw, var, lit, light, colour):
 @njit(cache=True, nogil=True, parallel=_LOOP_PASSES, error_model="numpy")
 def colour_range_kernel(lo_item, hi_item, cand, ftri, pix, edge, tri, a, b, reach, area2, x_win, y_win, inv_w,
                         varyings, width, height, subpixel_bits, lit, light, knee, lo, hi):
-    """:func:`candidate_colour_range` of candidates ``lo_item .. hi_item - 1`` of one draw,
-    straight from its arrays (no gathers; the call releases the GIL, for threads). Blocks of
-    :data:`_BLOCK` candidates are shaded together at their fixed weights; their snappings
-    (fewer, and a varying number) one candidate after another.
+    """The colours of candidates ``lo_item .. hi_item - 1`` of one draw whose exact codes are
+    ``tolerance._code_range``'s ``umin`` and ``umax`` rows (``output.exact_codes`` of them
+    gives those bit for bit), straight from the draw's arrays (no gathers; the call releases
+    the GIL, for threads). Blocks of :data:`_BLOCK` candidates are shaded together at their
+    fixed weights; their snappings (fewer, and a varying number) one candidate after another.
 
     cand (C,) int64 -- candidate ``i`` is fragment ``cand[i]``; ftri (F,) int64, pix (F,)
-    int64 (flat pixel), edge (F, 3) int64 -- each fragment's triangle, pixel and edge values;
-    tri (T, 3) int64 -- each triangle's corners (set-up order), indices into the per-vertex
-    x_win, y_win, inv_w (L,) float32 and varyings (L, 6) float32; a, b (T, 3) int64, reach
-    (T,) float64, area2 (T,) int64 per triangle; light (3, 3) float32; knee (2, K) float32;
-    lo, hi (C, 3) float32, out (row ``i``).
+    int64 (flat pixel, row 0 at the top), edge (F, 3) int64 -- each fragment's triangle,
+    pixel and edge values; tri (T, 3) int64 -- each set-up triangle's corners (oriented
+    order), indices into the per-vertex x_win, y_win (unsnapped, GL orientation), inv_w
+    (L,) float32 and varyings (v2fColor, v2fNormal; (L, 6) float32); a, b (T, 3) int64
+    (``setup.edge_coefficients``), reach (T,) float64 (the interpolation reach, fixed point),
+    area2 (T,) int64 (> 0) per triangle; lit : bool (``default.frag``, else the normals
+    shader); light (3, 3) float32 (:func:`light_rows`); knee (2, K) float32
+    (:func:`knee_keys` of the scene's ``srgb``); lo, hi (C, 3) float32, out (row ``i``).
     """
     bary = np.empty((_FIXED, 3, _BLOCK))
     colour = np.empty((_FIXED, 3, _BLOCK), np.float32)
@@ -307,10 +289,7 @@ def colour_range_kernel(lo_item, hi_item, cand, ftri, pix, edge, tri, a, b, reac
             p = pix[f]
             held = _EMPTY
             for j in range(_FIXED):
-                r_ = _keep(colour[j, 0, k], knee, held[0], held[1], held[2], held[3])
-                g_ = _keep(colour[j, 1, k], knee, held[4], held[5], held[6], held[7])
-                b_ = _keep(colour[j, 2, k], knee, held[8], held[9], held[10], held[11])
-                held = r_ + g_ + b_
+                held = _keep3(colour[j, 0, k], colour[j, 1, k], colour[j, 2, k], knee, held)
             c0, c1, c2 = tri[t, 0], tri[t, 1], tri[t, 2]
             held = _widen_snapped(p % width, p // width, _corner3(x_win, tri, t), _corner3(y_win, tri, t),
                                   _corner3(inv_w, tri, t), _row6(varyings, c0), _row6(varyings, c1),
