@@ -176,16 +176,37 @@ class DrawGeometry:
         return self.varyings_at(tri)
 
 
-def draw_geometry(scene: Scene, draw: Draw, first_seq: int, timer=NO_TIMER, variant: Variant = REFERENCE) -> DrawGeometry:
+@dataclass
+class MeshOnce:
+    """What every draw of one mesh reads alike, made once per frame (the roll draws one mesh
+    400 times): :func:`mesh_bounds`, the positions as ``(3, V)`` columns
+    (:func:`vertex.position_columns`) and the assembled ``(T, 3) int64`` triangles (read-only:
+    the draws share them)."""
+
+    bounds: tuple[np.ndarray, np.ndarray] | None
+    pos_columns: np.ndarray
+    tri: np.ndarray
+
+    @classmethod
+    def of(cls, mesh) -> MeshOnce:
+        tri = vertex.assemble_triangles(mesh)
+        tri.flags.writeable = False
+        return cls(mesh_bounds(mesh), vertex.position_columns(mesh.positions), tri)
+
+
+def draw_geometry(scene: Scene, draw: Draw, first_seq: int, timer=NO_TIMER, variant: Variant = REFERENCE,
+                  mesh_once: MeshOnce | None = None) -> DrawGeometry:
     """Stages 1-3 of one draw: vertex shader, assembly, clipping, divide/viewport/snap
-    (``variant``: another legal implementation's choices, :mod:`softraster.variants`)."""
+    (``variant``: another legal implementation's choices, :mod:`softraster.variants`;
+    ``mesh_once``: :class:`MeshOnce` of the draw's mesh, if the caller has it)."""
     width, height = scene.width, scene.height
     proj_camera_world, normal_matrix = scene.uniforms(draw)
 
     # 1. vertex shader, primitive assembly
     with timer("vertex"):
-        vs = vertex.run_vertex_stage(draw.mesh, proj_camera_world, normal_matrix)
-        all_tri = vertex.assemble_triangles(draw.mesh)
+        columns = None if mesh_once is None else mesh_once.pos_columns
+        vs = vertex.run_vertex_stage(draw.mesh, proj_camera_world, normal_matrix, columns)
+        all_tri = vertex.assemble_triangles(draw.mesh) if mesh_once is None else mesh_once.tri
         all_seq = first_seq + np.arange(all_tri.shape[0], dtype=np.int64)
     with timer("clip and setup"):
         return _clip_and_window(vs, all_tri, all_seq, width, height, variant)
@@ -253,13 +274,13 @@ def draw_outside_frustum(scene: Scene, draw: Draw, bounds=False) -> bool:
 
 
 def set_up_draw(scene: Scene, draw: Draw, first_seq: int, variant: Variant = REFERENCE, timer=NO_TIMER,
-                bounds=False) -> tuple[DrawGeometry, setup.Triangles] | None:
+                mesh_once: MeshOnce | None = None) -> tuple[DrawGeometry, setup.Triangles] | None:
     """Stages 1-3 of one draw up to its set-up triangles: ``(geom, tris)``, or ``None`` when
-    the draw covers no pixel centre (``bounds``: :func:`mesh_bounds` of its mesh, if known)."""
+    the draw covers no pixel centre (``mesh_once``: :class:`MeshOnce` of its mesh, if known)."""
     with timer("clip and setup"):
-        if draw_outside_frustum(scene, draw, bounds):
+        if draw_outside_frustum(scene, draw, False if mesh_once is None else mesh_once.bounds):
             return None
-    geom = draw_geometry(scene, draw, first_seq, timer, variant)
+    geom = draw_geometry(scene, draw, first_seq, timer, variant, mesh_once)
 
     # 3. (cont.) facing, culling, bounding boxes
     with timer("clip and setup"):
@@ -267,11 +288,12 @@ def set_up_draw(scene: Scene, draw: Draw, first_seq: int, variant: Variant = REF
     return (geom, tris) if len(tris) else None
 
 
-def render_draw(scene: Scene, draw: Draw, first_seq: int, fb: FrameBuffers, timer=NO_TIMER, bounds=False) -> None:
+def render_draw(scene: Scene, draw: Draw, first_seq: int, fb: FrameBuffers, timer=NO_TIMER,
+                mesh_once: MeshOnce | None = None) -> None:
     """Run one draw call through every stage into ``fb`` (``timer``: a :class:`StageTimer`;
-    ``bounds``: :func:`mesh_bounds` of the draw's mesh, if known; ``fb.variant``: the legal
+    ``mesh_once``: :class:`MeshOnce` of the draw's mesh, if known; ``fb.variant``: the legal
     implementation to be, :mod:`softraster.variants`)."""
-    set_up = set_up_draw(scene, draw, first_seq, fb.variant, timer, bounds)
+    set_up = set_up_draw(scene, draw, first_seq, fb.variant, timer, mesh_once)
     if set_up is not None:
         draw_fragments(scene, draw, *set_up, fb, timer)
 
@@ -355,14 +377,14 @@ def render_numpy(scene: Scene, progress=None, timer=None, variant: Variant | Non
     timer = NO_TIMER if timer is None else timer
     offsets = draw_offsets(scene)
     fb = FrameBuffers(scene, REFERENCE if variant is None else variant)
-    bounds = {}  # id(mesh) -> mesh_bounds(mesh): the roll draws one mesh 400 times
+    meshes = {}  # id(mesh) -> MeshOnce(mesh): the roll draws one mesh 400 times
     for draw in scene.draws:
-        if id(draw.mesh) not in bounds:
-            bounds[id(draw.mesh)] = mesh_bounds(draw.mesh)
+        if id(draw.mesh) not in meshes:
+            meshes[id(draw.mesh)] = MeshOnce.of(draw.mesh)
 
     def set_up(i: int):  # on a worker thread: stages 1-3 of draw i, with its own timer
         draw, own_timer = scene.draws[i], (NO_TIMER if timer is NO_TIMER else StageTimer())
-        return set_up_draw(scene, draw, int(offsets[i]), fb.variant, own_timer, bounds[id(draw.mesh)]), own_timer
+        return set_up_draw(scene, draw, int(offsets[i]), fb.variant, own_timer, meshes[id(draw.mesh)]), own_timer
 
     # Worker threads set up the next draws while this thread draws the fragments of the
     # current one (NumPy lets go of the GIL inside its loops, so they run at once). The

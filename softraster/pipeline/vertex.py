@@ -45,13 +45,15 @@ class VertexOut:
         return out
 
 
-def transform_positions(pos_obj: np.ndarray, proj_camera_world: np.ndarray) -> np.ndarray:
+def transform_positions(pos_obj: np.ndarray, proj_camera_world: np.ndarray, pos_columns=None) -> np.ndarray:
     """``(V, 3) float32`` object positions -> ``(V, 4) float32`` clip positions.
 
     The result is a transposed view of a ``(4, V)`` array: each clip coordinate is
-    contiguous, which is how the next stages read them.
+    contiguous, which is how the next stages read them. ``pos_columns``: ``pos_obj.T`` as a
+    contiguous ``(3, V)`` array, if the caller has it (a mesh drawn many times is transposed
+    once: :func:`position_columns`).
     """
-    x, y, z = np.ascontiguousarray(pos_obj.T)
+    x, y, z = position_columns(pos_obj) if pos_columns is None else pos_columns
     m = proj_camera_world
     rows = np.empty((4, pos_obj.shape[0]), dtype=F32)
     tmp = np.empty_like(x)
@@ -63,6 +65,11 @@ def transform_positions(pos_obj: np.ndarray, proj_camera_world: np.ndarray) -> n
             out += np.multiply(z, m[r, 2], out=tmp)
             out += m[r, 3]
     return rows.T
+
+
+def position_columns(pos_obj: np.ndarray) -> np.ndarray:
+    """``(V, 3)`` positions -> ``(3, V) float32``, each coordinate contiguous."""
+    return np.ascontiguousarray(pos_obj.T, dtype=F32)
 
 
 def normalize_rows(v: np.ndarray) -> np.ndarray:
@@ -87,13 +94,15 @@ def transform_normals(normal_obj: np.ndarray, normal_matrix: np.ndarray) -> np.n
     return normalize_rows(out)
 
 
-def run_vertex_stage(mesh, proj_camera_world: np.ndarray, normal_matrix: np.ndarray) -> VertexOut:
-    """The vertex shader once per stored vertex of ``mesh``.
+def run_vertex_stage(mesh, proj_camera_world: np.ndarray, normal_matrix: np.ndarray, pos_columns=None) -> VertexOut:
+    """The vertex shader once per stored vertex of ``mesh`` (``pos_columns``: see
+    :func:`transform_positions`).
 
     For an indexed mesh that is once per vertex however many triangles share it (the
     post-transform reuse the exercise measures); a soup runs it once per corner.
     """
-    return VertexOut(transform_positions(mesh.positions, proj_camera_world), mesh.colors, mesh.normals, normal_matrix)
+    return VertexOut(transform_positions(mesh.positions, proj_camera_world, pos_columns), mesh.colors, mesh.normals,
+                     normal_matrix)
 
 
 def assemble_triangles(mesh) -> np.ndarray:
