@@ -192,10 +192,15 @@ def _draw_fragments(scene: Scene, draw, first_seq: int, margin_px: float):
 def _code_range(scene: Scene, fr: _DrawFragments, cand: np.ndarray, subpixel_bits: int):
     """``tolerance._code_range`` of the candidate fragments ``cand`` ((C,) int64) of one
     draw: ``(umin, umax)``, each ``(C, 3) float64``; compiled
-    (:func:`~.numba_bounds_shade.code_range`) for the seed's shaders, the definition's own
-    code for the others (a mistaken program's, as ``softraster diagnose`` makes)."""
+    (:func:`~.numba_bounds_shade.draw_code_range`, on the calling thread) for the seed's
+    shaders, the definition's own code for the others (a mistaken program's, as
+    ``softraster diagnose`` makes)."""
+    if fr.draw.seed_shader:
+        win = fr.corners.win
+        return numba_bounds_shade.draw_code_range(scene, fr.draw, cand, fr.ftri, fr.pix, fr.edge, fr.tris.tri, fr.a,
+                                                  fr.b, fr.reach, fr.tris.area2, win.x_win, win.y_win, win.inv_w,
+                                                  fr.corners.varyings, subpixel_bits)
     t = fr.ftri[cand]
     batch = T._Batch(fr.draw, fr.corners, fr.tris, raster.Fragments(t, fr.pix[cand], fr.edge[cand]), None, None,
                      None, None, None, (fr.a[t], fr.b[t], fr.reach[t]))
-    code_range = numba_bounds_shade.code_range if fr.draw.seed_shader else T._code_range
-    return code_range(scene, batch, np.ones(cand.size, bool), subpixel_bits)
+    return T._code_range(scene, batch, np.ones(cand.size, bool), subpixel_bits)
