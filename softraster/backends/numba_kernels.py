@@ -312,19 +312,17 @@ def _classify_slow(i0, i1, i2, v_first, px, py, pz, m, view):
 
 
 @njit(cache=True, error_model="numpy")
-def _setup_range(idx, n, t_first, v_first, xy, key, px, py, pz, m, view, cull_back_faces, width, height, out, crossing):
+def _setup_range(idx, n, t_first, v_first, xy, key, px, py, pz, m, view, cull_back_faces, out, crossing):
     """:func:`setup_triangles` on ``n`` triangles of one draw, ``t_first ..``.
 
     ``idx`` is the index buffer from triangle ``t_first`` on; ``xy`` and ``key`` start at the
     draw's first vertex, mesh vertex ``v_first``; so every index is non-negative from 0 (no
     wrap-around tests in the loop). Triangle ``t`` is kept as ``t``, or ``~t`` when it is a
-    front face. Returns the numbers of kept and crossing triangles and the kept triangles'
-    pixel-centre boxes' total area (the raster's work). (The body is written out in the loop:
-    a call per triangle with array arguments costs more than the triangle.)
+    front face. Returns the numbers of kept and crossing triangles. (The body is written out
+    in the loop: a call per triangle with array arguments costs more than the triangle.)
     """
     n_out = 0
     n_cross = 0
-    box_area = 0
     for k in range(n):
         i0, i1, i2 = idx[3 * k], idx[3 * k + 1], idx[3 * k + 2]  # primitive assembly
         # setup.pixel_bbox is empty in x (or y) iff the corners' kx (ky) are equal and even
@@ -346,16 +344,12 @@ def _setup_range(idx, n, t_first, v_first, xy, key, px, py, pz, m, view, cull_ba
         elif not cull_back_faces and area2 != 0:
             out[n_out] = t_first + k
             n_out += 1
-        else:
-            continue
-        x0, x1, y0, y1 = _box(p0, p1, p2, width, height)
-        box_area += max(x1 - x0 + 1, 0) * max(y1 - y0 + 1, 0)
-    return n_out, n_cross, box_area
+    return n_out, n_cross
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def setup_triangles(lo_item, hi_item, indices, n_tri, xy, key, px, py, pz, mats, view, cull_back_faces, width, height,
-                    n_chunks, rec, rec_count, crossing, crossing_count, box_area):
+def setup_triangles(lo_item, hi_item, indices, n_tri, xy, key, px, py, pz, mats, view, cull_back_faces, n_chunks, rec, rec_count,
+                    crossing, crossing_count):
     """Classify and set up the triangles of a batch of draws; keep those that can cover a
     pixel centre.
 
@@ -377,8 +371,6 @@ def setup_triangles(lo_item, hi_item, indices, n_tri, xy, key, px, py, pz, mats,
         ``~t`` when it is a front face (``setup_triangles`` swaps two corners)
     crossing : (>= B T,) int32, out -- triangles that cross a clip plane and must be
         clipped, laid out as ``rec``, ``crossing_count[b, c]`` of them
-    box_area : (B, C) int64, out -- the pixel-centre boxes' total area of the kept triangles
-        (how much work the raster has: the backend picks its threads by it)
     """
     n_vert = px.shape[0]
     for item in range(lo_item, hi_item):
@@ -386,12 +378,10 @@ def setup_triangles(lo_item, hi_item, indices, n_tri, xy, key, px, py, pz, mats,
         lo, hi = _chunk(c, n_tri, n_chunks)
         r = b * n_tri
         base = b * n_vert
-        n_out, n_cross, area = _setup_range(indices[3 * lo:3 * hi], hi - lo, lo, 0, xy[base:], key[base:], px, py, pz,
-                                            mats[b], view, cull_back_faces, width, height, rec[r + lo:r + hi],
-                                            crossing[r + lo:r + hi])
+        n_out, n_cross = _setup_range(indices[3 * lo:3 * hi], hi - lo, lo, 0, xy[base:], key[base:], px, py, pz,
+                                      mats[b], view, cull_back_faces, rec[r + lo:r + hi], crossing[r + lo:r + hi])
         rec_count[b, c] = n_out
         crossing_count[b, c] = n_cross
-        box_area[b, c] = area
 
 
 @njit(cache=True)
@@ -703,12 +693,8 @@ def shade_pixels(lo_group, hi_group, indices, n_tri, xy, rec, pieces, winner, wo
             corner1 = (iw1, r1, g1, bl1, nx1, ny1, nz1)
             corner2 = (iw2, r2, g2, bl2, nx2, ny2, nz2)
             edges = (a0, b0 * cy + c0, a1, b1 * cy + c1, a2, b2 * cy + c2)
-            if lit[b]:  # (the shader picked outside the loop, so that the loop vectorises)
-                _shade_run(True, run, row_start, edges, area2, corner0, corner1, corner2, light_dir, diffuse, ambient,
-                           run_r, run_g, run_b)
-            else:
-                _shade_run(False, run, row_start, edges, area2, corner0, corner1, corner2, light_dir, diffuse, ambient,
-                           run_r, run_g, run_b)
+            _shade_run(lit[b], run, row_start, edges, area2, corner0, corner1, corner2, light_dir, diffuse, ambient,
+                       run_r, run_g, run_b)
             seq = first_seq[b] + t
             for k in range(run_end - j):
                 q = np.int64(run[k])
@@ -744,18 +730,18 @@ def _shade_run(lit, run, row_start, edges, area2, corner0, corner1, corner2, lig
         ny = (w0 * ny0 + w1 * ny1) + w2 * ny2
         nz = (w0 * nz0 + w1 * nz1) + w2 * nz2
         nx, ny, nz = _normalize3(nx, ny, nz)
-        if lit:  # shade.shade_lit
-            cr = (w0 * r0 + w1 * r1) + w2 * r2
-            cg = (w0 * g0 + w1 * g1) + w2 * g2
-            cb = (w0 * bl0 + w1 * bl1) + w2 * bl2
-            n_dot_l = np_maximum(np.float32(0.0), (nx * light_dir[0] + ny * light_dir[1]) + nz * light_dir[2])
-            out_r[k] = clamp01((ambient[0] + n_dot_l * diffuse[0]) * cr)
-            out_g[k] = clamp01((ambient[1] + n_dot_l * diffuse[1]) * cg)
-            out_b[k] = clamp01((ambient[2] + n_dot_l * diffuse[2]) * cb)
-        else:  # shade.shade_normals
-            out_r[k] = clamp01(nx)
-            out_g[k] = clamp01(ny)
-            out_b[k] = clamp01(nz)
+        # shade.shade_lit, then the pick (both computed: a select vectorises, and the loop is
+        # compiled once for both shaders)
+        cr = (w0 * r0 + w1 * r1) + w2 * r2
+        cg = (w0 * g0 + w1 * g1) + w2 * g2
+        cb = (w0 * bl0 + w1 * bl1) + w2 * bl2
+        n_dot_l = np_maximum(np.float32(0.0), (nx * light_dir[0] + ny * light_dir[1]) + nz * light_dir[2])
+        lr = (ambient[0] + n_dot_l * diffuse[0]) * cr
+        lg = (ambient[1] + n_dot_l * diffuse[1]) * cg
+        lb = (ambient[2] + n_dot_l * diffuse[2]) * cb
+        out_r[k] = clamp01(lr if lit else nx)  # else shade.shade_normals
+        out_g[k] = clamp01(lg if lit else ny)
+        out_b[k] = clamp01(lb if lit else nz)
 
 
 # ---- output --------------------------------------------------------------------------------
