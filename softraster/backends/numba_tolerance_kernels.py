@@ -160,12 +160,21 @@ def shared_edges(back, n_back, x, y, flags, n, shared):
         size *= 2
     table = np.zeros(size, np.uint64)
     found = np.zeros(size, np.bool_)
+    # a bit per key asked about (of 8 to 32 times as many bits), tested before the table: most
+    # keys streamed past are not asked about, and miss in a few kilobytes
+    n_bits = 1 << 12
+    while n_bits < 16 * size:
+        n_bits *= 2
+    bits = np.zeros(n_bits >> 6, np.uint64)
+    bit_mask = np.uint64(n_bits - 1)
     zero_asked, zero_found = False, False
     for t in range(n):
         if flags[t] & SURE_FACING:
             for i in range(3):
                 s, e = (i + 1) % 3, (i + 2) % 3
                 k = _edge_key(x[t, s], y[t, s], x[t, e], y[t, e])
+                b = (k >> np.uint64(32)) & bit_mask
+                bits[b >> np.uint64(6)] |= np.uint64(1) << (b & np.uint64(63))
                 if k == _EMPTY:
                     zero_asked = True
                 else:
@@ -173,6 +182,9 @@ def shared_edges(back, n_back, x, y, flags, n, shared):
     if n > 0:
         for j in range(n_back):
             k = back[j]
+            b = (k >> np.uint64(32)) & bit_mask
+            if not (bits[b >> np.uint64(6)] >> (b & np.uint64(63))) & np.uint64(1):
+                continue
             if k == _EMPTY:
                 zero_found = zero_asked
             else:
