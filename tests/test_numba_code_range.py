@@ -3,7 +3,7 @@
 Every batch that ``tolerance._fragments`` yields is shaded by both (all of its fragments, a
 superset of any pass's candidates), and ``(umin, umax)`` must agree as bit patterns: the
 figures at 160 x 90 (lit and normals shaders, sRGB on and off, 4, 6 and 8 sub-pixel bits),
-draws of the roll, Hypothesis-made scenes, and batches whose window positions are moved onto
+draws of the roll, pieces of triangles the near plane clips, Hypothesis-made scenes, and batches whose window positions are moved onto
 the snapping grid's half-way points (all 64 snappings reachable), onto one line or one point
 (float corners and snappings that collapse the triangle).
 """
@@ -74,6 +74,18 @@ def test_roll_draws(bits):
     scene = figure_scene("fig4-roll", width=W, height=H)
     scene = replace(scene, draws=scene.draws[::57])  # a spread of near and far Armadillos (0.02 px triangles)
     assert check_scene(scene, bits) > 50
+
+
+@pytest.mark.parametrize("name, radius", [("fig2-default", 2.5), ("fig3-lit-front", 0.2)])
+def test_near_plane_pieces(name, radius):
+    """A camera inside the near distance of the mesh: fragments of the pieces clipping made
+    (their corners' attributes are the clipper's, their margins the wider ones)."""
+    scene = replace(figure_scene(name, width=W, height=H), camera=OrbitCamera(0.3, 0.2, radius))
+    pieces = 0
+    for bt in tolerance._fragments(scene, 8):
+        assert_same_ranges(scene, bt, 8)
+        pieces += np.count_nonzero(np.any(bt.tris.tri[bt.frags.tri] >= bt.geom.vs.pos_clip.shape[0], axis=1))
+    assert pieces > 100
 
 
 @settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
