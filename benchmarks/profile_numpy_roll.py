@@ -48,15 +48,18 @@ def main() -> None:
     pcw, nm = timed(steps, "scene.uniforms (matrices, normal matrix)", lambda: scene.uniforms(draw), r)
     bounds = render.mesh_bounds(mesh)  # once per mesh and frame
     timed(steps, "draw_outside_frustum (bounds test)", lambda: render.draw_outside_frustum(scene, draw, bounds), r)
-    vs = timed(steps, "vertex.run_vertex_stage (positions)", lambda: vertex.run_vertex_stage(mesh, pcw, nm), r)
+    once = timed(steps, "render.MeshOnce.of (once per mesh and frame)", lambda: render.MeshOnce.of(mesh), r)
+    vs = timed(steps, "vertex.run_vertex_stage (positions)",
+               lambda: vertex.run_vertex_stage(mesh, pcw, nm, once.pos_columns), r)
     tri = timed(steps, "vertex.assemble_triangles (uint32 -> (T,3) int64)", lambda: vertex.assemble_triangles(mesh), r)
     timed(steps, "first_seq + arange(T)", lambda: np.arange(tri.shape[0], dtype=np.int64), r)
     planes = clip.clip_planes(w, h)
     code = timed(steps, "clip.outcodes (per vertex)", lambda: clip.outcodes(vs.pos_clip, planes), r)
     timed(steps, "classify: code[tri[:, k]] gathers and tests", lambda: (code[tri[:, 0]] | code[tri[:, 1]] | code[tri[:, 2]]) == 0, r)
-    win = timed(steps, "setup.to_window (divide, viewport, snap)", lambda: setup.to_window(vs.pos_clip, w, h, clip.GUARD_BAND_PX), r)
+    win = timed(steps, "setup.to_window (divide, viewport; the snap, depth and 1/w are left to when read)", lambda: setup.to_window(vs.pos_clip, w, h, clip.GUARD_BAND_PX), r)
     seq = np.arange(tri.shape[0], dtype=np.int64)
     t0, t1, t2 = tri[:, 0], tri[:, 1], tri[:, 2]
+    timed(steps, "setup: snap x of every vertex (WindowVertices.x_fix, first read)", lambda: win.at("x_fix", tri.T), r)
     xg = timed(steps, "setup: gather x_fix of 3 corners", lambda: (win.x_fix[t0], win.x_fix[t1], win.x_fix[t2]), r)
     lo, hi = timed(steps, "setup: min3 / max3 of x", lambda: (setup._min3(*xg), setup._max3(*xg)), r)
     x0, x1 = timed(steps, "setup: centre_range in x (floor divisions)", lambda: setup.centre_range(lo, hi, w), r)
@@ -85,7 +88,7 @@ def main() -> None:
     print(f"| step | ms per draw | s per frame (x {n}) |")
     print("| --- | --- | --- |")
     for name, t in steps:
-        per_frame = t if "once per frame" in name else t * n
+        per_frame = t if "once per" in name else t * n
         print(f"| {name} | {t * 1e3:.2f} | {per_frame:.2f} |")
 
     sub = scene.replace(draws=scene.draws[::10])
