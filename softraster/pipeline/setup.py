@@ -41,6 +41,7 @@ class WindowVertices:
         tolerance model uses it (many GPUs set up attribute planes on unsnapped corners)
     deferred : ``(name, idx) -> values`` -- computes the :data:`DEFERRED_FIELDS` given as
         ``None`` (at vertices ``idx``, or all for ``None``)
+    snap_x : ``x_win values -> x_fix values`` -- the snap alone (that of a valid vertex), if known
 
     From :func:`to_window`, the four :data:`DEFERRED_FIELDS` are computed when first read,
     and :meth:`at` gives one of them at some vertices only. Each is a function of its own
@@ -56,6 +57,7 @@ class WindowVertices:
     x_win: np.ndarray
     y_win: np.ndarray
     deferred: Callable | None = field(default=None, repr=False, compare=False)
+    snap_x: Callable | None = field(default=None, repr=False, compare=False)
 
     def __post_init__(self):
         for name in DEFERRED_FIELDS:
@@ -145,7 +147,11 @@ def to_window(pos_clip: np.ndarray, width: int, height: int, guard_px: int, used
             depth = _window_depth(at(z), at(w), None if inv_w is None else at(inv_w), viewport)
             return np.clip(depth, 0, 1).astype(F32, copy=False) if clamp_depth else depth
 
-    return WindowVertices(None, None, z_win, inv_w, valid, x_win, y_win, deferred)
+    def snap_x(values: np.ndarray) -> np.ndarray:
+        with np.errstate(invalid="ignore"):  # (a NaN's junk belongs to a vertex that is not valid)
+            return _snap(values, bits=subpixel_bits, rounding=snap_rounding)
+
+    return WindowVertices(None, None, z_win, inv_w, valid, x_win, y_win, deferred, snap_x)
 
 
 def _window_depth(z: np.ndarray, w: np.ndarray, inv_w, viewport: str) -> np.ndarray:
@@ -280,16 +286,16 @@ def setup_triangles(win: WindowVertices, tri: np.ndarray, seq: np.ndarray, cull_
     # Corner-major (3, T) arrays: row k holds corner k of every triangle, so that each test
     # reads contiguous rows. Each is gathered once and narrowed with the triangles it keeps.
     corner = np.ascontiguousarray(tri.T)
-    x = win.at("x_fix", corner)
-    x0, x1 = centre_range(x.min(axis=0), x.max(axis=0), width)
+    x0, x1 = centre_range(*_x_fix_range(win, corner), width)
     keep = x0 <= x1
     if not win.valid.all():
         keep &= np.take(win.valid, corner).all(axis=0)
-    corner, x, x0, x1, seq = select(keep, corner, x, x0, x1, seq)
+    corner, x0, x1, seq = select(keep, corner, x0, x1, seq)
 
     y = win.at("y_fix", corner)
     y0, y1 = centre_range(y.min(axis=0), y.max(axis=0), height)
-    corner, x, y, x0, x1, y0, y1, seq = select(y0 <= y1, corner, x, y, x0, x1, y0, y1, seq)
+    corner, y, x0, x1, y0, y1, seq = select(y0 <= y1, corner, y, x0, x1, y0, y1, seq)
+    x = win.at("x_fix", corner)
 
     area2 = doubled_area(x.T, y.T)
     front = area2 < 0  # see the module docstring: y points down here
@@ -299,6 +305,21 @@ def setup_triangles(win: WindowVertices, tri: np.ndarray, seq: np.ndarray, cull_
     swap_corners(front, tri, x, y)  # every edge function is then positive inside
     # the box of the corners is the one found above: swapping corners does not move it
     return Triangles(tri, seq, x, y, np.abs(area2), np.stack([x0, x1, y0, y1], axis=1))
+
+
+def _x_fix_range(win: WindowVertices, corner: np.ndarray):
+    """``(T,) int64`` least and greatest ``x_fix`` of each triangle's corners (``corner``: (3, T)
+    vertex indices; junk where a corner is not valid).
+
+    Snapping never reverses the order of two values, so these are the snapped least and
+    greatest ``x_win``: when ``x_fix`` has not been computed for every vertex, two values a
+    triangle are snapped rather than all the vertices (a soup has three for each triangle).
+    """
+    if "x_fix" in win.__dict__ or win.snap_x is None:
+        x = win.at("x_fix", corner)
+        return x.min(axis=0), x.max(axis=0)
+    x_win = np.take(win.x_win, corner)
+    return win.snap_x(x_win.min(axis=0)), win.snap_x(x_win.max(axis=0))
 
 
 def edge_coefficients(t: Triangles, tie_x: str = "left", tie_y: str = "bottom"):
