@@ -68,8 +68,10 @@ SMALL_WORK = 1 << 18
 #: (Also those that cover much of a frame: the pixel loops run as fast on one thread as on
 #: two on this project's 2-CPU machine, and slower when other processes hold a CPU.)
 SMALL_RASTER = 1 << 15
-#: The output stage runs on one thread where triangles wrote fewer pixels than this.
+#: The output stage runs on one thread where triangles wrote fewer pixels than this, and
+#: visits the pixels in image order where they wrote at least ``SORTED_OUTPUT``.
 SMALL_OUTPUT = 1 << 14
+SORTED_OUTPUT = 1 << 12
 RENDERER = "softraster numba"
 _SRGB_BUCKETS = K.srgb_buckets(output.SRGB_THRESHOLDS)
 
@@ -156,6 +158,8 @@ class _Frame:
         h, w = scene.height, scene.width
         pb = self.pixels
         touched = np.concatenate([pb.touched[s:s + c] for s, c in zip(self.won_start, self.touched_count)])
+        if touched.shape[0] >= SORTED_OUTPUT:  # (in raster order, tall thin triangles touch a new row each pixel)
+            touched.sort()  # row by row: the output stage reads and writes the frame's buffers in order
         clear_linear = output.clamp01(scene.clear_color)
         color = _filled((h, w), np.uint8, output.encode(clear_linear, scene.srgb)).reshape(h * w, 3)
         n = touched.shape[0]
