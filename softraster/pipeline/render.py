@@ -27,7 +27,9 @@ STAGES = ("vertex", "clip and setup", "raster", "shade", "output")
 
 
 class StageTimer:
-    """Wall-clock seconds per pipeline stage, summed over a frame's draws (for ``softraster bench``).
+    """Wall-clock seconds per pipeline stage, summed over a frame's draws (for ``softraster bench``);
+    :func:`render_numpy` adds those of its set-up threads too, so the stages may add up to more
+    than the frame took.
 
     ``with timer("raster"): ...`` times a block; ``timer.iterate("raster", gen)`` times the
     work done inside a generator. Render without a timer (the default, :data:`NO_TIMER`) and
@@ -181,7 +183,7 @@ class MeshOnce:
     """What every draw of one mesh reads alike, made once per frame (the roll draws one mesh
     400 times): :func:`mesh_bounds`, the positions as ``(3, V)`` columns
     (:func:`vertex.position_columns`) and the assembled ``(T, 3) int64`` triangles (read-only:
-    the draws share them)."""
+    the draws share them; stored corner by corner, as the set-up reads them)."""
 
     bounds: tuple[np.ndarray, np.ndarray] | None
     pos_columns: np.ndarray
@@ -189,7 +191,7 @@ class MeshOnce:
 
     @classmethod
     def of(cls, mesh) -> MeshOnce:
-        tri = vertex.assemble_triangles(mesh)
+        tri = np.ascontiguousarray(vertex.assemble_triangles(mesh).T).T
         tri.flags.writeable = False
         return cls(mesh_bounds(mesh), vertex.position_columns(mesh.positions), tri)
 

@@ -312,10 +312,11 @@ def _x_fix_range(win: WindowVertices, corner: np.ndarray):
     vertex indices; junk where a corner is not valid).
 
     Snapping never reverses the order of two values, so these are the snapped least and
-    greatest ``x_win``: when ``x_fix`` has not been computed for every vertex, two values a
-    triangle are snapped rather than all the vertices (a soup has three for each triangle).
+    greatest ``x_win``: where the draw has more vertices than twice its triangles (a soup has
+    three for each) and ``x_fix`` has not been computed, two values a triangle are snapped
+    rather than every vertex.
     """
-    if "x_fix" in win.__dict__ or win.snap_x is None:
+    if "x_fix" in win.__dict__ or win.snap_x is None or 2 * corner.shape[1] >= win.valid.size:
         x = win.at("x_fix", corner)
         return x.min(axis=0), x.max(axis=0)
     x_win = np.take(win.x_win, corner)
