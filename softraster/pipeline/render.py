@@ -193,7 +193,8 @@ class MeshOnce:
     def of(cls, mesh) -> MeshOnce:
         tri = np.ascontiguousarray(vertex.assemble_triangles(mesh).T).T
         tri.flags.writeable = False
-        return cls(mesh_bounds(mesh), vertex.position_columns(mesh.positions), tri)
+        columns = vertex.position_columns(mesh.positions)
+        return cls(mesh_bounds(mesh, columns), columns, tri)
 
 
 def draw_geometry(scene: Scene, draw: Draw, first_seq: int, timer=NO_TIMER, variant: Variant = REFERENCE,
@@ -255,12 +256,14 @@ def fragment_shader(scene: Scene, draw: Draw) -> Callable[[np.ndarray], np.ndarr
     return shader
 
 
-def mesh_bounds(mesh) -> tuple[np.ndarray, np.ndarray] | None:
-    """The object-space bounding box ``(lo, hi)`` of a mesh's positions, ``None`` if it has none."""
-    positions = mesh.positions
-    if positions.shape[0] == 0:
+def mesh_bounds(mesh, pos_columns=None) -> tuple[np.ndarray, np.ndarray] | None:
+    """The object-space bounding box ``(lo, hi)`` of a mesh's positions, ``None`` if it has none
+    (``pos_columns``: :func:`vertex.position_columns` of them, if the caller has it)."""
+    if mesh.positions.shape[0] == 0:
         return None
-    return positions.min(axis=0), positions.max(axis=0)
+    # along contiguous columns: NumPy reduces a (V, 3) array's short rows 20 times slower
+    columns = vertex.position_columns(mesh.positions) if pos_columns is None else pos_columns
+    return columns.min(axis=1), columns.max(axis=1)
 
 
 def draw_outside_frustum(scene: Scene, draw: Draw, bounds=False) -> bool:
@@ -380,9 +383,10 @@ def render_numpy(scene: Scene, progress=None, timer=None, variant: Variant | Non
     offsets = draw_offsets(scene)
     fb = FrameBuffers(scene, REFERENCE if variant is None else variant)
     meshes = {}  # id(mesh) -> MeshOnce(mesh): the roll draws one mesh 400 times
-    for draw in scene.draws:
-        if id(draw.mesh) not in meshes:
-            meshes[id(draw.mesh)] = MeshOnce.of(draw.mesh)
+    with timer("vertex"):
+        for draw in scene.draws:
+            if id(draw.mesh) not in meshes:
+                meshes[id(draw.mesh)] = MeshOnce.of(draw.mesh)
 
     def set_up(i: int):  # on a worker thread: stages 1-3 of draw i, with its own timer
         draw, own_timer = scene.draws[i], (NO_TIMER if timer is NO_TIMER else StageTimer())
