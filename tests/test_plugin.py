@@ -153,10 +153,13 @@ def test_a_changed_scene_makes_the_stored_reference_stale(suite):
 
 
 def _stored_by(suite, result) -> list[str]:
-    """The arguments after ``pytest`` of the one 'Store it with:' command in ``result``'s output."""
+    """The arguments after ``pytest`` of the one 'Store it with:' command in the failure's
+    report in ``result``'s output (the short summary's ``FAILED`` line repeats the message,
+    cut to the terminal's width, or whole where pytest sees ``CI`` set)."""
     import shlex
 
-    (line,) = [line for line in result.stdout.lines if "Store it with: pytest " in line]
+    (line,) = [line for line in result.stdout.lines
+               if "Store it with: pytest " in line and not line.startswith("FAILED ")]
     return shlex.split(line.split("Store it with: pytest ", 1)[1])
 
 
