@@ -166,7 +166,6 @@ def check_entry(bases: dict, entry, image_png: bytes, image_name: str, options: 
     with bounds) is used instead of rendering the reference and its bounds.
     """
     from ..crosscheck import crosscheck
-    from ..render import render
 
     try:  # the one decode of the image: the client checked only its header
         image = decode_png(image_png, image_name)
@@ -176,12 +175,11 @@ def check_entry(bases: dict, entry, image_png: bytes, image_name: str, options: 
         scene = entry_scene(bases[entry.source].scene(), entry)
         if stored is None and options.backend == "numba":
             _set_threads(threads)
-        reference = stored if stored is not None else render(scene, options.backend)
-        tolerance = stored.tolerance if stored is not None else None
+        tolerance = stored.tolerance if stored is not None else None  # None: crosscheck computes the bounds
         # the report's 'softraster explain SCENE' line can name the scene only where no orbit or
         # shading of the entry changes it (explain takes a size, not those)
         plain = not any(k.startswith(("phi", "theta", "radius", "shading")) for k in entry.parameters)
-        result = crosscheck(scene, image, image_name, options.subpixel_bits, reference,
+        result = crosscheck(scene, image, image_name, options.subpixel_bits, stored,
                             tolerance, scene_name=entry.scene if plain else "SCENE", backend=options.backend)
         return Checked(entry.id, result.counts, result.ok, result.loose_fraction(), result.summary(),
                        None if result.ok else result)
