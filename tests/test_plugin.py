@@ -511,6 +511,18 @@ def test_load_baseline_names_what_is_wrong(tmp_path):
         load_baseline(stem, scene_hash="ab" * 32, version="1.0", subpixel_bits=8)
 
 
+def test_reference_code_names_files_of_the_package():
+    """The hash skips nothing silently: every entry exists, and every Numba module (the default
+    reference's backend) is hashed."""
+    from pathlib import Path
+
+    from softraster.testing.baseline import REFERENCE_CODE
+
+    root = Path(softraster.__file__).parent
+    assert [name for name in REFERENCE_CODE if not (root / name).exists()] == []
+    numba_files = {f.relative_to(root).as_posix() for f in (root / "backends").glob("numba_*.py")}
+    assert numba_files and numba_files <= set(REFERENCE_CODE)
+
 def test_help_leaves_the_last_results_alone(suite):
     results = suite.path / ".softraster-results"
     results.mkdir()

@@ -31,9 +31,12 @@ from ..tolerance import Tolerance
 BASELINE_FORMAT = 1
 #: The modules that make a reference and its bounds (relative to the package): a stored
 #: reference records their hash, so a change of the pipeline or the tolerance model between
-#: two releases (a development checkout) makes it stale as a new version does.
-REFERENCE_CODE = ("pipeline", "tolerance.py", "variants.py", "render.py", "backends/numpy_backend.py", "scene.py",
-                  "vmlib.py", "mesh.py")
+#: two releases (a development checkout) makes it stale as a new version does. The Numba
+#: backend's files are among them: it renders and bounds references by default.
+REFERENCE_CODE = ("pipeline", "tolerance.py", "variants.py", "render.py", "backends/numpy_backend.py",
+                  "backends/numba_backend.py", "backends/numba_kernels.py", "backends/numba_tolerance.py",
+                  "backends/numba_tolerance_kernels.py", "backends/numba_bounds_shade.py", "scene.py", "vmlib.py",
+                  "mesh.py")
 
 
 @functools.lru_cache(maxsize=1)
