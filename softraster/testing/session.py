@@ -35,6 +35,7 @@ import warnings
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
+from ..wording import plural
 from .reference import prepare_check, render_reference
 
 #: the file that marks a folder as a results folder this plugin may replace
@@ -124,7 +125,7 @@ class CheckSession:
         #: ``(node id, test file path, driven by hypothesis)`` of the test now running, set by the plugin
         self.current: tuple[str, Path, bool] | None = None
         self._names: dict[str, set] = {}
-        self._kept: dict[str, CheckRecord] = {}  # key -> the record a hypothesis test's examples share
+        self._kept: dict[str, int] = {}  # key -> index in records of the record a hypothesis test's examples share
         self._pending: dict[str, tuple] = {}  # key -> the last failing example, reported at the test's end
         self.written: list[Path] = []  # the summary files, once written
         self._meshes: dict = {}  # mesh hashes by identity (scene_sha256's memo): the Armadillo is hashed once
@@ -246,17 +247,18 @@ class CheckSession:
 
     def _record(self, record: CheckRecord, examples: bool) -> bool:
         """Keep ``record`` (and say so); a hypothesis test's examples share one: the last failing, else the last."""
-        kept = self._kept.get(record.key) if examples else None
-        if kept is None:
-            self.records.append(record)
+        at = self._kept.get(record.key) if examples else None
+        if at is None:
             if examples:
-                self._kept[record.key] = record
+                self._kept[record.key] = len(self.records)
+            self.records.append(record)
             return True
+        kept = self.records[at]
         record.examples = kept.examples + 1
         if kept.status == "failed" and record.status == "passed":
             kept.examples = record.examples
             return False
-        self.records[self.records.index(kept)] = self._kept[record.key] = record
+        self.records[at] = record
         return True
 
     def add_records(self, records: list[dict]) -> None:
@@ -329,9 +331,9 @@ class CheckSession:
         n = len(self.records)
         failed = sum(r.status == "failed" for r in self.records)
         by = {k: sum(r.reference == k for r in self.records) for k in (STORED, GENERATED, STALE, RENDERED, EXAMPLE)}
-        lines = [f"{n} image check{'s' if n != 1 else ''}: {n - failed} passed, {failed} failed; references: "
+        lines = [f"{plural(n, 'image check')}: {n - failed} passed, {failed} failed; references: "
                  f"{by[STORED]} stored, {by[GENERATED]} generated, {by[STALE]} stale, {by[RENDERED]} rendered (none stored)"
-                 + (f", {by[EXAMPLE]} hypothesis test{'s' if by[EXAMPLE] != 1 else ''} (every example rendered)"
+                 + (f", {plural(by[EXAMPLE], 'hypothesis test')} (every example rendered)"
                     if by[EXAMPLE] else "")]
         stale = [r for r in self.records if r.reference == STALE]
         if stale:
