@@ -99,11 +99,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _scene(name: str, mode: str, args):
-    from ..figures import FIGURES, figure_scene
+    from ..figures import FIGURES, sized_figure
 
-    size = {k: v for k, v in (("width", args.width), ("height", args.height)) if v is not None}
     if name in FIGURES:
-        return figure_scene(name, mode=mode, **size)
+        return sized_figure(name, args.width, args.height, mode)
     if name.lower().endswith(".toml") or Path(name).is_file():
         from ..scenefile import load_scene_file
 

@@ -103,10 +103,11 @@ def resolve_scene(args) -> Job:
     """Build the scene(s) SCENE names, with the size, mode and shading overrides applied."""
     name = args.scene
     if name in FIGURES:
-        job = Job(name, [(name, _figure(name, args))])
+        job = Job(name, [(name, sized_figure(name, args.width, args.height, args.mode))])
     elif name in SHEETS:
         rows = SHEETS[name]
-        job = Job(name, [(v, _figure(v, args)) for row in rows for v in row], rows=len(rows))
+        views = [v for row in rows for v in row]
+        job = Job(name, [(v, sized_figure(v, args.width, args.height, args.mode)) for v in views], rows=len(rows))
     elif name.lower().endswith(".toml") or Path(name).is_file():
         from ..scenefile import load_scene_file
 
@@ -131,10 +132,6 @@ def render_with_gl(scene: Scene) -> tuple[np.ndarray, str]:
 
     frame = render(scene, "gl")
     return frame.color, frame.renderer
-
-
-def _figure(name: str, args) -> Scene:
-    return sized_figure(name, args.width, args.height, args.mode)
 
 
 def _with_shading(scene: Scene, shading: str) -> Scene:
