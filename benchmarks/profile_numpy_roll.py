@@ -60,8 +60,8 @@ def main() -> None:
     seq = np.arange(tri.shape[0], dtype=np.int64)
     t0, t1, t2 = tri[:, 0], tri[:, 1], tri[:, 2]
     timed(steps, "setup: snap x of every vertex (WindowVertices.x_fix, first read)", lambda: win.at("x_fix", tri.T), r)
-    xg = timed(steps, "setup: gather x_fix of 3 corners", lambda: (win.x_fix[t0], win.x_fix[t1], win.x_fix[t2]), r)
-    lo, hi = timed(steps, "setup: min3 / max3 of x", lambda: (setup._min3(*xg), setup._max3(*xg)), r)
+    xg = timed(steps, "setup: gather x_fix of 3 corners", lambda: np.stack([win.x_fix[t0], win.x_fix[t1], win.x_fix[t2]]), r)
+    lo, hi = timed(steps, "setup: min / max of x over the corners", lambda: (xg.min(axis=0), xg.max(axis=0)), r)
     x0, x1 = timed(steps, "setup: centre_range in x (floor divisions)", lambda: setup.centre_range(lo, hi, w), r)
     timed(steps, "setup: valid of 3 corners, flatnonzero",
           lambda: np.flatnonzero((x0 <= x1) & win.valid[t0] & win.valid[t1] & win.valid[t2]), r)

@@ -16,7 +16,7 @@ matching ``subpixel_bits``; ``tests/test_legal_variants.py`` checks it.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, fields, replace
+from dataclasses import dataclass, fields
 
 from .pipeline.clip import CLIP_STRATEGIES
 from .pipeline.output import ENCODER_ROUNDINGS
@@ -89,14 +89,3 @@ class Variant:
 
 
 REFERENCE = Variant()
-
-
-def single_changes(bits: int = SUBPIXEL_BITS) -> list[Variant]:
-    """Every variant that changes one field from the reference (at ``bits`` sub-pixel bits),
-    plus the reference itself at ``bits``."""
-    base = replace(REFERENCE, subpixel_bits=bits)
-    out = [base]
-    for name, values in CHOICES.items():
-        if name != "subpixel_bits":
-            out += [replace(base, **{name: v}) for v in values[1:]]
-    return out

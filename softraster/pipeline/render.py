@@ -293,16 +293,6 @@ def set_up_draw(scene: Scene, draw: Draw, first_seq: int, variant: Variant = REF
     return (geom, tris) if len(tris) else None
 
 
-def render_draw(scene: Scene, draw: Draw, first_seq: int, fb: FrameBuffers, timer=NO_TIMER,
-                mesh_once: MeshOnce | None = None) -> None:
-    """Run one draw call through every stage into ``fb`` (``timer``: a :class:`StageTimer`;
-    ``mesh_once``: :class:`MeshOnce` of the draw's mesh, if known; ``fb.variant``: the legal
-    implementation to be, :mod:`softraster.variants`)."""
-    set_up = set_up_draw(scene, draw, first_seq, fb.variant, timer, mesh_once)
-    if set_up is not None:
-        draw_fragments(scene, draw, *set_up, fb, timer)
-
-
 def draw_fragments(scene: Scene, draw: Draw, geom: DrawGeometry, tris: setup.Triangles, fb: FrameBuffers,
                    timer=NO_TIMER) -> None:
     """Stages 4-6 of one draw (:func:`set_up_draw`'s triangles) into ``fb``."""

@@ -229,14 +229,6 @@ def doubled_area(x: np.ndarray, y: np.ndarray) -> np.ndarray:
     return (x[:, 1] - x[:, 0]) * (y[:, 2] - y[:, 0]) - (y[:, 1] - y[:, 0]) * (x[:, 2] - x[:, 0])
 
 
-def _min3(a, b, c):
-    return np.minimum(np.minimum(a, b), c)
-
-
-def _max3(a, b, c):
-    return np.maximum(np.maximum(a, b), c)
-
-
 def centre_range(lo: np.ndarray, hi: np.ndarray, size: int):
     """First and last pixel index whose centre ``i * ONE + HALF`` lies in ``[lo, hi]`` (fixed
     point, int64 arrays), clamped to ``0 .. size-1``; empty where first > last."""
