@@ -46,8 +46,10 @@ def fragment_keys(d24: np.ndarray, seq: np.ndarray, depth_test: bool, depth_form
         key = (np.uint64(SEQ_LIMIT - 1) - seq.astype(np.uint64))
     if depth_test and depth_format != "unorm24" and np.any(seq >= (1 << FLOAT_SEQ_BITS)):
         raise ValueError(f"the float32 depth format supports fewer than 2**{FLOAT_SEQ_BITS} triangles")
-    if may_be_negative and np.any(d24 < 0):
-        key[d24 < 0] = NEVER if depth_test else np.uint64(SEQ_LIMIT)
+    if may_be_negative:
+        negative = d24 < 0
+        if negative.any():
+            key[negative] = NEVER if depth_test else np.uint64(SEQ_LIMIT)
     return key
 
 
