@@ -47,7 +47,7 @@ import numpy as np
 from .. import vmlib
 from ..frame import Deferred, Frame
 from ..pipeline import clip, depth, output, setup, vertex
-from ..pipeline.render import NO_TIMER, draw_offsets
+from ..pipeline.render import NO_TIMER, draw_offsets, mesh_bounds
 from ..scene import Scene
 from . import numba_kernels as K
 
@@ -215,13 +215,10 @@ class _Scratch:
         ``(lo, hi)`` object-space box (None if the mesh is empty)."""
         entry = self._meshes.get(id(mesh))
         if entry is None or entry[0] is not mesh:
-            pos = mesh.positions
-            columns = tuple(np.ascontiguousarray(pos[:, i]) for i in range(3))
+            pos_columns = vertex.position_columns(mesh.positions)  # (3, V): each row contiguous
             indices = mesh.indices if mesh.is_indexed else np.arange(mesh.vertex_count, dtype=np.uint32)
-            # (render.mesh_bounds, from the contiguous columns: a reduction along the rows of an
-            # (N, 3) array is some 20 times slower; the box only decides which draws to skip)
-            bounds = (np.array([c.min() for c in columns]), np.array([c.max() for c in columns])) if pos.shape[0] else None
-            entry = self._meshes[id(mesh)] = (mesh, columns, indices, bounds)
+            bounds = mesh_bounds(mesh, pos_columns)  # (the box only decides which draws to skip)
+            entry = self._meshes[id(mesh)] = (mesh, tuple(pos_columns), indices, bounds)
         return entry[1:]
 
 
@@ -570,11 +567,11 @@ def _clip_crossing(scene, batch, mats, normal_mats, view, cross_count, scratch):
     all_corners = np.concatenate(corners_of) + base if corners_of else np.zeros((0, 3), np.int64)
     all_tri_of = np.concatenate(tri_of) if tri_of else np.zeros(0, np.int64)
     kept, kept_start = [], [0]
+    _say_if_compiling([K.setup_pieces])
     for b in range(n_draws):
         lo, hi = piece_start[b], piece_start[b + 1]
         part = np.zeros((hi - lo, K.REC_COLUMNS), np.int32)
         part[:, K.REC_TRI], part[:, K.REC_DRAW] = all_tri_of[lo:hi], b
-        _say_if_compiling([K.setup_pieces])
         n_kept = K.setup_pieces(np.ascontiguousarray(all_corners[lo:hi]), scratch.xy, scene.width, scene.height,
                                 scene.cull_back_faces, part) if hi > lo else 0
         kept.append(part[:n_kept])
