@@ -22,7 +22,7 @@ import numpy as np
 from numba import njit
 
 from ..pipeline.setup import HALF, ONE, SUBPIXEL_BITS
-from .numba_kernels import np_maximum
+from .numba_kernels import _doubled_area, _edge, np_maximum
 
 #: flag bits of :func:`uncertain_triangles`' ``flags``
 FRONT, SURE_FACING, WIDE = 1, 2, 4
@@ -107,7 +107,7 @@ def uncertain_triangles(x_fix, y_fix, valid, tri, clipped, width, height, cull_b
             continue
         x0, x1, x2 = x_fix[i0], x_fix[i1], x_fix[i2]
         y0, y1, y2 = y_fix[i0], y_fix[i1], y_fix[i2]
-        area2 = (x1 - x0) * (y2 - y0) - (y1 - y0) * (x2 - x0)
+        area2 = _doubled_area(x0, y0, x1, y1, x2, y2)
         if area2 == 0:
             continue
         outside = (x0 < 0 or x0 > w_fix or y0 < 0 or y0 > h_fix or x1 < 0 or x1 > w_fix or y1 < 0 or y1 > h_fix
@@ -237,13 +237,11 @@ def tolerant_fragments(x, y, tri, area2, bbox, delta, flags, shared, z_win, n, w
     for t in range(n):
         for i in range(3):  # edge i runs from corner i+1 to corner i+2
             s, e = (i + 1) % 3, (i + 2) % 3
-            dx, dy = x[t, e] - x[t, s], y[t, e] - y[t, s]
-            a_out[t, i], b_out[t, i] = -dy, dx
-            c_all[t, i] = dy * x[t, s] - dx * y[t, s]
-            owns = dy < 0 or (dy == 0 and dx < 0)
-            slack = np.int64(np.ceil(3 * delta[t] * (abs(-dy) + abs(dx))))
+            a, b, c, bias = _edge(x[t, s], y[t, s], x[t, e], y[t, e])
+            a_out[t, i], b_out[t, i], c_all[t, i] = a, b, c
+            slack = np.int64(np.ceil(3 * delta[t] * (abs(a) + abs(b))))
             slack_all[t, i] = slack
-            bias_all[t, i] = (1 if owns else 0) - 1 + slack
+            bias_all[t, i] = bias + slack
         reach_out[t] = interp_reach + (delta[t] - delta_in)
         z0, z1, z2 = np.float64(z_win[tri[t, 0]]), np.float64(z_win[tri[t, 1]]), np.float64(z_win[tri[t, 2]])
         za = a_out[t, 0] * z0 + a_out[t, 1] * z1 + a_out[t, 2] * z2
