@@ -124,16 +124,35 @@ def invert(m) -> np.ndarray:
     return inv
 
 
-def _equilibrated_condition(m64: np.ndarray) -> float:
-    """Condition number of ``D1 @ m64 @ D2``, ``D1``, ``D2`` powers of two (inf for a zero row/column)."""
+def invert_stack(ms) -> np.ndarray:
+    """:func:`invert` of each matrix of an ``(N, 4, 4)`` stack, ``(N, 4, 4) float32``, the same
+    bits (NumPy's stacked ``cond`` and ``inv`` run their per-matrix routines in a loop), at a
+    fraction of the per-call cost. Raises what :func:`invert` raises for the first matrix that
+    fails its test."""
+    a = np.asarray(ms, dtype=F32)
+    if a.ndim != 3 or a.shape[1:] != (4, 4):
+        raise ValueError(f"invert_stack: expected an (N, 4, 4) stack of matrices, got shape {a.shape}")
+    m64 = a.astype(np.float64)
+    if np.all(np.isfinite(m64)) and np.all(_equilibrated_condition(m64) <= MAX_CONDITION):
+        with np.errstate(over="ignore"):
+            inv = np.linalg.inv(m64).astype(F32)
+        if np.all(np.isfinite(inv)):
+            return inv
+    return np.stack([invert(m) for m in a])  # (raises for the first that fails)
+
+
+def _equilibrated_condition(m64: np.ndarray):
+    """Condition number of ``D1 @ m64 @ D2``, ``D1``, ``D2`` powers of two (inf for a zero
+    row/column): a float for one matrix, an ``(N,)`` array for a stack ``(N, n, n)``."""
     a = m64.copy()
-    for axis in (1, 0):  # rows, then columns
+    zero = np.zeros(a.shape[:-2], dtype=bool)
+    for axis in (-1, -2):  # rows, then columns
         peak = np.abs(a).max(axis=axis, keepdims=True)
-        if np.any(peak == 0):
-            return float("inf")
-        a = a * np.ldexp(1.0, -np.frexp(peak)[1])  # exact: only exponents change
-    with np.errstate(divide="ignore"):
-        return float(np.linalg.cond(a))
+        zero |= np.any(peak == 0, axis=(-2, -1))
+        a = a * np.ldexp(1.0, -np.frexp(peak)[1])  # exact: only exponents change (a zero peak scales by 1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        cond = np.where(zero, np.inf, np.linalg.cond(a))
+    return float(cond) if cond.ndim == 0 else cond
 
 
 def transpose(m) -> np.ndarray:

@@ -250,3 +250,30 @@ def test_the_wrong_normal_matrix_breaks_perpendicularity_found():
         settings=settings(max_examples=500, database=None, suppress_health_check=[HealthCheck.filter_too_much]),
     )
     assert perpendicularity(vmlib.normal_matrix(m), vmlib.mat44_to_mat33(m), n, t) <= tolerance(m)
+
+
+def test_invert_stack_gives_invert_of_each_matrix_bit_for_bit():
+    rng = np.random.default_rng(7)
+    ms = [vmlib.make_translation(tuple(rng.normal(size=3) * 100)) @ vmlib.make_scaling(*(rng.uniform(0.01, 50, 3)))
+          @ vmlib.make_rotation_y(float(rng.uniform(0, 6))) for _ in range(20)]
+    ms += [rng.normal(size=(4, 4)).astype(np.float32) for _ in range(20)]
+    got = vmlib.invert_stack(ms)
+    assert got.dtype == np.float32 and got.shape == (40, 4, 4)
+    for m, inv in zip(ms, got):
+        assert vmlib.invert(m).tobytes() == inv.tobytes()
+
+
+@pytest.mark.parametrize("bad", [np.zeros((4, 4)), np.diag([1.0, 1.0, 0.0, 1.0]), np.full((4, 4), np.nan),
+                                 np.diag([1e-39, 1.0, 1.0, 1.0])])  # (the last: its inverse overflows float32)
+def test_invert_stack_raises_what_invert_raises_for_the_first_singular_matrix(bad):
+    stack = [vmlib.identity(), np.asarray(bad, np.float32), vmlib.make_scaling(2, 2, 2)]
+    with pytest.raises(SingularMatrixError) as single:
+        vmlib.invert(np.asarray(bad, np.float32))
+    with pytest.raises(SingularMatrixError) as stacked:
+        vmlib.invert_stack(stack)
+    assert str(stacked.value) == str(single.value)
+
+
+def test_invert_stack_refuses_a_wrong_shape():
+    with pytest.raises(ValueError, match=r"\(N, 4, 4\)"):
+        vmlib.invert_stack(np.eye(4))

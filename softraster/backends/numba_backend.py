@@ -45,6 +45,7 @@ import numba
 import numpy as np
 
 from .. import vmlib
+from ..errors import SingularMatrixError
 from ..frame import Deferred, Frame
 from ..pipeline import clip, depth, output, setup, vertex
 from ..pipeline.render import NO_TIMER, draw_offsets, mesh_bounds
@@ -408,30 +409,15 @@ def _draw_uniforms(scene) -> list:
 
 def _normal_matrices(draws) -> list:
     """``draw.normal_matrix()`` of each draw (``vmlib.normal_matrix`` of ``model2world``, or
-    the override), the same bits: :func:`vmlib.invert`'s test and inverse on the stack of
-    matrices at once (NumPy's stacked ``cond`` and ``inv`` are its per-matrix routines, in a
-    loop). Where a matrix fails the test, the draws' own method raises the error it raises."""
+    the override), the same bits: the matrices inverted as one stack (``vmlib.invert_stack``).
+    Where one is singular, the draws' own method raises the error it raises."""
     out = [draw.normal_matrix_override for draw in draws]
     todo = [i for i, m in enumerate(out) if m is None]
     if not todo:
         return out
-    m64 = np.array([draws[i].model2world for i in todo], np.float64)
-    ok = bool(np.all(np.isfinite(m64)))
-    if ok:  # vmlib._equilibrated_condition, matrix by matrix in the stack
-        a = m64.copy()
-        for axis in (2, 1):  # rows, then columns
-            peak = np.abs(a).max(axis=axis, keepdims=True)
-            ok = ok and not np.any(peak == 0)
-            a = a * np.ldexp(1.0, -np.frexp(peak)[1])
-        if ok:
-            with np.errstate(divide="ignore", invalid="ignore"):
-                cond = np.linalg.cond(a)
-            ok = bool(np.all(np.isfinite(cond)) and np.all(cond <= vmlib.MAX_CONDITION))
-    if ok:
-        with np.errstate(over="ignore"):
-            inv = np.linalg.inv(m64).astype(F32)
-        ok = bool(np.all(np.isfinite(inv)))
-    if not ok:
+    try:
+        inv = vmlib.invert_stack([draws[i].model2world for i in todo])
+    except SingularMatrixError:
         return [draw.normal_matrix() for draw in draws]  # (raises for the first that fails)
     normal = np.ascontiguousarray(inv.transpose(0, 2, 1)[:, :3, :3])
     for k, i in enumerate(todo):
