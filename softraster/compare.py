@@ -258,7 +258,8 @@ def max_channel_diff(a, b) -> np.ndarray:
         ``max_c |a[y, x, c] - b[y, x, c]|``.
     """
     a, b = _check_pair(a, b)
-    return np.abs(a.astype(np.int16) - b.astype(np.int16)).max(axis=2).astype(np.uint8)
+    d = np.abs(a.astype(np.int16) - b.astype(np.int16)).astype(np.uint8)
+    return np.maximum(np.maximum(d[..., 0], d[..., 1]), d[..., 2])  # (a reduction over 3 channels is slower)
 
 
 def position_deviation_compare(a, b, threshold: int = 0, deviation: int = 0) -> tuple[np.ndarray, np.ndarray]:

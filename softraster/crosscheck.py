@@ -24,6 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .compare import max_channel_diff
 from .frame import Frame
 from .scene import Scene
 from .tolerance import DEPTH, EDGE, INTERP, Tolerance
@@ -115,8 +116,7 @@ def classify(reference: np.ndarray, other: np.ndarray, tolerance: Tolerance) -> 
             f"images differ in size: reference is {reference.shape[1]}x{reference.shape[0]}, "
             f"other is {other.shape[1]}x{other.shape[0]} (width x height)"
         )
-    d = np.abs(reference.astype(np.int16) - other.astype(np.int16))
-    diff = np.maximum(np.maximum(d[..., 0], d[..., 1]), d[..., 2])  # (a reduction over 3 channels is slower)
+    diff = max_channel_diff(reference, other)
     admitted = tolerance.admits(other)
     classes = np.full(diff.shape, UNEXPLAINED, dtype=np.uint8)
     classes[admitted & (tolerance.reason & INTERP).astype(bool)] = INTERP_CLASS
