@@ -107,9 +107,8 @@ def load_image_and_format(path, alpha: bool = False) -> tuple[np.ndarray, str | 
     with open_input(path, "image") as f:
         if path.suffix.lower() == ".npy":
             arr = _read_npy(path, f)
-            if alpha and arr.ndim == 3 and arr.shape[2] == 4:
-                return np.ascontiguousarray(arr), "NPY"
-            return np.ascontiguousarray(as_rgb8(arr, name=str(path))), "NPY"
+            rgb = as_rgb8(arr, name=str(path))  # its checks (shape, empty) hold where alpha is kept too
+            return np.ascontiguousarray(arr if alpha and arr.shape[2:] == (4,) else rgb), "NPY"
         return _read_picture(path, f, alpha)
 
 

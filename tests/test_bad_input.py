@@ -439,6 +439,15 @@ def test_npy_headers_are_checked_before_reading(tmp_path):
     assert_array_equal(load_image(tmp_path / "f.npy"), frame)
 
 
+
+@pytest.mark.parametrize("shape", [(0, 0, 4), (0, 5, 4), (3, 0, 3)])
+def test_an_empty_npy_is_refused_with_or_without_alpha(tmp_path, shape):
+    path = tmp_path / "empty.npy"
+    np.save(path, np.zeros(shape, np.uint8))
+    for read in (load_image, load_image_with_facts):  # the diagnosis keeps a 4-channel file's alpha
+        with pytest.raises(ImageFormatError, match=r"empty.npy: empty image, shape"):
+            read(path)
+
 # ---- the API's error classes -------------------------------------------------------------
 
 
