@@ -17,6 +17,7 @@ grayscale image is broadcast to three equal channels, as Pillow converts ``L`` t
 
 from __future__ import annotations
 
+import functools
 import math
 import operator
 import struct
@@ -304,7 +305,10 @@ def position_deviation_compare(a, b, threshold: int = 0, deviation: int = 0) -> 
     # a radius beyond the image adds no candidates: clip it per axis
     ry, rx = min(deviation, h - 1), min(deviation, w - 1)
     a16, b16 = a.astype(np.int16), b.astype(np.int16)
-    return _unmatched(a16, b16, threshold, ry, rx), _unmatched(b16, a16, threshold, ry, rx)
+    differs = ~(np.abs(a16 - b16) <= threshold).all(axis=2)  # at its own position: the same both ways
+    rings = functools.cache(lambda: _ring_offsets(ry, rx))  # built once, and only if a search needs it
+    return (_unmatched(a16, b16, threshold, ry, rx, differs, rings),
+            _unmatched(b16, a16, threshold, ry, rx, differs, rings))
 
 
 # comparisons per step of the sparse search (bounds its temporary arrays, about 10 MB)
@@ -327,22 +331,25 @@ def _shifted(h: int, w: int, oy: int, ox: int):
             slice(max(0, oy), h + min(0, oy)), slice(max(0, ox), w + min(0, ox)))  # fmt: skip
 
 
-def _unmatched(a16: np.ndarray, b16: np.ndarray, threshold: int, ry: int, rx: int) -> np.ndarray:
+def _unmatched(a16: np.ndarray, b16: np.ndarray, threshold: int, ry: int, rx: int, differs: np.ndarray,
+               rings) -> np.ndarray:
     """``(H, W) bool``: pixels of ``a16`` with no pixel of ``b16`` within the window and threshold.
 
     ``a16, b16 : (H, W, 3) int16``; the window is ``ry`` rows and ``rx`` columns either way.
+    ``differs : (H, W) bool``: ``a16`` and ``b16`` differ by more than ``threshold`` at the pixel
+    itself. ``rings()``: :func:`_ring_offsets` ``(ry, rx)``.
     """
     h, w = a16.shape[:2]
-    unmatched = ~(np.abs(a16 - b16) <= threshold).all(axis=2)
+    unmatched = differs
     if not (ry or rx) or not unmatched.any():
-        return unmatched
+        return unmatched.copy()  # (each direction's answer its own array)
     lo = _window_extreme(_window_extreme(b16, ry, 0, np.minimum, 255), rx, 1, np.minimum, 255)
     hi = _window_extreme(_window_extreme(b16, ry, 0, np.maximum, 0), rx, 1, np.maximum, 0)
     searched = unmatched & ((a16 >= lo - threshold) & (a16 <= hi + threshold)).all(axis=2)
     pending = searched.copy()
     k, count = 0, int(pending.sum())
     if count * 16 > h * w:  # many pending: compare whole shifted images, nearest offsets first
-        dy, dx = _ring_offsets(ry, rx)
+        dy, dx = rings()
         while count * 16 > h * w and k < dy.size:
             ya, xa, yb, xb = _shifted(h, w, int(dy[k]), int(dx[k]))
             pending[ya, xa] &= ~(np.abs(a16[ya, xa] - b16[yb, xb]) <= threshold).all(axis=2)
@@ -362,7 +369,7 @@ def _unmatched(a16: np.ndarray, b16: np.ndarray, threshold: int, ry: int, rx: in
         found = _match_by_colour(b16, cy, cx, a16[cy, cx], threshold, ry, rx, starts[by_colour], lengths[by_colour], order)
         pending[cy[found], cx[found]] = False
         if not by_colour.all():
-            dy, dx = _ring_offsets(ry, rx)  # the same nearest rings first: skip the k already tried
+            dy, dx = rings()  # the same nearest rings first: skip the k already tried
             _scan_offsets(a16, b16, threshold, pending, ys[~by_colour], xs[~by_colour], dy[k:], dx[k:])
     return unmatched & ~(searched & ~pending)  # a searched pixel no longer pending found its match
 
