@@ -36,7 +36,7 @@ from numba import njit
 
 from ..pipeline import output
 from ..tolerance import VIEWPORT_ROUNDING
-from .numba_kernels import _LOOP_PASSES, _normalize3, clamp01, np_maximum
+from .numba_kernels import _LOOP_PASSES, fragment_colour
 
 F32 = np.float32
 #: The sRGB formula's branch point (``output.linear_to_srgb``).
@@ -113,23 +113,11 @@ def shade_candidate(b0, b1, b2, iw, v0, v1, v2, lit, light):
         b1 = 0.0
     if b2 != b2:
         b2 = 0.0
+    # shade.perspective_weights' q = f32(b) * (1/w), then the shared rest of the shading
     q0 = np.float32(b0) * iw[0]
     q1 = np.float32(b1) * iw[1]
     q2 = np.float32(b2) * iw[2]
-    total = (q0 + q1) + q2
-    w0, w1, w2 = q0 / total, q1 / total, q2 / total
-    nx = (w0 * v0[3] + w1 * v1[3]) + w2 * v2[3]
-    ny = (w0 * v0[4] + w1 * v1[4]) + w2 * v2[4]
-    nz = (w0 * v0[5] + w1 * v1[5]) + w2 * v2[5]
-    nx, ny, nz = _normalize3(nx, ny, nz)
-    if not lit:
-        return clamp01(nx), clamp01(ny), clamp01(nz)
-    cr = (w0 * v0[0] + w1 * v1[0]) + w2 * v2[0]
-    cg = (w0 * v0[1] + w1 * v1[1]) + w2 * v2[1]
-    cb = (w0 * v0[2] + w1 * v1[2]) + w2 * v2[2]
-    n_dot_l = np_maximum(np.float32(0.0), (nx * light[0, 0] + ny * light[0, 1]) + nz * light[0, 2])
-    return (clamp01((light[2, 0] + n_dot_l * light[1, 0]) * cr), clamp01((light[2, 1] + n_dot_l * light[1, 1]) * cg),
-            clamp01((light[2, 2] + n_dot_l * light[1, 2]) * cb))
+    return fragment_colour(q0, q1, q2, v0, v1, v2, lit, light[0], light[1], light[2])
 
 
 @njit(cache=True, inline="always", error_model="numpy")

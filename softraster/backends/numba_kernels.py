@@ -627,6 +627,32 @@ def _varyings(v, n_vert, n_batch_vert, b, colors, normals, nms, extra_var):
     return extra_var[e, 0], extra_var[e, 1], extra_var[e, 2], extra_var[e, 3], extra_var[e, 4], extra_var[e, 5]
 
 
+@njit(cache=True, inline="always", error_model="numpy")
+def fragment_colour(q0, q1, q2, v0, v1, v2, lit, light_dir, diffuse, ambient):
+    """The clamped colour ``(r, g, b)`` float32 of one fragment: twin of the rest of
+    ``shade.perspective_weights`` (``q / sum(q)``), ``shade.interpolate`` (``((p0 f0 + p1 f1) +
+    p2 f2)``), ``shade.shade_lit`` (``lit``) or ``shade.shade_normals``, and ``output.clamp01``.
+
+    ``q0, q1, q2`` float32: the screen weights times the corners' ``1/w``; ``v0, v1, v2``
+    UniTuple(float32, 6): the corners' v2fColor and v2fNormal (:func:`_varyings`);
+    ``light_dir``, ``diffuse``, ``ambient`` (3,) float32.
+    """
+    total = (q0 + q1) + q2
+    w0, w1, w2 = q0 / total, q1 / total, q2 / total
+    nx = (w0 * v0[3] + w1 * v1[3]) + w2 * v2[3]
+    ny = (w0 * v0[4] + w1 * v1[4]) + w2 * v2[4]
+    nz = (w0 * v0[5] + w1 * v1[5]) + w2 * v2[5]
+    nx, ny, nz = _normalize3(nx, ny, nz)
+    if not lit:
+        return clamp01(nx), clamp01(ny), clamp01(nz)
+    cr = (w0 * v0[0] + w1 * v1[0]) + w2 * v2[0]
+    cg = (w0 * v0[1] + w1 * v1[1]) + w2 * v2[1]
+    cb = (w0 * v0[2] + w1 * v1[2]) + w2 * v2[2]
+    n_dot_l = np_maximum(np.float32(0.0), (nx * light_dir[0] + ny * light_dir[1]) + nz * light_dir[2])
+    return (clamp01((ambient[0] + n_dot_l * diffuse[0]) * cr), clamp01((ambient[1] + n_dot_l * diffuse[1]) * cg),
+            clamp01((ambient[2] + n_dot_l * diffuse[2]) * cb))
+
+
 @njit(cache=True, nogil=True, parallel=_LOOP_PASSES, error_model="numpy")
 def shade_pixels(lo_group, hi_group, indices, n_tri, xy, rec, pieces, winner, won, won_start, won_count, px, py, pz, mats,
                  extra_depth, first_seq, width, colors, normals, nms, extra_var, lit, light_dir, diffuse, ambient,
@@ -634,8 +660,7 @@ def shade_pixels(lo_group, hi_group, indices, n_tri, xy, rec, pieces, winner, wo
     """Shade the pixels a batch won, each with the triangle that holds it (the corners of the
     previous pixel's triangle are kept: neighbours mostly share one).
 
-    Twin of ``raster.barycentrics``, ``shade.perspective_weights``, ``shade.interpolate``,
-    ``shade.shade_lit`` / ``shade.shade_normals`` and ``output.clamp01``, followed by the
+    Twin of ``raster.barycentrics``, then :func:`fragment_colour`, followed by the
     reference's writes ``fb.linear[pix] = ...`` and ``fb.primitive[pix] = seq``. The fragment
     shader is a pure function of the winning fragment, so shading the final winners once
     gives what the reference's per-chunk shading leaves behind.
@@ -655,8 +680,8 @@ def shade_pixels(lo_group, hi_group, indices, n_tri, xy, rec, pieces, winner, wo
         held = np.int64(-1)
         b = t = xa = ya = xb = yb = xc = yc = np.int64(0)
         area2 = 0.0
-        iw0 = iw1 = iw2 = r0 = g0 = bl0 = nx0 = ny0 = nz0 = r1 = g1 = bl1 = nx1 = ny1 = nz1 = zero
-        r2 = g2 = bl2 = nx2 = ny2 = nz2 = zero
+        iw0 = iw1 = iw2 = zero
+        v0 = v1 = v2 = (zero, zero, zero, zero, zero, zero)
         row = row_start = np.int64(0)  # the row of the last pixel, and its first pixel
         for j in range(won_start[g], won_start[g] + won_count[g]):
             pix = won[j]
@@ -672,9 +697,9 @@ def shade_pixels(lo_group, hi_group, indices, n_tri, xy, rec, pieces, winner, wo
                 iw0 = window_depth(i0, b, n_vert, px, py, pz, mats, extra_depth)[1]
                 iw1 = window_depth(i1, b, n_vert, px, py, pz, mats, extra_depth)[1]
                 iw2 = window_depth(i2, b, n_vert, px, py, pz, mats, extra_depth)[1]
-                r0, g0, bl0, nx0, ny0, nz0 = _varyings(i0, n_vert, n_batch_vert, b, colors, normals, nms, extra_var)
-                r1, g1, bl1, nx1, ny1, nz1 = _varyings(i1, n_vert, n_batch_vert, b, colors, normals, nms, extra_var)
-                r2, g2, bl2, nx2, ny2, nz2 = _varyings(i2, n_vert, n_batch_vert, b, colors, normals, nms, extra_var)
+                v0 = _varyings(i0, n_vert, n_batch_vert, b, colors, normals, nms, extra_var)
+                v1 = _varyings(i1, n_vert, n_batch_vert, b, colors, normals, nms, extra_var)
+                v2 = _varyings(i2, n_vert, n_batch_vert, b, colors, normals, nms, extra_var)
             if pix < row_start or pix >= row_start + width:  # (a new row: neighbours mostly share one)
                 row = np.int64(pix) // width
                 row_start = row * width
@@ -686,26 +711,8 @@ def shade_pixels(lo_group, hi_group, indices, n_tri, xy, rec, pieces, winner, wo
             q1 = np.float32(np.float64(a * cx + bb_ * cy + c) / area2) * iw1
             a, bb_, c, _ = _edge(xa, ya, xb, yb)
             q2 = np.float32(np.float64(a * cx + bb_ * cy + c) / area2) * iw2
-            total = (q0 + q1) + q2
-            w0, w1, w2 = q0 / total, q1 / total, q2 / total
-            # shade.interpolate: ((p0 f0 + p1 f1) + p2 f2), float32
-            cr = (w0 * r0 + w1 * r1) + w2 * r2
-            cg = (w0 * g0 + w1 * g1) + w2 * g2
-            cb = (w0 * bl0 + w1 * bl1) + w2 * bl2
-            nx = (w0 * nx0 + w1 * nx1) + w2 * nx2
-            ny = (w0 * ny0 + w1 * ny1) + w2 * ny2
-            nz = (w0 * nz0 + w1 * nz1) + w2 * nz2
-            nx, ny, nz = _normalize3(nx, ny, nz)
-            if lit[b]:  # shade.shade_lit
-                n_dot_l = np_maximum(np.float32(0.0), (nx * light_dir[0] + ny * light_dir[1]) + nz * light_dir[2])
-                out_r = (ambient[0] + n_dot_l * diffuse[0]) * cr
-                out_g = (ambient[1] + n_dot_l * diffuse[1]) * cg
-                out_b = (ambient[2] + n_dot_l * diffuse[2]) * cb
-            else:  # shade.shade_normals
-                out_r, out_g, out_b = nx, ny, nz
-            linear[pix, 0] = clamp01(out_r)
-            linear[pix, 1] = clamp01(out_g)
-            linear[pix, 2] = clamp01(out_b)
+            linear[pix, 0], linear[pix, 1], linear[pix, 2] = fragment_colour(q0, q1, q2, v0, v1, v2, lit[b], light_dir,
+                                                                             diffuse, ambient)
             primitive[pix] = first_seq[b] + t
 
 
