@@ -42,8 +42,8 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from .pipeline import clip, output, raster, setup, shade
-from .pipeline.render import draw_geometry, draw_offsets, fragment_shader, mesh_bounds
+from .pipeline import output, raster, setup, shade
+from .pipeline.render import draw_bounds, draw_geometry, draw_offsets, draw_outside_frustum, fragment_shader
 from .scene import Scene
 
 #: reason flags of :attr:`Tolerance.reason`
@@ -221,14 +221,9 @@ def window_planes(scene: Scene, window, pad: int) -> np.ndarray:
 def draws_near_window(scene: Scene, window, pad: int) -> set:
     """Indices of the draws whose bounding box may reach :func:`window_planes` (``window``
     widened by ``pad``, fixed point); the others cannot cover a centre there."""
-    planes, bounds, near = window_planes(scene, window, pad), {}, set()
-    for d, draw in enumerate(scene.draws):
-        if id(draw.mesh) not in bounds:  # (the roll draws one mesh 400 times)
-            bounds[id(draw.mesh)] = mesh_bounds(draw.mesh)
-        box = bounds[id(draw.mesh)]
-        if box is not None and not clip.bounds_outside_frustum(*box, scene.uniforms(draw)[0], planes):
-            near.add(d)
-    return near
+    planes = window_planes(scene, window, pad)
+    return {d for d, (draw, box) in enumerate(zip(scene.draws, draw_bounds(scene)))
+            if not draw_outside_frustum(scene, draw, box, planes)}
 
 
 def _near_window(geom, window, margin_px: float):

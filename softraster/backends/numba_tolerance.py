@@ -29,7 +29,7 @@ import numpy as np
 
 from .. import tolerance as T
 from ..pipeline import output, raster, setup
-from ..pipeline.render import draw_geometry, draw_offsets, draw_outside_frustum, mesh_bounds
+from ..pipeline.render import draw_bounds, draw_geometry, draw_offsets, draw_outside_frustum
 from ..scene import Scene
 from . import numba_backend, numba_bounds_shade
 from . import numba_tolerance_kernels as K
@@ -98,12 +98,8 @@ def tolerance(scene: Scene, subpixel_bits: int = 8) -> T.Tolerance:
     blocker_z, farthest_z = (blocker, farthest) if depth_test else (none_z, none_z)
     blocker_s, farthest_s = (none_s, none_s) if depth_test else (blocker, farthest)
     offsets = draw_offsets(scene)
-    bounds, todo = {}, []
-    for d, draw in enumerate(scene.draws):
-        if id(draw.mesh) not in bounds:  # (the roll draws one mesh 400 times)
-            bounds[id(draw.mesh)] = mesh_bounds(draw.mesh)
-        if not draw_outside_frustum(scene, draw, bounds[id(draw.mesh)]):
-            todo.append((draw, int(offsets[d])))
+    todo = [(draw, int(offsets[d])) for d, (draw, box) in enumerate(zip(scene.draws, draw_bounds(scene)))
+            if not draw_outside_frustum(scene, draw, box)]
     work = n // 4 + sum(draw.mesh.vertex_count + draw.mesh.triangle_count for draw, _ in todo)
     n_threads = 1 if work < numba_backend.SMALL_WORK else numba_backend.thread_count()
 

@@ -266,16 +266,29 @@ def mesh_bounds(mesh, pos_columns=None) -> tuple[np.ndarray, np.ndarray] | None:
     return columns.min(axis=1), columns.max(axis=1)
 
 
-def draw_outside_frustum(scene: Scene, draw: Draw, bounds=False) -> bool:
+def draw_outside_frustum(scene: Scene, draw: Draw, bounds=False, planes=None) -> bool:
     """Whether the whole draw lies outside one frustum plane, so that skipping it changes
     no pixel (:func:`clip.bounds_outside_frustum` on the mesh's bounding box; ``bounds`` is
-    :func:`mesh_bounds` of the draw's mesh, computed here if not given)."""
+    :func:`mesh_bounds` of the draw's mesh, computed here if not given; ``planes``, clip-space
+    planes to test instead of the frustum's, e.g. ``tolerance.window_planes``)."""
     if bounds is False:
         bounds = mesh_bounds(draw.mesh)
     if bounds is None:
         return True
     proj_camera_world, _ = scene.uniforms(draw)
-    return clip.bounds_outside_frustum(*bounds, proj_camera_world, clip.clip_planes(scene.width, scene.height))
+    if planes is None:
+        planes = clip.clip_planes(scene.width, scene.height)
+    return clip.bounds_outside_frustum(*bounds, proj_camera_world, planes)
+
+
+def draw_bounds(scene: Scene) -> list:
+    """:func:`mesh_bounds` of each draw's mesh, each mesh's computed once (the roll draws one
+    mesh 400 times)."""
+    by_mesh = {}
+    for draw in scene.draws:
+        if id(draw.mesh) not in by_mesh:
+            by_mesh[id(draw.mesh)] = mesh_bounds(draw.mesh)
+    return [by_mesh[id(draw.mesh)] for draw in scene.draws]
 
 
 def set_up_draw(scene: Scene, draw: Draw, first_seq: int, variant: Variant = REFERENCE, timer=NO_TIMER,
