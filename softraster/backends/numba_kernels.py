@@ -68,6 +68,7 @@ from numba.core.errors import NumbaPerformanceWarning
 from ..pipeline.depth import SEQ_BITS, SEQ_LIMIT
 from ..pipeline.raster import DEPTH_MAX
 from ..pipeline.setup import HALF, ONE, SUBPIXEL_BITS
+from . import NUMBA_LOOP_PASSES_NOTE
 
 #: Flags of one vertex (:func:`vertex_flags`): bits 0-5 outside clip plane ``p``
 #: (``clip.clip_planes`` order: near, far, left, right, bottom, top), as ``clip.outcodes``.
@@ -98,8 +99,7 @@ VIEW_GX, VIEW_GY, VIEW_HALF_W, VIEW_HALF_H, VIEW_LIM_X, VIEW_LIM_Y = range(6)
 #: (their loops are serial ``range``s; the threads are the backend's): with them these loops
 #: run 1.7-3 times faster. Numba warns that nothing was parallelised; that is the intent.
 _LOOP_PASSES = True
-warnings.filterwarnings("ignore", message=r"\s*The keyword argument 'parallel=True' was specified but no transformation",
-                        category=NumbaPerformanceWarning)
+warnings.filterwarnings("ignore", message=NUMBA_LOOP_PASSES_NOTE, category=NumbaPerformanceWarning)
 
 _SEQ_SHIFT = np.uint64(SEQ_BITS)
 _SEQ_TOP = np.uint64(SEQ_LIMIT - 1)
