@@ -59,6 +59,7 @@ kernel has one signature.
 
 from __future__ import annotations
 
+import sys
 import warnings
 
 import numpy as np
@@ -83,6 +84,17 @@ KEY_ALWAYS = np.uint32(0x00010001)
 _KEY_ODD = np.uint32(0x00010001)
 _KEY_LOW = np.uint32(0xFFFF)
 _KEY_SHIFT = np.uint32(16)
+_KEY_SHIFT_I32 = np.int32(16)
+_I32 = np.int32
+#: The vertex stage's int32 arithmetic holds for snapped positions up to this magnitude (the
+#: backend checks ``(side + guard band + 2) * ONE`` against it), and a key's 16-bit fields
+#: for sides up to ``MAX_KEY_SIDE`` pixels (``kx <= 2 * width``).
+MAX_FIXED = (1 << 31) - 1
+MAX_KEY_SIDE = (1 << 15) - 1
+#: :data:`NOT_OK` as the two int32 halves the vertex stage stores (x, the low half, first).
+_NOT_OK_X, _NOT_OK_Y = np.int32(0), np.int32(-(1 << 31))
+if sys.byteorder != "little":  # (the vertex stage stores each xy word as two int32 halves)
+    raise ImportError("softraster's Numba kernels assume a little-endian machine")
 
 #: Columns of a set-up piece of a clipped triangle (``int32``): corners (swapped so that the
 #: doubled area is positive), triangle index within its draw (submission index minus the
@@ -152,7 +164,13 @@ def _clip_position(x, y, z, m, r):
 
 @njit(cache=True, error_model="numpy")
 def _vertex_range(px, py, pz, m, view, width, height, xy, key):
-    """:func:`vertex_stage` on one range (views starting at 0, so that the loop vectorises)."""
+    """:func:`vertex_stage` on one range (views starting at 0, so that the loop vectorises).
+
+    The snapped positions and the keys are computed in int32 (the guard band bounds them:
+    :data:`MAX_FIXED`; every intermediate is cast back to int32, as Numba widens integer
+    arithmetic to int64): 8 lanes per 256-bit register where int64 gives 4, about 1.5 times faster. The
+    ``xy`` word is stored as its two int32 halves (little-endian: ``x_fix`` is the low one), as
+    LLVM vectorises an interleaving store but not a widening, shift and or."""
     m00, m01, m02, m03 = m[0, 0], m[0, 1], m[0, 2], m[0, 3]
     m10, m11, m12, m13 = m[1, 0], m[1, 1], m[1, 2], m[1, 3]
     m20, m21, m22, m23 = m[2, 0], m[2, 1], m[2, 2], m[2, 3]
@@ -161,8 +179,10 @@ def _vertex_range(px, py, pz, m, view, width, height, xy, key):
     half_w, half_h = view[VIEW_HALF_W], view[VIEW_HALF_H]
     lim_x, lim_y = view[VIEW_LIM_X], view[VIEW_LIM_Y]
     one = np.float32(ONE)
-    y_flip = height * ONE
     zero = np.float32(0.0)
+    y_flip, w32, h32 = _I32(height * ONE), _I32(width), _I32(height)
+    half, bits, i0, i1 = _I32(HALF), _I32(SUBPIXEL_BITS), _I32(0), _I32(1)
+    xy_halves = xy.view(np.int32)  # (x_fix, y_fix) of vertex v at 2 v, 2 v + 1
     for v in range(px.shape[0]):
         x, y, z = px[v], py[v], pz[v]
         # vertex.transform_positions (w = 1: the last column is added as is)
@@ -180,15 +200,17 @@ def _vertex_range(px, py, pz, m, view, width, height, xy, key):
         dx, dy = x_win - half_w, y_win - half_h
         valid = (cw > zero) & (dx <= lim_x) & (dx >= -lim_x) & (dy <= lim_y) & (dy >= -lim_y)
         ok = inside & finite & valid
-        x_fix = np.int64(np.rint(x_win * one)) if ok else 0
-        y_fix = y_flip - np.int64(np.rint(y_win * one)) if ok else 0
+        x_fix = _I32(np.rint(x_win * one)) if ok else i0
+        y_fix = _I32(y_flip - _I32(np.rint(y_win * one))) if ok else i0
         # setup.centre_range of the vertex alone: first centre at or right of it, last at or left
-        first_x = min(max(-((HALF - x_fix) >> SUBPIXEL_BITS), 0), width)
-        last_x = min(max((x_fix - HALF) >> SUBPIXEL_BITS, -1), width - 1)
-        first_y = min(max(-((HALF - y_fix) >> SUBPIXEL_BITS), 0), height)
-        last_y = min(max((y_fix - HALF) >> SUBPIXEL_BITS, -1), height - 1)
-        xy[v] = ((y_fix << 32) | (x_fix & 0xFFFFFFFF)) if ok else NOT_OK
-        key[v] = np.uint32((first_x + last_x + 1) | ((first_y + last_y + 1) << 16)) if ok else KEY_ALWAYS
+        first_x = min(max(_I32(-_I32(_I32(half - x_fix) >> bits)), i0), w32)
+        last_x = min(max(_I32(_I32(x_fix - half) >> bits), -i1), _I32(w32 - i1))
+        first_y = min(max(_I32(-_I32(_I32(half - y_fix) >> bits)), i0), h32)
+        last_y = min(max(_I32(_I32(y_fix - half) >> bits), -i1), _I32(h32 - i1))
+        xy_halves[2 * v] = x_fix if ok else _NOT_OK_X
+        xy_halves[2 * v + 1] = y_fix if ok else _NOT_OK_Y
+        kx, ky = _I32(_I32(first_x + last_x) + i1), _I32(_I32(first_y + last_y) + i1)
+        key[v] = np.uint32(_I32(kx | _I32(ky << _KEY_SHIFT_I32))) if ok else KEY_ALWAYS
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
