@@ -290,6 +290,55 @@ def test_any_number_of_threads_gives_the_same_frame(monkeypatch, threads):
                 height=61, camera=OrbitCamera(0.3, 0.2, 10.0)))  # (the near plane cuts the second draw)
 
 
+@pytest.mark.parametrize("threads", [2, 3])
+@pytest.mark.parametrize("per_batch", [3, 12])
+@pytest.mark.parametrize("small_raster", [0, 1 << 30])
+def test_batches_on_threads_give_the_same_frame(monkeypatch, threads, per_batch, small_raster):
+    """Batches of draws of one mesh on several threads: a work item per draw (its vertex stage
+    and setup at once) where a batch has enough draws, else ranges of each draw; each batch
+    rasterized on all threads, or on one while the next batch is set up. Draws that tie in
+    depth, cross the near plane, and lie outside the frustum: the same bits."""
+    from softraster.backends import numba_backend
+
+    mesh = figure_scene("fig2-default").draws[0].mesh
+    monkeypatch.setattr(numba_backend, "thread_count", lambda: threads)
+    monkeypatch.setattr(numba_backend, "SMALL_WORK", 0)
+    monkeypatch.setattr(numba_backend, "SMALL_RASTER", small_raster)
+    monkeypatch.setattr(numba_backend, "BATCH_VERTICES", per_batch * max(mesh.vertex_count, mesh.triangle_count))
+    small = vmlib.make_scaling(0.3, 0.3, 0.3)
+    models = [vmlib.make_translation((0.8 * (k % 6) - 2.0, 1.2 * (k // 6) - 2.4, -0.3 * k)) @ small for k in range(24)]
+    models[1] = models[0]  # a tie in depth
+    models[3] = vmlib.make_translation((40.0, 0.0, 0.0))  # outside the frustum
+    models[14] = vmlib.make_translation((0.5, 0.2, 8.0))  # through the near plane
+    draws = [Draw(mesh, m, shading=("lit", "normals")[k % 2]) for k, m in enumerate(models)]
+    frame = check(Scene(draws, width=97, height=61, camera=OrbitCamera(0.3, 0.2, 10.0)))
+    assert len(np.unique(frame.draw_index())) == 23  # (the clear colour, every draw but the one tied behind draw 0 and the one outside)
+
+
+def test_in_threads_does_every_range_once_and_alongside_once():
+    """The backend's thread pool: every item in exactly one range, ``alongside`` called once
+    (on whatever thread), for any number of threads and items; what a thread raises is raised."""
+    from softraster.backends import numba_backend
+
+    def record(lo, hi, out):
+        out.extend(range(lo, hi))
+
+    for threads in (1, 2, 3):
+        for n_items in (0, 1, 5, 40):
+            for with_side in (False, True):
+                done, side = [], []
+                numba_backend._in_threads(threads, n_items, record, done,
+                                          alongside=(lambda: side.append(1)) if with_side else None)
+                assert sorted(done) == list(range(n_items)) and len(side) == with_side
+
+    def fail():
+        raise ArithmeticError("alongside")
+
+    for threads in (1, 2):
+        with pytest.raises(ArithmeticError, match="alongside"):
+            numba_backend._in_threads(threads, 10, record, [], alongside=fail)
+
+
 def test_numbas_thread_count_limits_the_backends_threads():
     """``numba.set_num_threads`` (what a batch worker sets) is the backend's thread count too."""
     import numba

@@ -186,29 +186,46 @@ class _Frame:
 
 class _Scratch:
     """Per-vertex and per-triangle buffers, grown to the largest batch and reused by every
-    batch, and each mesh's positions as three coordinate arrays (the vertex loop vectorises)."""
+    batch, and each mesh's positions as three coordinate arrays (the vertex loop vectorises).
+
+    The buffers the raster and shade stages read (``xy``, ``rec``) come in two sides: a batch
+    is set up into one (:meth:`flip` to the other first) while the batch before it is still
+    rasterized from the other (:func:`_next_batch`)."""
 
     def __init__(self):
-        self.xy = np.zeros(0, np.int64)
+        self._xy = [np.zeros(0, np.int64), np.zeros(0, np.int64)]
+        self._rec = [np.zeros(0, np.int32), np.zeros(0, np.int32)]
+        self.side = 0
         self.key = np.zeros(0, np.uint32)
-        self.rec = np.zeros(0, np.int32)
         self.crossing = np.zeros(0, np.int32)
         self._meshes = {}  # id(mesh) -> (mesh, (px, py, pz), indices, bounds)
+
+    def flip(self):
+        self.side ^= 1
+
+    xy = property(lambda self: self._xy[self.side], lambda self, a: self._xy.__setitem__(self.side, a))
+    rec = property(lambda self: self._rec[self.side], lambda self, a: self._rec.__setitem__(self.side, a))
 
     def reserve(self, n_vertices: int, n_triangles: int):
         if self.xy.shape[0] < n_vertices:
             self.xy = np.zeros(n_vertices, np.int64)
+        if self.key.shape[0] < n_vertices:
             self.key = np.zeros(n_vertices, np.uint32)
         if self.rec.shape[0] < n_triangles:
             self.rec = np.zeros(n_triangles, np.int32)
+        if self.crossing.shape[0] < n_triangles:
             self.crossing = np.zeros(n_triangles, np.int32)
 
     def grow_vertices(self, n_vertices: int, keep: int):
         """At least ``n_vertices`` entries in ``xy`` / ``key``, the first ``keep`` kept."""
         if self.xy.shape[0] < n_vertices:
-            xy, key = self.xy, self.key
-            self.xy, self.key = np.zeros(n_vertices, np.int64), np.zeros(n_vertices, np.uint32)
-            self.xy[:keep], self.key[:keep] = xy[:keep], key[:keep]
+            xy = self.xy
+            self.xy = np.zeros(n_vertices, np.int64)
+            self.xy[:keep] = xy[:keep]
+        if self.key.shape[0] < n_vertices:
+            key = self.key
+            self.key = np.zeros(n_vertices, np.uint32)
+            self.key[:keep] = key[:keep]
 
     def mesh_data(self, mesh):
         """``((px, py, pz), indices, bounds)``: coordinate arrays, the index buffer (a soup's:
@@ -251,6 +268,8 @@ class _Batch:
     def __init__(self, mesh, columns, indices):
         self.mesh, self.columns, self.indices = mesh, columns, indices
         self.draw_ids, self.first_seq, self.mats, self.normal_mats, self.lit = [], [], [], [], []
+        self.set_up = None  # what _set_up leaves for _raster_and_shade
+        self.raster_groups = 1  # the threads (bands of rows) _raster_and_shade uses
 
     def add(self, draw_id, first_seq, proj_camera_world, normal_matrix, lit):
         self.draw_ids.append(draw_id)
@@ -303,15 +322,21 @@ def thread_count() -> int:
     return max(1, int(numba.config.NUMBA_NUM_THREADS))
 
 
-def _in_threads(n_threads: int, n_items: int, kernel, *args) -> None:
+def _in_threads(n_threads: int, n_items: int, kernel, *args, alongside=None) -> None:
     """``kernel(lo, hi, *args)`` on ranges of ``range(n_items)``, on up to ``n_threads``
     threads at once: the calling thread and a pool's threads take the next of (at most
     ``BLOCKS_PER_THREAD`` per thread) even ranges until none is left, so that a thread the OS
     has not yet run (the cores busy with other processes) leaves its ranges to the others:
     the calling thread cancels the pool's tasks that have not started by the time it runs
-    out of work. (The kernels release the GIL and write disjoint outputs.)"""
-    n = min(n_threads, n_items)
+    out of work. (The kernels release the GIL and write disjoint outputs.)
+
+    ``alongside()`` (if given) runs once meanwhile, on the first pool thread that starts,
+    before it takes ranges; or on the calling thread after its ranges where none has started
+    by then (one thread left to this process). It must not touch what the kernel writes."""
+    n = min(n_threads, n_items + (alongside is not None))
     if n <= 1:
+        if alongside is not None:
+            alongside()
         kernel(0, n_items, *args)
         return
     global _EXECUTOR
@@ -322,14 +347,18 @@ def _in_threads(n_threads: int, n_items: int, kernel, *args) -> None:
     n_blocks = min(n_items, BLOCKS_PER_THREAD * n)
     cuts = [n_items * k // n_blocks for k in range(n_blocks + 1)]
     blocks = iter(range(n_blocks))  # (next() on it is atomic under the GIL)
+    unclaimed = threading.Lock()  # taken by the thread that runs alongside()
 
-    def work():
+    def work(side=False):
+        if side and alongside is not None and unclaimed.acquire(blocking=False):
+            alongside()
         for k in blocks:
             kernel(cuts[k], cuts[k + 1], *args)
 
-    others = [executor.submit(work) for _ in range(n - 1)]
+    others = [executor.submit(work, True) for _ in range(n - 1)]
     try:
         work()
+        work(True)  # (alongside(), if no pool thread has taken it)
     finally:
         for f in others:
             f.cancel()
@@ -378,15 +407,29 @@ def _render(scene, progress, timer, offsets, n_groups):
     with timer("clip and setup"):
         uniforms = _draw_uniforms(scene)
         skip = _outside_frustum(scene, uniforms, scratch, view)
-    batch, n_batches, reported = None, 0, 0
+    pending, reported = None, 0  # the last batch set up, not yet rasterized
+    for batch_id, batch in enumerate(_batches(scene, skip, uniforms, offsets, scratch)):
+        done = pending
+        pending = _next_batch(scene, batch, batch_id, pending, view, fb, scratch, n_groups, timer)
+        if done is not None:
+            reported = _report(progress, reported, done.draw_ids[-1] + 1, n_draws)
+    if pending is not None:
+        _raster_and_shade(scene, pending, fb, timer)
+    _report(progress, reported, n_draws, n_draws)
+    with timer("output"):
+        return fb.to_frame(scene, offsets)
+
+
+def _batches(scene, skip, uniforms, offsets, scratch):
+    """The draws not skipped, as :class:`_Batch` es of consecutive draws of one mesh (at most
+    :func:`_batch_limit` draws each), in submission order."""
+    batch = None
     for i, draw in enumerate(scene.draws):
         if skip[i]:
             continue
         mesh = draw.mesh
         if batch is not None and (batch.mesh is not mesh or len(batch) >= _batch_limit(mesh)):
-            _render_batch(scene, batch, n_batches, view, fb, scratch, n_groups, timer)
-            n_batches += 1
-            reported = _report(progress, reported, batch.draw_ids[-1] + 1, n_draws)
+            yield batch
             batch = None
         if batch is None:
             columns, indices, _ = scratch.mesh_data(mesh)
@@ -394,10 +437,7 @@ def _render(scene, progress, timer, offsets, n_groups):
         proj_camera_world, normal_matrix = uniforms[i]
         batch.add(i, int(offsets[i]), proj_camera_world, normal_matrix, draw.shading == "lit")
     if batch is not None:
-        _render_batch(scene, batch, n_batches, view, fb, scratch, n_groups, timer)
-    _report(progress, reported, n_draws, n_draws)
-    with timer("output"):
-        return fb.to_frame(scene, offsets)
+        yield batch
 
 
 def _draw_uniforms(scene) -> list:
@@ -457,58 +497,97 @@ def _batch_limit(mesh) -> int:
     return int(max(1, min(32, BATCH_VERTICES // max(mesh.vertex_count, mesh.triangle_count, 1))))
 
 
-def _render_batch(scene, batch, batch_id, view, fb, scratch, n_groups, timer):
+def _next_batch(scene, batch, batch_id, pending, view, fb, scratch, n_groups, timer):
+    """Set ``batch`` up (:func:`_set_up`), and rasterize and shade ``pending``, the batch set up
+    before it (None for the first): at the same time where ``pending`` is rasterized on one
+    thread of several (its raster and shade run on one thread while the others transform and
+    set up this batch, into the other side of the scratch), else first. Returns ``batch``,
+    set up. (The raster of one batch still follows that of the batch before it.)"""
+    alongside = None
+    if pending is not None:
+        if n_groups > 1 and pending.raster_groups == 1:
+            alongside = lambda: _raster_and_shade(scene, pending, fb, timer)  # noqa: E731
+        else:
+            _raster_and_shade(scene, pending, fb, timer)
+    scratch.flip()
+    _set_up(scene, batch, batch_id, view, scratch, n_groups, timer, alongside)
+    return batch
+
+
+def _set_up(scene, batch, batch_id, view, scratch, n_groups, timer, alongside=None):
+    """Stages 1-3 of ``batch`` (the vertex stage, then the setup of each draw's triangles), and
+    the clipping of the few triangles that cross a plane; the results are kept on ``batch``
+    for :func:`_raster_and_shade`. ``alongside()`` runs on another thread meanwhile."""
     width, height = scene.width, scene.height
     mesh = batch.mesh
     px, py, pz = batch.columns
     n_vert, n_tri, n_draws = mesh.vertex_count, mesh.triangle_count, len(batch)
     indices = batch.indices
     mats = np.ascontiguousarray(np.array(batch.mats, F32))
-    first_seq = np.array(batch.first_seq, np.int64)
     scratch.reserve(n_draws * n_vert, n_draws * n_tri)
+    cull = scene.cull_back_faces
 
-    # 1. vertex shader (positions), outcodes, divide, viewport, snap
-    with timer("vertex"):
-        per_draw = max(1, -(-4 * n_groups // n_draws))  # work items: about 4 per thread in all
-        n_chunks = _n_chunks(n_vert, per_draw)
-        _in_threads(n_groups, n_draws * n_chunks, K.vertex_stage, px, py, pz, mats, view.view, width, height,
-                    n_chunks, scratch.xy, scratch.key)
-
-    # 2.-3. pixel-centre boxes, classification, facing, culling; clip the few crossing triangles
+    if n_groups == 1 or n_draws >= BLOCKS_PER_THREAD * n_groups:  # a work item per draw: both stages at once
+        rec_count, cross_count = np.zeros((n_draws, 1), np.int64), np.zeros((n_draws, 1), np.int64)
+        with timer("vertex"):  # (the setup's time too: one loop per draw does both)
+            _in_threads(n_groups, n_draws, K.draw_stages, indices, n_tri, px, py, pz, mats, view.view, width, height,
+                        cull, scratch.xy, scratch.key, scratch.rec, rec_count, scratch.crossing, cross_count,
+                        alongside=alongside)
+    else:  # few draws: each cut into ranges of vertices, then of triangles
+        _say_if_compiling(K.SPLIT_KERNELS)
+        # 1. vertex shader (positions), outcodes, divide, viewport, snap
+        with timer("vertex"):
+            per_draw = -(-4 * n_groups // n_draws)  # work items: about 4 per thread in all
+            n_chunks = _n_chunks(n_vert, per_draw)
+            _in_threads(n_groups, n_draws * n_chunks, K.vertex_stage, px, py, pz, mats, view.view, width, height,
+                        n_chunks, scratch.xy, scratch.key, alongside=alongside)
+        # 2.-3. pixel-centre boxes, classification, facing, culling
+        with timer("clip and setup"):
+            n_chunks = _n_chunks(n_tri, per_draw)
+            rec_count = np.zeros((n_draws, n_chunks), np.int64)
+            cross_count = np.zeros((n_draws, n_chunks), np.int64)
+            _in_threads(n_groups, n_draws * n_chunks, K.setup_triangles, indices, n_tri, scratch.xy, scratch.key, px,
+                        py, pz, mats, view.view, cull, n_chunks, scratch.rec, rec_count, scratch.crossing, cross_count)
+    # clip the few crossing triangles
     with timer("clip and setup"):
-        n_chunks = _n_chunks(n_tri, per_draw)
-        rec_count = np.zeros((n_draws, n_chunks), np.int64)
-        cross_count = np.zeros((n_draws, n_chunks), np.int64)
-        _in_threads(n_groups, n_draws * n_chunks, K.setup_triangles, indices, n_tri, scratch.xy, scratch.key, px, py,
-                    pz, mats, view.view, scene.cull_back_faces, n_chunks, scratch.rec, rec_count, scratch.crossing,
-                    cross_count)
         normal_mats = np.ascontiguousarray(np.array(batch.normal_mats, F32))
         pieces, piece_start = _EMPTY_PIECES, np.zeros(n_draws + 1, np.int64)
         extra_var, extra_depth = _EMPTY_VAR, _EMPTY_DEPTH
         if cross_count.any():
             pieces, piece_start, extra_var, extra_depth = _clip_crossing(scene, batch, mats, normal_mats, view,
                                                                          cross_count, scratch)
-
     # a few small triangles (the roll: some thousands a batch) are rasterized on one thread
     n_records = int(rec_count.sum()) + pieces.shape[0]
-    serial = n_groups > 1 and n_records < SMALL_RASTER
-    won_start, won_count = (fb.won_start_1, fb.won_count_1) if serial else (fb.won_start, fb.won_count)
+    batch.set_up = (batch_id, mats, normal_mats, scratch.xy, scratch.rec, rec_count, pieces, piece_start, extra_var,
+                    extra_depth)
+    batch.raster_groups = 1 if n_records < SMALL_RASTER else n_groups
+
+
+def _raster_and_shade(scene, batch, fb, timer):
+    """Stages 4-6 of ``batch`` (set up by :func:`_set_up`), on ``batch.raster_groups`` threads:
+    coverage, depth and the depth test, then the fragment shader on the pixels it won."""
+    batch_id, mats, normal_mats, xy, rec, rec_count, pieces, piece_start, extra_var, extra_depth = batch.set_up
+    mesh, indices, n_tri = batch.mesh, batch.indices, batch.mesh.triangle_count
+    px, py, pz = batch.columns
+    first_seq = np.array(batch.first_seq, np.int64)
+    won_start, won_count = (fb.won_start_1, fb.won_count_1) if batch.raster_groups == 1 else (fb.won_start, fb.won_count)
     pb = fb.pixels
     n_raster = won_start.shape[0]
     # 4.-5. coverage, depth, depth test
     with timer("raster"):
-        _in_threads(n_raster, n_raster, K.rasterize, indices, n_tri, scratch.xy, scratch.rec, rec_count, pieces,
-                    piece_start, px, py, pz, mats, extra_depth, first_seq, scene.depth_test, width, height, BAND_SHIFT,
+        _in_threads(n_raster, n_raster, K.rasterize, indices, n_tri, xy, rec, rec_count, pieces, piece_start, px, py,
+                    pz, mats, extra_depth, first_seq, scene.depth_test, scene.width, scene.height, BAND_SHIFT,
                     batch_id, fb.clear_key, pb.key, pb.winner, pb.stamp, pb.won, won_start, won_count, pb.touched,
                     fb.won_start, fb.touched_count)
 
     # 6. fragment shader on the pixels this batch won
     with timer("shade"):
         light = scene.light
-        _in_threads(n_raster, n_raster, K.shade_pixels, indices, n_tri, scratch.xy, scratch.rec, pieces, pb.winner,
-                    pb.won, won_start, won_count, px, py, pz, mats, extra_depth, first_seq, width, mesh.colors,
-                    mesh.normals, normal_mats, extra_var, np.array(batch.lit), light.direction, light.diffuse,
-                    light.ambient, pb.linear, pb.primitive)
+        _in_threads(n_raster, n_raster, K.shade_pixels, indices, n_tri, xy, rec, pieces, pb.winner, pb.won, won_start,
+                    won_count, px, py, pz, mats, extra_depth, first_seq, scene.width, mesh.colors, mesh.normals,
+                    normal_mats, extra_var, np.array(batch.lit), light.direction, light.diffuse, light.ambient,
+                    pb.linear, pb.primitive)
+    batch.set_up = None  # (its scratch side is the next batch's but one)
 
 
 def _clip_crossing(scene, batch, mats, normal_mats, view, cross_count, scratch):

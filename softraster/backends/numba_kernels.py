@@ -406,6 +406,23 @@ def setup_triangles(lo_item, hi_item, indices, n_tri, xy, key, px, py, pz, mats,
         crossing_count[b, c] = n_cross
 
 
+@njit(cache=True, nogil=True, error_model="numpy")
+def draw_stages(lo_draw, hi_draw, indices, n_tri, px, py, pz, mats, view, width, height, cull_back_faces, xy, key, rec,
+                rec_count, crossing, crossing_count):
+    """:func:`vertex_stage`, then :func:`setup_triangles`, of draws ``lo_draw .. hi_draw - 1``
+    of a batch, each draw whole (one work item: ``rec_count`` and ``crossing_count`` are
+    ``(B, 1)``). The same outputs as the two kernels; the setup reads the draw's keys while they
+    are still in this core's cache, and no thread waits for the others between the stages."""
+    n_vert = px.shape[0]
+    for b in range(lo_draw, hi_draw):
+        base, r = b * n_vert, b * n_tri
+        _vertex_range(px, py, pz, mats[b], view, width, height, xy[base:base + n_vert], key[base:base + n_vert])
+        n_out, n_cross = _setup_range(indices, n_tri, 0, 0, xy[base:], key[base:], px, py, pz, mats[b], view,
+                                      cull_back_faces, rec[r:r + n_tri], crossing[r:r + n_tri])
+        rec_count[b, 0] = n_out
+        crossing_count[b, 0] = n_cross
+
+
 @njit(cache=True)
 def setup_pieces(corners, xy, width, height, cull_back_faces, pieces):
     """Twin of ``setup.setup_triangles`` for the pieces that clipping made (explicit corners,
@@ -795,5 +812,7 @@ def finish_pixels(lo, hi, pixels, linear, linear_bits, primitive, key, stamp, sr
 
 
 #: The kernels the backend calls on every render (and :func:`setup_pieces`, when a triangle is
-#: clipped); the others are compiled into them.
-KERNELS = (vertex_stage, setup_triangles, rasterize, shade_pixels, finish_pixels)
+#: clipped, :data:`SPLIT_KERNELS` for batches of few draws on several threads); the others are
+#: compiled into them.
+KERNELS = (draw_stages, rasterize, shade_pixels, finish_pixels)
+SPLIT_KERNELS = (vertex_stage, setup_triangles)
