@@ -291,11 +291,11 @@ def test_any_number_of_threads_gives_the_same_frame(monkeypatch, threads):
 
 
 @pytest.mark.parametrize("threads", [2, 3])
-@pytest.mark.parametrize("per_batch", [3, 12])
+@pytest.mark.parametrize("per_batch", [3, 16])
 @pytest.mark.parametrize("small_raster", [0, 1 << 30])
 def test_batches_on_threads_give_the_same_frame(monkeypatch, threads, per_batch, small_raster):
-    """Batches of draws of one mesh on several threads: a work item per draw (its vertex stage
-    and setup at once) where a batch has enough draws, else ranges of each draw; each batch
+    """Batches of draws of one mesh on several threads: a work item per two draws (their vertex
+    stage and setup at once) where a batch has enough draws, else ranges of each draw; each batch
     rasterized on all threads, or on one while the next batch is set up. Draws that tie in
     depth, cross the near plane, and lie outside the frustum: the same bits."""
     from softraster.backends import numba_backend
@@ -306,13 +306,13 @@ def test_batches_on_threads_give_the_same_frame(monkeypatch, threads, per_batch,
     monkeypatch.setattr(numba_backend, "SMALL_RASTER", small_raster)
     monkeypatch.setattr(numba_backend, "BATCH_VERTICES", per_batch * max(mesh.vertex_count, mesh.triangle_count))
     small = vmlib.make_scaling(0.3, 0.3, 0.3)
-    models = [vmlib.make_translation((0.8 * (k % 6) - 2.0, 1.2 * (k // 6) - 2.4, -0.3 * k)) @ small for k in range(24)]
+    models = [vmlib.make_translation((0.6 * (k % 8) - 2.1, 1.0 * (k // 8) - 2.0, -0.2 * k)) @ small for k in range(40)]
     models[1] = models[0]  # a tie in depth
     models[3] = vmlib.make_translation((40.0, 0.0, 0.0))  # outside the frustum
-    models[14] = vmlib.make_translation((0.5, 0.2, 8.0))  # through the near plane
+    models[21] = vmlib.make_translation((0.5, 0.2, 8.0))  # through the near plane
     draws = [Draw(mesh, m, shading=("lit", "normals")[k % 2]) for k, m in enumerate(models)]
     frame = check(Scene(draws, width=97, height=61, camera=OrbitCamera(0.3, 0.2, 10.0)))
-    assert len(np.unique(frame.draw_index())) == 23  # (the clear colour, every draw but the one tied behind draw 0 and the one outside)
+    assert len(np.unique(frame.draw_index())) == 39  # (the clear colour, every draw but the one tied behind draw 0 and the one outside)
 
 
 def test_in_threads_does_every_range_once_and_alongside_once():

@@ -527,10 +527,11 @@ def _set_up(scene, batch, batch_id, view, scratch, n_groups, timer, alongside=No
     scratch.reserve(n_draws * n_vert, n_draws * n_tri)
     cull = scene.cull_back_faces
 
-    if n_groups == 1 or n_draws >= BLOCKS_PER_THREAD * n_groups:  # a work item per draw: both stages at once
+    n_pairs = (n_draws + 1) // 2
+    if n_groups == 1 or n_pairs >= BLOCKS_PER_THREAD * n_groups:  # a work item per two draws: both stages at once
         rec_count, cross_count = np.zeros((n_draws, 1), np.int64), np.zeros((n_draws, 1), np.int64)
         with timer("vertex"):  # (the setup's time too: one loop per draw does both)
-            _in_threads(n_groups, n_draws, K.draw_stages, indices, n_tri, px, py, pz, mats, view.view, width, height,
+            _in_threads(n_groups, n_pairs, K.draw_stages, indices, n_tri, px, py, pz, mats, view.view, width, height,
                         cull, scratch.xy, scratch.key, scratch.rec, rec_count, scratch.crossing, cross_count,
                         alongside=alongside)
     else:  # few draws: each cut into ranges of vertices, then of triangles

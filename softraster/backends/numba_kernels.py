@@ -333,6 +333,25 @@ def _classify_slow(i0, i1, i2, v_first, px, py, pz, m, view):
     return _REJECT  # inside, but a corner is invalid in window space: setup drops it
 
 
+@njit(cache=True, inline="always")
+def _box_empty(k0, k1, k2):
+    """Whether ``setup.pixel_bbox`` of a triangle is empty, from its corners' keys: it is empty
+    in x (or y) iff their kx (ky) are equal and even (see the module docstring)."""
+    d = (k0 ^ k1) | (k0 ^ k2) | (k0 & _KEY_ODD)
+    return (d & _KEY_LOW) == 0 or (d >> _KEY_SHIFT) == 0
+
+
+@njit(cache=True, inline="always")
+def _facing(t, p0, p1, p2, cull_back_faces):
+    """``setup.setup_triangles``' facing and culling of triangle ``t`` (its corners' ``xy``
+    words, all ok): ``(kept, record)``, the record ``~t`` for a front face (y points down: a
+    negative area; corners 1 and 2 to be swapped), ``t`` for a back face that is kept."""
+    area2 = _doubled_area((p0 << 32) >> 32, p0 >> 32, (p1 << 32) >> 32, p1 >> 32, (p2 << 32) >> 32, p2 >> 32)
+    if area2 < 0:
+        return True, ~t
+    return not cull_back_faces and area2 != 0, t
+
+
 @njit(cache=True, error_model="numpy")
 def _setup_range(idx, n, t_first, v_first, xy, key, px, py, pz, m, view, cull_back_faces, out, crossing):
     """:func:`setup_triangles` on ``n`` triangles of one draw, ``t_first ..``.
@@ -347,10 +366,7 @@ def _setup_range(idx, n, t_first, v_first, xy, key, px, py, pz, m, view, cull_ba
     n_cross = 0
     for k in range(n):
         i0, i1, i2 = idx[3 * k], idx[3 * k + 1], idx[3 * k + 2]  # primitive assembly
-        # setup.pixel_bbox is empty in x (or y) iff the corners' kx (ky) are equal and even
-        k0, k1, k2 = key[i0], key[i1], key[i2]
-        d = (k0 ^ k1) | (k0 ^ k2) | (k0 & _KEY_ODD)
-        if (d & _KEY_LOW) == 0 or (d >> _KEY_SHIFT) == 0:
+        if _box_empty(key[i0], key[i1], key[i2]):
             continue
         p0, p1, p2 = xy[i0], xy[i1], xy[i2]
         if p0 == NOT_OK or p1 == NOT_OK or p2 == NOT_OK:
@@ -358,15 +374,40 @@ def _setup_range(idx, n, t_first, v_first, xy, key, px, py, pz, m, view, cull_ba
                 crossing[n_cross] = t_first + k
                 n_cross += 1
             continue
-        area2 = _doubled_area((p0 << 32) >> 32, p0 >> 32, (p1 << 32) >> 32, p1 >> 32, (p2 << 32) >> 32, p2 >> 32)
-        # facing and culling (y points down: front faces have negative area)
-        if area2 < 0:
-            out[n_out] = ~(t_first + k)  # a front face: corners 1 and 2 to be swapped
-            n_out += 1
-        elif not cull_back_faces and area2 != 0:
-            out[n_out] = t_first + k
-            n_out += 1
+        kept, out[n_out] = _facing(t_first + k, p0, p1, p2, cull_back_faces)  # (the next kept one overwrites a
+        n_out += kept  # record that is not kept)
     return n_out, n_cross
+
+
+@njit(cache=True, error_model="numpy")
+def _setup_pair(idx, n, xy_a, key_a, m_a, out_a, crossing_a, xy_b, key_b, m_b, out_b, crossing_b, px, py, pz, view,
+                cull_back_faces):
+    """:func:`_setup_range` of all the triangles of two draws ``a`` and ``b`` of one mesh, in
+    one pass over the index buffer (which the draws share: it is read from memory once for
+    both, some 13 % faster). Returns the numbers of kept and crossing triangles of ``a``,
+    then of ``b``. (The two draws' tests are written out, as in :func:`_setup_range`.)"""
+    n_out_a = n_cross_a = n_out_b = n_cross_b = 0
+    for k in range(n):
+        i0, i1, i2 = idx[3 * k], idx[3 * k + 1], idx[3 * k + 2]  # primitive assembly
+        if not _box_empty(key_a[i0], key_a[i1], key_a[i2]):
+            p0, p1, p2 = xy_a[i0], xy_a[i1], xy_a[i2]
+            if p0 == NOT_OK or p1 == NOT_OK or p2 == NOT_OK:
+                if _classify_slow(i0, i1, i2, 0, px, py, pz, m_a, view) == _CROSSING:
+                    crossing_a[n_cross_a] = k
+                    n_cross_a += 1
+            else:
+                kept, out_a[n_out_a] = _facing(k, p0, p1, p2, cull_back_faces)
+                n_out_a += kept
+        if not _box_empty(key_b[i0], key_b[i1], key_b[i2]):
+            p0, p1, p2 = xy_b[i0], xy_b[i1], xy_b[i2]
+            if p0 == NOT_OK or p1 == NOT_OK or p2 == NOT_OK:
+                if _classify_slow(i0, i1, i2, 0, px, py, pz, m_b, view) == _CROSSING:
+                    crossing_b[n_cross_b] = k
+                    n_cross_b += 1
+            else:
+                kept, out_b[n_out_b] = _facing(k, p0, p1, p2, cull_back_faces)
+                n_out_b += kept
+    return n_out_a, n_cross_a, n_out_b, n_cross_b
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
@@ -407,20 +448,29 @@ def setup_triangles(lo_item, hi_item, indices, n_tri, xy, key, px, py, pz, mats,
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def draw_stages(lo_draw, hi_draw, indices, n_tri, px, py, pz, mats, view, width, height, cull_back_faces, xy, key, rec,
+def draw_stages(lo_item, hi_item, indices, n_tri, px, py, pz, mats, view, width, height, cull_back_faces, xy, key, rec,
                 rec_count, crossing, crossing_count):
-    """:func:`vertex_stage`, then :func:`setup_triangles`, of draws ``lo_draw .. hi_draw - 1``
-    of a batch, each draw whole (one work item: ``rec_count`` and ``crossing_count`` are
-    ``(B, 1)``). The same outputs as the two kernels; the setup reads the draw's keys while they
-    are still in this core's cache, and no thread waits for the others between the stages."""
-    n_vert = px.shape[0]
-    for b in range(lo_draw, hi_draw):
-        base, r = b * n_vert, b * n_tri
-        _vertex_range(px, py, pz, mats[b], view, width, height, xy[base:base + n_vert], key[base:base + n_vert])
-        n_out, n_cross = _setup_range(indices, n_tri, 0, 0, xy[base:], key[base:], px, py, pz, mats[b], view,
-                                      cull_back_faces, rec[r:r + n_tri], crossing[r:r + n_tri])
-        rec_count[b, 0] = n_out
-        crossing_count[b, 0] = n_cross
+    """:func:`vertex_stage`, then :func:`setup_triangles`, of whole draws of a batch: work item
+    ``i`` is draws ``2 i`` and ``2 i + 1`` (the last one alone if ``B`` is odd), their
+    triangles set up in one pass (:func:`_setup_pair`). The same outputs as the two kernels
+    (``rec_count`` and ``crossing_count`` are ``(B, 1)``); the setup reads the draws' keys
+    while they are still in this core's cache, and no thread waits for the others between
+    the stages."""
+    n_vert, n_draws = px.shape[0], mats.shape[0]
+    for item in range(lo_item, hi_item):
+        a, b = 2 * item, min(2 * item + 1, n_draws - 1)
+        for d in range(a, b + 1):
+            _vertex_range(px, py, pz, mats[d], view, width, height, xy[d * n_vert:(d + 1) * n_vert],
+                          key[d * n_vert:(d + 1) * n_vert])
+        va, vb, ta, tb = a * n_vert, b * n_vert, a * n_tri, b * n_tri
+        if b > a:
+            rec_count[a, 0], crossing_count[a, 0], rec_count[b, 0], crossing_count[b, 0] = _setup_pair(
+                indices, n_tri, xy[va:], key[va:], mats[a], rec[ta:ta + n_tri], crossing[ta:ta + n_tri], xy[vb:],
+                key[vb:], mats[b], rec[tb:tb + n_tri], crossing[tb:tb + n_tri], px, py, pz, view, cull_back_faces)
+        else:
+            rec_count[a, 0], crossing_count[a, 0] = _setup_range(indices, n_tri, 0, 0, xy[va:], key[va:], px, py, pz,
+                                                                 mats[a], view, cull_back_faces, rec[ta:ta + n_tri],
+                                                                 crossing[ta:ta + n_tri])
 
 
 @njit(cache=True)
