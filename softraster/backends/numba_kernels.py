@@ -653,12 +653,56 @@ def fragment_colour(q0, q1, q2, v0, v1, v2, lit, light_dir, diffuse, ambient):
             clamp01((ambient[2] + n_dot_l * diffuse[2]) * cb))
 
 
+#: Pixels shaded together by :func:`shade_pixels` (:func:`_shade_run`), at most.
+SHADE_BLOCK = 64
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _run_fragment(pix, width, inv_width, a0, b0, c0, a1, b1, c1, a2, b2, c2, area2, iw0, iw1, iw2, v0, v1, v2, lit,
+                  light_dir, diffuse, ambient):
+    """The clamped colour of pixel ``pix`` (int64) of a triangle (its edges ``a, b, c``, its
+    doubled area, its corners' ``1/w`` and varyings): twin of ``raster.barycentrics``, then
+    :func:`fragment_colour`. Without branches: the pixel's row is ``pix * (1 / width)``
+    rounded down, corrected by one where the product rounded across an integer."""
+    row = np.int64(np.float64(pix) * inv_width)
+    rest = pix - row * width
+    row += np.int64(rest >= width) - np.int64(rest < 0)
+    cx, cy = (pix - row * width) * ONE + HALF, row * ONE + HALF
+    # raster.barycentrics, then shade.perspective_weights: q = f32(b) * (1/w)
+    q0 = np.float32(np.float64(a0 * cx + b0 * cy + c0) / area2) * iw0
+    q1 = np.float32(np.float64(a1 * cx + b1 * cy + c1) / area2) * iw1
+    q2 = np.float32(np.float64(a2 * cx + b2 * cy + c2) / area2) * iw2
+    return fragment_colour(q0, q1, q2, v0, v1, v2, lit, light_dir, diffuse, ambient)
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _shade_run(pixels, width, a0, b0, c0, a1, b1, c1, a2, b2, c2, area2, iw0, iw1, iw2, v0, v1, v2, lit, light_dir,
+               diffuse, ambient, out):
+    """The clamped colours of ``pixels`` ((n,) int32, ``n <= SHADE_BLOCK``), all held by one
+    triangle (see :func:`_run_fragment`), into ``out[:, :n]`` ((3, SHADE_BLOCK) float32):
+    one loop per shader, without branches, which the compiler vectorises (the divisions and
+    the square root dominate)."""
+    inv_width = 1.0 / width
+    if lit:
+        for k in range(pixels.shape[0]):
+            out[0, k], out[1, k], out[2, k] = _run_fragment(
+                np.int64(pixels[k]), width, inv_width, a0, b0, c0, a1, b1, c1, a2, b2, c2, area2, iw0, iw1, iw2, v0,
+                v1, v2, True, light_dir, diffuse, ambient)
+    else:
+        for k in range(pixels.shape[0]):
+            out[0, k], out[1, k], out[2, k] = _run_fragment(
+                np.int64(pixels[k]), width, inv_width, a0, b0, c0, a1, b1, c1, a2, b2, c2, area2, iw0, iw1, iw2, v0,
+                v1, v2, False, light_dir, diffuse, ambient)
+
+
 @njit(cache=True, nogil=True, parallel=_LOOP_PASSES, error_model="numpy")
 def shade_pixels(lo_group, hi_group, indices, n_tri, xy, rec, pieces, winner, won, won_start, won_count, px, py, pz, mats,
                  extra_depth, first_seq, width, colors, normals, nms, extra_var, lit, light_dir, diffuse, ambient,
                  linear, primitive):
-    """Shade the pixels a batch won, each with the triangle that holds it (the corners of the
-    previous pixel's triangle are kept: neighbours mostly share one).
+    """Shade the pixels a batch won, each with the triangle that holds it: runs of pixels
+    that follow each other in ``won`` held by one triangle (a triangle's pixels, in raster
+    order) are shaded together, :data:`SHADE_BLOCK` at most (:func:`_shade_run`); the
+    corners of the previous run's triangle are kept (a run ends at a block's end too).
 
     Twin of ``raster.barycentrics``, then :func:`fragment_colour`, followed by the
     reference's writes ``fb.linear[pix] = ...`` and ``fb.primitive[pix] = seq``. The fragment
@@ -675,17 +719,17 @@ def shade_pixels(lo_group, hi_group, indices, n_tri, xy, rec, pieces, winner, wo
     n_batch_vert = n_batch * n_vert
     n_mesh_rec = n_batch * n_tri
     zero = np.float32(0.0)
+    out = np.empty((3, SHADE_BLOCK), np.float32)
     for g in range(lo_group, hi_group):
-        # the winning record's corners, as of the last pixel (neighbours mostly share one)
+        # the winning record's corners and edges, as of the last run
         held = np.int64(-1)
-        b = t = xa = ya = xb = yb = xc = yc = np.int64(0)
+        b = seq = a0 = b0 = c0 = a1 = b1 = c1 = a2 = b2 = c2 = np.int64(0)
         area2 = 0.0
         iw0 = iw1 = iw2 = zero
         v0 = v1 = v2 = (zero, zero, zero, zero, zero, zero)
-        row = row_start = np.int64(0)  # the row of the last pixel, and its first pixel
-        for j in range(won_start[g], won_start[g] + won_count[g]):
-            pix = won[j]
-            s = np.int64(winner[pix])
+        j, end = won_start[g], won_start[g] + won_count[g]
+        while j < end:
+            s = np.int64(winner[won[j]])
             if s != held:
                 held = s
                 i0, i1, i2, b, t = _record(s, n_mesh_rec, n_tri, rec, indices, n_vert, pieces)
@@ -694,26 +738,36 @@ def shade_pixels(lo_group, hi_group, indices, n_tri, xy, rec, pieces, winner, wo
                 xb, yb = (p1 << 32) >> 32, p1 >> 32
                 xc, yc = (p2 << 32) >> 32, p2 >> 32
                 area2 = np.float64(_doubled_area(xa, ya, xb, yb, xc, yc))
+                a0, b0, c0, _ = _edge(xb, yb, xc, yc)
+                a1, b1, c1, _ = _edge(xc, yc, xa, ya)
+                a2, b2, c2, _ = _edge(xa, ya, xb, yb)
                 iw0 = window_depth(i0, b, n_vert, px, py, pz, mats, extra_depth)[1]
                 iw1 = window_depth(i1, b, n_vert, px, py, pz, mats, extra_depth)[1]
                 iw2 = window_depth(i2, b, n_vert, px, py, pz, mats, extra_depth)[1]
                 v0 = _varyings(i0, n_vert, n_batch_vert, b, colors, normals, nms, extra_var)
                 v1 = _varyings(i1, n_vert, n_batch_vert, b, colors, normals, nms, extra_var)
                 v2 = _varyings(i2, n_vert, n_batch_vert, b, colors, normals, nms, extra_var)
-            if pix < row_start or pix >= row_start + width:  # (a new row: neighbours mostly share one)
-                row = np.int64(pix) // width
-                row_start = row * width
-            cx, cy = (pix - row_start) * ONE + HALF, row * ONE + HALF
-            # raster.barycentrics, then shade.perspective_weights: q = f32(b) * (1/w)
-            a, bb_, c, _ = _edge(xb, yb, xc, yc)
-            q0 = np.float32(np.float64(a * cx + bb_ * cy + c) / area2) * iw0
-            a, bb_, c, _ = _edge(xc, yc, xa, ya)
-            q1 = np.float32(np.float64(a * cx + bb_ * cy + c) / area2) * iw1
-            a, bb_, c, _ = _edge(xa, ya, xb, yb)
-            q2 = np.float32(np.float64(a * cx + bb_ * cy + c) / area2) * iw2
-            linear[pix, 0], linear[pix, 1], linear[pix, 2] = fragment_colour(q0, q1, q2, v0, v1, v2, lit[b], light_dir,
-                                                                             diffuse, ambient)
-            primitive[pix] = first_seq[b] + t
+                seq = first_seq[b] + t
+            n = 1
+            n_max = min(SHADE_BLOCK, end - j)
+            while n < n_max and winner[won[j + n]] == s:
+                n += 1
+            if n == 1:  # (the rule on dense meshes: not worth a vector loop's set-up)
+                pix = np.int64(won[j])
+                linear[pix, 0], linear[pix, 1], linear[pix, 2] = _run_fragment(
+                    pix, width, 1.0 / width, a0, b0, c0, a1, b1, c1, a2, b2, c2, area2, iw0, iw1, iw2, v0, v1, v2,
+                    lit[b], light_dir, diffuse, ambient)
+                primitive[pix] = seq
+                j += 1
+                continue
+            run = won[j:j + n]
+            _shade_run(run, width, a0, b0, c0, a1, b1, c1, a2, b2, c2, area2, iw0, iw1, iw2, v0, v1, v2, lit[b],
+                       light_dir, diffuse, ambient, out)
+            for k in range(n):
+                pix = run[k]
+                linear[pix, 0], linear[pix, 1], linear[pix, 2] = out[0, k], out[1, k], out[2, k]
+                primitive[pix] = seq
+            j += n
 
 
 # ---- output --------------------------------------------------------------------------------
