@@ -23,7 +23,11 @@ import numpy as np
 
 from .setup import HALF, ONE, Triangles, edge_coefficients
 
-CHUNK_PIXELS = 1 << 20
+#: Candidate pixels per chunk: small enough that a chunk's arrays (about 1 MB each) stay in
+#: the processor's caches and in memory the allocator has at hand (a chunk of a million
+#: candidates made a figure-3 frame a third slower, in cache misses and freshly mapped pages),
+#: large enough that NumPy's per-call cost stays small.
+CHUNK_PIXELS = 1 << 15
 #: Rows of boxes wider than this many pixels are narrowed to the centres the edges admit
 #: (:func:`_row_columns`) before the centres are tested.
 NARROW_WIDTH = 4
@@ -38,6 +42,7 @@ class Fragments:
     tri : (F,) int64 -- row in the draw's :class:`~softraster.pipeline.setup.Triangles`
     pix : (F,) int64 -- flat pixel index ``y * W + x`` (image orientation)
     edge : (F, 3) int64 -- edge functions ``E_i``: barycentric weight ``b_i = E_i / area2``
+        (a transposed view of edge-major ``(3, F)`` rows)
     """
 
     tri: np.ndarray
@@ -72,10 +77,12 @@ def rasterize(t: Triangles, width: int, chunk_pixels: int = CHUNK_PIXELS, slack=
     slightly different snapping could cover; rendering never does. ``tie_x``, ``tie_y``:
     the tie rule (:func:`~softraster.pipeline.setup.edge_coefficients`).
     """
-    a, b, c, owns_ties = edge_coefficients(t, tie_x, tie_y)
+    # Every array from here on is edge-major, (3, N) int64: row i is edge i, so that each
+    # operation runs along a long contiguous row (NumPy loops over (N, 3) rows 3 at a time).
+    a, b, c, owns_ties = (e.T for e in edge_coefficients(t, tie_x, tie_y))
     bias = owns_ties.astype(np.int64) - 1  # covered iff E + bias >= 0: E > 0, or E == 0 on an owning edge
     if slack is not None:
-        bias = bias + slack
+        bias = bias + slack.T
     x0, x1, y0, y1 = t.bbox.T
     span_w, span_h = x1 - x0 + 1, y1 - y0 + 1
     for lo, hi in _chunks(span_w * span_h, chunk_pixels):
@@ -83,38 +90,37 @@ def rasterize(t: Triangles, width: int, chunk_pixels: int = CHUNK_PIXELS, slack=
         span_tri += lo
         span_y = y0[span_tri] + row
         span_x0, span_x1 = x0[span_tri], x1[span_tri]
-        # the span's edges, (S, 3) int64 (np.take: the rows a[span_tri], several times faster)
-        span_a, span_b, span_c, span_bias = (np.take(e, span_tri, axis=0) for e in (a, b, c, bias))
+        # the span's edges, (3, S) int64
+        span_a, span_b, span_c, span_bias = (np.take(e, span_tri, axis=1) for e in (a, b, c, bias))
         wide = np.flatnonzero(span_w[span_tri] > NARROW_WIDTH)  # (narrowing a narrow row costs more than it saves)
         if wide.size:
-            span_x0[wide], span_x1[wide] = _row_columns(*(np.take(e, wide, axis=0) for e in (span_a, span_b, span_c, span_bias)),
+            span_x0[wide], span_x1[wide] = _row_columns(*(np.take(e, wide, axis=1) for e in (span_a, span_b, span_c, span_bias)),
                                                         span_x0[wide], span_x1[wide], span_y[wide])
         widths = np.maximum(span_x1 - span_x0 + 1, 0)
-        # E at the span's first centre; each column further right adds a * ONE (exact in integers)
-        span_edge = span_a * (span_x0 * ONE + HALF)[:, None] + span_b * (span_y * ONE + HALF)[:, None] + span_c
+        # E + bias at the span's first centre; each column further right adds a * ONE (exact in integers)
+        span_test = span_a * (span_x0 * ONE + HALF) + span_b * (span_y * ONE + HALF) + span_c + span_bias
         for s_lo, s_hi in _chunks(widths, chunk_pixels):
             owner, col = _ranges(widths[s_lo:s_hi])
             owner += s_lo
-            edge = np.take(span_edge, owner, axis=0) + np.take(span_a, owner, axis=0) * (col * ONE)[:, None]
-            test = edge + np.take(span_bias, owner, axis=0)
-            covered = np.flatnonzero((test[:, 0] >= 0) & (test[:, 1] >= 0) & (test[:, 2] >= 0))
+            test = np.take(span_test, owner, axis=1) + np.take(span_a, owner, axis=1) * (col * ONE)
+            covered = np.flatnonzero((test[0] >= 0) & (test[1] >= 0) & (test[2] >= 0))
             owner = owner[covered]
-            yield Fragments(span_tri[owner], np.take(span_y * width + span_x0, owner) + col[covered],
-                            np.take(edge, covered, axis=0))
+            edge = np.take(test, covered, axis=1) - np.take(span_bias, owner, axis=1)
+            yield Fragments(span_tri[owner], np.take(span_y * width + span_x0, owner) + col[covered], edge.T)
 
 
 def _row_columns(a, b, c, bias, x0, x1, y):
     """The first and last column of row ``y`` (per span, ``(S,) int64``) whose pixel centre
     every edge admits, within ``x0 .. x1``: the test ``E + bias >= 0`` solved for the column
     in integers, so that only those centres are tested (a thin triangle's box holds many
-    more). ``a, b, c, bias``: ``(S, 3) int64``, the span's triangle's edges."""
+    more). ``a, b, c, bias``: ``(3, S) int64``, the span's triangle's edges, edge-major."""
     # a (px ONE + HALF) + b cy + c + bias >= 0  <=>  (a ONE) px >= need
-    need = -(b * (y * ONE + HALF)[:, None] + c + bias + a * HALF)
+    need = -(b * (y * ONE + HALF) + c + bias + a * HALF)
     q = a * ONE
     safe_q = np.where(q == 0, 1, q)
-    first = np.where(q > 0, -(-need // safe_q), np.where((q == 0) & (need > 0), x1[:, None] + 1, x0[:, None]))
-    last = np.where(q < 0, need // safe_q, x1[:, None])  # (dividing by q < 0 turns >= into <=)
-    return np.maximum(first.max(axis=1), x0), np.minimum(last.min(axis=1), x1)
+    first = np.where(q > 0, -(-need // safe_q), np.where((q == 0) & (need > 0), x1 + 1, x0))
+    last = np.where(q < 0, need // safe_q, x1)  # (dividing by q < 0 turns >= into <=)
+    return np.maximum(first.max(axis=0), x0), np.minimum(last.min(axis=0), x1)
 
 
 def barycentrics(frags: Fragments, t: Triangles) -> np.ndarray:

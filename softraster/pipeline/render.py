@@ -198,12 +198,13 @@ class MeshOnce:
 
 
 def draw_geometry(scene: Scene, draw: Draw, first_seq: int, timer=NO_TIMER, variant: Variant = REFERENCE,
-                  mesh_once: MeshOnce | None = None) -> DrawGeometry:
+                  mesh_once: MeshOnce | None = None, uniforms=None) -> DrawGeometry:
     """Stages 1-3 of one draw: vertex shader, assembly, clipping, divide/viewport/snap
     (``variant``: another legal implementation's choices, :mod:`softraster.variants`;
-    ``mesh_once``: :class:`MeshOnce` of the draw's mesh, if the caller has it)."""
+    ``mesh_once``: :class:`MeshOnce` of the draw's mesh, ``uniforms``: ``scene.uniforms(draw)``,
+    if the caller has them)."""
     width, height = scene.width, scene.height
-    proj_camera_world, normal_matrix = scene.uniforms(draw)
+    proj_camera_world, normal_matrix = scene.uniforms(draw) if uniforms is None else uniforms
 
     # 1. vertex shader, primitive assembly
     with timer("vertex"):
@@ -266,16 +267,18 @@ def mesh_bounds(mesh, pos_columns=None) -> tuple[np.ndarray, np.ndarray] | None:
     return columns.min(axis=1), columns.max(axis=1)
 
 
-def draw_outside_frustum(scene: Scene, draw: Draw, bounds=False, planes=None) -> bool:
+def draw_outside_frustum(scene: Scene, draw: Draw, bounds=False, planes=None, proj_camera_world=None) -> bool:
     """Whether the whole draw lies outside one frustum plane, so that skipping it changes
     no pixel (:func:`clip.bounds_outside_frustum` on the mesh's bounding box; ``bounds`` is
     :func:`mesh_bounds` of the draw's mesh, computed here if not given; ``planes``, clip-space
-    planes to test instead of the frustum's, e.g. ``tolerance.window_planes``)."""
+    planes to test instead of the frustum's, e.g. ``tolerance.window_planes``;
+    ``proj_camera_world``: the draw's uProjCameraWorld, if the caller has it)."""
     if bounds is False:
         bounds = mesh_bounds(draw.mesh)
     if bounds is None:
         return True
-    proj_camera_world, _ = scene.uniforms(draw)
+    if proj_camera_world is None:
+        proj_camera_world, _ = scene.uniforms(draw)
     if planes is None:
         planes = clip.clip_planes(scene.width, scene.height)
     return clip.bounds_outside_frustum(*bounds, proj_camera_world, planes)
@@ -295,10 +298,12 @@ def set_up_draw(scene: Scene, draw: Draw, first_seq: int, variant: Variant = REF
                 mesh_once: MeshOnce | None = None) -> tuple[DrawGeometry, setup.Triangles] | None:
     """Stages 1-3 of one draw up to its set-up triangles: ``(geom, tris)``, or ``None`` when
     the draw covers no pixel centre (``mesh_once``: :class:`MeshOnce` of its mesh, if known)."""
+    uniforms = scene.uniforms(draw)  # (once: the frustum test and the vertex shader both read them)
     with timer("clip and setup"):
-        if draw_outside_frustum(scene, draw, False if mesh_once is None else mesh_once.bounds):
+        if draw_outside_frustum(scene, draw, False if mesh_once is None else mesh_once.bounds,
+                                proj_camera_world=uniforms[0]):
             return None
-    geom = draw_geometry(scene, draw, first_seq, timer, variant, mesh_once)
+    geom = draw_geometry(scene, draw, first_seq, timer, variant, mesh_once, uniforms)
 
     # 3. (cont.) facing, culling, bounding boxes
     with timer("clip and setup"):
@@ -365,14 +370,19 @@ SET_UP_THREADS = max(1, min(len(os.sched_getaffinity(0)) if hasattr(os, "sched_g
 
 def _in_order(pool: ThreadPoolExecutor, task: Callable, n: int, ahead: int) -> Iterator:
     """``task(0), task(1), ... task(n - 1)``'s results in order, each run on ``pool`` while
-    at most ``ahead`` of them wait to be taken (so that memory stays bounded)."""
-    waiting = deque()
-    for i in range(n):
-        waiting.append(pool.submit(task, i))
-        if len(waiting) > ahead:
+    at most ``ahead`` of them wait to be taken (so that memory stays bounded). The first
+    ``ahead`` are submitted here, before the first result is asked for."""
+    submitted = min(n, ahead)
+    waiting = deque(pool.submit(task, i) for i in range(submitted))
+
+    def results():
+        for i in range(submitted, n):
             yield waiting.popleft().result()
-    while waiting:
-        yield waiting.popleft().result()
+            waiting.append(pool.submit(task, i))
+        while waiting:
+            yield waiting.popleft().result()
+
+    return results()
 
 
 def render_numpy(scene: Scene, progress=None, timer=None, variant: Variant | None = None, **_options) -> Frame:
@@ -384,27 +394,38 @@ def render_numpy(scene: Scene, progress=None, timer=None, variant: Variant | Non
     """
     timer = NO_TIMER if timer is None else timer
     offsets = draw_offsets(scene)
-    fb = FrameBuffers(scene, REFERENCE if variant is None else variant)
-    meshes = {}  # id(mesh) -> MeshOnce(mesh): the roll draws one mesh 400 times
-    with timer("vertex"):
-        for draw in scene.draws:
-            if id(draw.mesh) not in meshes:
-                meshes[id(draw.mesh)] = MeshOnce.of(draw.mesh)
+    variant = REFERENCE if variant is None else variant
 
-    def set_up(i: int):  # on a worker thread: stages 1-3 of draw i, with its own timer
-        draw, own_timer = scene.draws[i], (NO_TIMER if timer is NO_TIMER else StageTimer())
-        return set_up_draw(scene, draw, int(offsets[i]), fb.variant, own_timer, meshes[id(draw.mesh)]), own_timer
+    def own_timer():  # a worker thread's, added to ``timer`` by this thread
+        return NO_TIMER if timer is NO_TIMER else StageTimer()
+
+    def mesh_once(mesh):  # on a worker thread
+        with (mesh_timer := own_timer())("vertex"):
+            return MeshOnce.of(mesh), mesh_timer
+
+    def set_up(i: int):  # on a worker thread: stages 1-3 of draw i
+        draw, draw_timer = scene.draws[i], own_timer()
+        once, _ = meshes[id(draw.mesh)].result()
+        return set_up_draw(scene, draw, int(offsets[i]), variant, draw_timer, once), draw_timer
 
     # Worker threads set up the next draws while this thread draws the fragments of the
     # current one (NumPy lets go of the GIL inside its loops, so they run at once). The
     # image cannot depend on it: each set-up is a function of its draw alone, and fragments
     # reach the frame buffers here, one draw after another in submission order.
     with ThreadPoolExecutor(SET_UP_THREADS) as pool:
-        for i, (set_up_i, own_timer) in enumerate(_in_order(pool, set_up, len(scene.draws), 2 * SET_UP_THREADS)):
-            timer.add(own_timer)
+        meshes = {}  # id(mesh) -> MeshOnce(mesh), made once: the roll draws one mesh 400 times
+        for draw in scene.draws:
+            if id(draw.mesh) not in meshes:  # (submitted before any set-up that waits for it)
+                meshes[id(draw.mesh)] = pool.submit(mesh_once, draw.mesh)
+        set_ups = _in_order(pool, set_up, len(scene.draws), 2 * SET_UP_THREADS)
+        fb = FrameBuffers(scene, variant)  # (cleared while the first draws are set up)
+        for i, (set_up_i, draw_timer) in enumerate(set_ups):
+            timer.add(draw_timer)
             if set_up_i is not None:
                 draw_fragments(scene, scene.draws[i], *set_up_i, fb, timer)
             if progress is not None:
                 progress(i + 1, len(scene.draws))
+    for once in meshes.values():
+        timer.add(once.result()[1])
     with timer("output"):
         return fb.to_frame(scene, offsets, "softraster numpy")

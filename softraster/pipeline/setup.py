@@ -319,7 +319,7 @@ def edge_coefficients(t: Triangles, tie_x: str = "left", tie_y: str = "bottom"):
     """Edge functions ``E_i(P) = a_i Px + b_i Py + c_i`` (int64), edge ``i`` opposite corner ``i``.
 
     ``E_i / area2`` is corner ``i``'s barycentric weight. Returns ``(a, b, c, owns_ties)``,
-    each ``(T, 3)``; ``owns_ties`` marks the edges that own pixel centres lying exactly on
+    each ``(T, 3)`` (a transposed view of ``(3, T)`` edge-major rows); ``owns_ties`` marks the edges that own pixel centres lying exactly on
     them. The rule is llvmpipe's (shown against it by ``tests/test_gl_backend.py``):
     Direct3D's top-left rule applied with GL's window ``y`` counted as growing *downwards*,
     as Mesa's rasterizer counts framebuffer rows. In the picture (row 0 at the top) that
@@ -331,17 +331,19 @@ def edge_coefficients(t: Triangles, tie_x: str = "left", tie_y: str = "bottom"):
     ``tie_x="right"`` gives ties on sloped and vertical edges to right edges, ``tie_y="top"``
     those on horizontal edges to top edges (both still count rows downwards in the picture).
     """
-    # edge i runs from corner i+1 to corner i+2
-    xs, ys = np.roll(t.x, -1, axis=1), np.roll(t.y, -1, axis=1)  # start: corners 1, 2, 0
-    xe, ye = np.roll(t.x, -2, axis=1), np.roll(t.y, -2, axis=1)  # end:   corners 2, 0, 1
-    dx, dy = xe - xs, ye - ys
+    if tie_x not in ("left", "right") or tie_y not in ("bottom", "top"):
+        raise ValueError(f"tie rule must be left/right and bottom/top edges, got {tie_x!r}, {tie_y!r}")
+    # Computed edge-major, on (3, T) rows (each operation then runs along long contiguous
+    # rows; NumPy loops over the rows of a (T, 3) array 3 elements at a time), and handed
+    # back as (T, 3) views of them. Edge i runs from corner i+1 to corner i+2.
+    x, y = np.ascontiguousarray(t.x.T), np.ascontiguousarray(t.y.T)  # (3, T): free where t's are views of such rows
+    xs, ys = x[[1, 2, 0]], y[[1, 2, 0]]  # start: corners 1, 2, 0
+    dx, dy = x[[2, 0, 1]] - xs, y[[2, 0, 1]] - ys  # end: corners 2, 0, 1
     # E = dx (Py - ys) - dy (Px - xs)
     a, b, c = -dy, dx, dy * xs - dx * ys
     # Positive area in the picture (y down) means clockwise there: a left edge runs up
     # (dy < 0), a bottom edge runs left (dy == 0, dx < 0).
-    if tie_x not in ("left", "right") or tie_y not in ("bottom", "top"):
-        raise ValueError(f"tie rule must be left/right and bottom/top edges, got {tie_x!r}, {tie_y!r}")
     sloped = (dy < 0) if tie_x == "left" else (dy > 0)
     flat = (dx < 0) if tie_y == "bottom" else (dx > 0)
     owns_ties = sloped | ((dy == 0) & flat)
-    return a, b, c, owns_ties
+    return a.T, b.T, c.T, owns_ties.T
