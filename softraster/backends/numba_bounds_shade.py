@@ -97,14 +97,15 @@ def _keep(c, knee, k_lo, c_lo, k_hi, c_hi):
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def shade_candidate(b0, b1, b2, iw, v0, v1, v2, lit, light):
+def shade_candidate(b0, b1, b2, iw, v0, v1, v2, lit, light_dir, diffuse, ambient):
     """Clamped colour ``(r, g, b)`` float32 of one fragment with screen weights ``b0, b1, b2``
     (float64): twin of ``widen``'s ``np.nan_to_num``, ``shade.perspective_weights``,
     ``shade.interpolate``, the seed's fragment shaders (``shade.shade_lit`` /
     ``shade.shade_normals``, ``render.fragment_shader``) and ``output.clamp01``.
 
     ``iw`` UniTuple(float32, 3): the corners' ``1/w``; ``v0, v1, v2`` UniTuple(float32, 6):
-    their v2fColor and v2fNormal; ``light`` (3, 3) float32 (:func:`light_rows`). (``nan_to_num`` turns inf into the largest float64, which
+    their v2fColor and v2fNormal; ``light_dir``, ``diffuse``, ``ambient`` UniTuple(float32, 3)
+    (the rows of :func:`light_rows`). (``nan_to_num`` turns inf into the largest float64, which
     the float32 cast turns back into inf: only NaN needs handling.)
     """
     if b0 != b0:
@@ -117,7 +118,7 @@ def shade_candidate(b0, b1, b2, iw, v0, v1, v2, lit, light):
     q0 = np.float32(b0) * iw[0]
     q1 = np.float32(b1) * iw[1]
     q2 = np.float32(b2) * iw[2]
-    return fragment_colour(q0, q1, q2, v0, v1, v2, lit, light[0], light[1], light[2])
+    return fragment_colour(q0, q1, q2, v0, v1, v2, lit, light_dir, diffuse, ambient)
 
 
 @njit(cache=True, inline="always", error_model="numpy")
@@ -151,18 +152,12 @@ def _keep3(r, g, bl, knee, held):
             + _keep(bl, knee, held[8], held[9], held[10], held[11]))
 
 
-@njit(cache=True, inline="always", error_model="numpy")
-def _widen(b0, b1, b2, iw, v0, v1, v2, lit, light, knee, held):
-    """``widen`` of one fragment's weights: shade, and keep the least and greatest colour of
-    each channel (:func:`_keep3`)."""
-    r, g, bl = shade_candidate(b0, b1, b2, iw, v0, v1, v2, lit, light)
-    return _keep3(r, g, bl, knee, held)
-
-
 #: weights of a candidate shaded for every fragment: the 5 jittered samples, the float corners
 _FIXED = 6
-#: candidates shaded together by :func:`colour_range_kernel` (their fixed weights in
-#: vectorised loops)
+#: weights a candidate can have: the fixed ones, and one per snapping (2**6 at most)
+_ROWS = _FIXED + 64
+#: candidates shaded together by :func:`colour_range_kernel` (all their weights in one
+#: vectorised loop)
 _BLOCK = 64
 _INF = np.float32(np.inf)
 _ZERO = np.float32(0.0)
@@ -187,10 +182,12 @@ def _fixed_weights(j, px, py, edge, a, b, reach, area2, xw, yw, height):
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _widen_snapped(px, py, xw, yw, iw, v0, v1, v2, width, height, subpixel_bits, lit, light, knee, held):
-    """``held`` widened by every snapping the implementation under test may reach:
-    combination ``sub`` takes the second choice of the coordinates whose bits are set (x0 x1
-    x2 y0 y1 y2), in increasing order of ``sub`` as the reference visits them."""
+def _snapped_weights(px, py, xw, yw, width, height, subpixel_bits, k, bary, owner, r):
+    """The screen weights of every snapping the implementation under test may reach, into
+    rows ``r, r + 1, ...`` of ``bary`` (3, R) float64, each with ``owner`` ``k``; returns the
+    next free row. Combination ``sub`` takes the second choice of the coordinates whose bits
+    are set (x0 x1 x2 y0 y1 y2), in increasing order of ``sub`` as the reference visits them;
+    a snapping that collapses the triangle draws nothing: no row (no candidate colour)."""
     fx, fy = np.float64(px) + 0.5, np.float64(py) + 0.5
     hf = np.float64(height)
     grid = np.float64(1 << subpixel_bits)
@@ -210,24 +207,11 @@ def _widen_snapped(px, py, xw, yw, iw, v0, v1, v2, width, height, subpixel_bits,
         b0, b1, b2 = point_barycentrics(
             fx, fy, sx0 if sub & 1 else fx0, sx1 if sub & 2 else fx1, sx2 if sub & 4 else fx2,
             sy0 if sub & 8 else fy0, sy1 if sub & 16 else fy1, sy2 if sub & 32 else fy2)
-        # a snapping that collapses the triangle draws nothing: no candidate colour
         if np.isfinite(b0) and np.isfinite(b1) and np.isfinite(b2):
-            held = _widen(b0, b1, b2, iw, v0, v1, v2, lit, light, knee, held)
-    return held
-
-
-@njit(cache=True, inline="always", error_model="numpy")
-def _shade_block(n, bary, iw, var, lit, light, colour):
-    """:func:`shade_candidate` of ``n`` candidates at once (a loop the compiler vectorises):
-    weights ``bary`` (3, B) float64, corners' ``iw`` (3, B) and ``var`` (18, B) float32 (row
-    ``6 k + q``: corner ``k``'s varying ``q``) -> ``colour`` (3, B) float32."""
-    for i in range(n):
-        r, g, bl = shade_candidate(bary[0, i], bary[1, i], bary[2, i], (iw[0, i], iw[1, i], iw[2, i]),
-                                   (var[0, i], var[1, i], var[2, i], var[3, i], var[4, i], var[5, i]),
-                                   (var[6, i], var[7, i], var[8, i], var[9, i], var[10, i], var[11, i]),
-                                   (var[12, i], var[13, i], var[14, i], var[15, i], var[16, i], var[17, i]),
-                                   lit, light)
-        colour[0, i], colour[1, i], colour[2, i] = r, g, bl
+            bary[0, r], bary[1, r], bary[2, r] = b0, b1, b2
+            owner[r] = k
+            r += 1
+    return r
 
 
 @njit(cache=True, nogil=True, parallel=_LOOP_PASSES, error_model="numpy")
@@ -236,8 +220,10 @@ def colour_range_kernel(lo_item, hi_item, cand, ftri, pix, edge, tri, a, b, reac
     """The colours of candidates ``lo_item .. hi_item - 1`` of one draw whose exact codes are
     ``tolerance._code_range``'s ``umin`` and ``umax`` rows (``output.exact_codes`` of them
     gives those bit for bit), straight from the draw's arrays (no gathers; the call releases
-    the GIL, for threads). Blocks of :data:`_BLOCK` candidates are shaded together at their
-    fixed weights; their snappings (fewer, and a varying number) one candidate after another.
+    the GIL, for threads). Blocks of :data:`_BLOCK` candidates: the weights of each (the
+    fixed ones and its snappings, in the reference's order), then every weight of the block
+    shaded in one loop, then each candidate's colours kept in that order. (One shading and
+    one keeping in the compiled code: each is inlined once, which keeps the compile short.)
 
     cand (C,) int64 -- candidate ``i`` is fragment ``cand[i]``; ftri (F,) int64, pix (F,)
     int64 (flat pixel, row 0 at the top), edge (F, 3) int64 -- each fragment's triangle,
@@ -249,13 +235,17 @@ def colour_range_kernel(lo_item, hi_item, cand, ftri, pix, edge, tri, a, b, reac
     shader); light (3, 3) float32 (:func:`light_rows`); knee (2, K) float32
     (:func:`knee_keys` of the scene's ``srgb``); lo, hi (C, 3) float32, out (row ``i``).
     """
-    bary = np.empty((_FIXED, 3, _BLOCK))
-    colour = np.empty((_FIXED, 3, _BLOCK), np.float32)
+    light_dir, diffuse, ambient = _row3(light, 0), _row3(light, 1), _row3(light, 2)
+    bary = np.empty((3, _BLOCK * _ROWS))
+    owner = np.empty(_BLOCK * _ROWS, np.int64)  # the candidate of the block each row of weights is of
+    colour = np.empty((3, _BLOCK * _ROWS), np.float32)
+    row_end = np.empty(_BLOCK, np.int64)
     iw_block = np.empty((3, _BLOCK), np.float32)
-    var_block = np.empty((18, _BLOCK), np.float32)
+    var_block = np.empty((18, _BLOCK), np.float32)  # row 6 c + q: corner c's varying q
     for start in range(lo_item, hi_item, _BLOCK):
         n = min(_BLOCK, hi_item - start)
-        for k in range(n):  # gather the block's corners and fixed weights
+        r = 0
+        for k in range(n):  # gather the block's corners, and each candidate's weights
             f = cand[start + k]
             t = ftri[f]
             for c in range(3):
@@ -263,28 +253,32 @@ def colour_range_kernel(lo_item, hi_item, cand, ftri, pix, edge, tri, a, b, reac
                 iw_block[c, k] = inv_w[v]
                 for q in range(6):
                     var_block[6 * c + q, k] = varyings[v, q]
-            p = pix[f]
+            px, py = pix[f] % width, pix[f] // width
             xw, yw = _corner3(x_win, tri, t), _corner3(y_win, tri, t)
             for j in range(_FIXED):
-                bary[j, 0, k], bary[j, 1, k], bary[j, 2, k] = _fixed_weights(
-                    j, p % width, p // width, _row3(edge, f), _row3(a, t), _row3(b, t), reach[t], area2[t], xw, yw,
-                    height)
-        for j in range(_FIXED):
-            _shade_block(n, bary[j], iw_block, var_block, lit, light, colour[j])
-        for k in range(n):  # keep, in the reference's order, then the snappings
-            f = cand[start + k]
-            t = ftri[f]
-            p = pix[f]
+                bary[0, r], bary[1, r], bary[2, r] = _fixed_weights(j, px, py, _row3(edge, f), _row3(a, t),
+                                                                    _row3(b, t), reach[t], area2[t], xw, yw, height)
+                owner[r] = k
+                r += 1
+            r = row_end[k] = _snapped_weights(px, py, xw, yw, width, height, subpixel_bits, k, bary, owner, r)
+        for i in range(r):  # shade every row of weights (a loop the compiler vectorises)
+            k = owner[i]
+            colour[0, i], colour[1, i], colour[2, i] = shade_candidate(
+                bary[0, i], bary[1, i], bary[2, i], (iw_block[0, k], iw_block[1, k], iw_block[2, k]),
+                (var_block[0, k], var_block[1, k], var_block[2, k], var_block[3, k], var_block[4, k], var_block[5, k]),
+                (var_block[6, k], var_block[7, k], var_block[8, k], var_block[9, k], var_block[10, k],
+                 var_block[11, k]),
+                (var_block[12, k], var_block[13, k], var_block[14, k], var_block[15, k], var_block[16, k],
+                 var_block[17, k]),
+                lit, light_dir, diffuse, ambient)
+        first = 0
+        for k in range(n):  # keep each candidate's colours, in the reference's order
             held = _EMPTY
-            for j in range(_FIXED):
-                held = _keep3(colour[j, 0, k], colour[j, 1, k], colour[j, 2, k], knee, held)
-            c0, c1, c2 = tri[t, 0], tri[t, 1], tri[t, 2]
-            held = _widen_snapped(p % width, p // width, _corner3(x_win, tri, t), _corner3(y_win, tri, t),
-                                  _corner3(inv_w, tri, t), _row6(varyings, c0), _row6(varyings, c1),
-                                  _row6(varyings, c2), width, height, subpixel_bits, lit, light, knee, held)
-            i = start + k
-            lo[i, 0], lo[i, 1], lo[i, 2] = held[1], held[5], held[9]
-            hi[i, 0], hi[i, 1], hi[i, 2] = held[3], held[7], held[11]
+            for i in range(first, row_end[k]):
+                held = _keep3(colour[0, i], colour[1, i], colour[2, i], knee, held)
+            first = row_end[k]
+            lo[start + k, 0], lo[start + k, 1], lo[start + k, 2] = held[1], held[5], held[9]
+            hi[start + k, 0], hi[start + k, 1], hi[start + k, 2] = held[3], held[7], held[11]
 
 
 @njit(cache=True, inline="always")

@@ -99,8 +99,10 @@ def uncertain_triangles(x_fix, y_fix, valid, tri, clipped, width, height, cull_b
     reach_out = np.int64(np.ceil(3 * delta_out))
     w_fix, h_fix = width * ONE, height * ONE
     back = np.empty(3 * n_tri, np.uint64)  # reversed edges of the kept triangles of sure facing
-    n_back = 0
-    n = 0
+    # (int64 from the start: a literal 0 would have Numba type, and compile, shared_edges once
+    # more for the literal while it infers the loop's types)
+    n_back = np.int64(0)
+    n = np.int64(0)
     for t in range(n_tri):
         i0, i1, i2 = tri[t, 0], tri[t, 1], tri[t, 2]
         if not (valid[i0] and valid[i1] and valid[i2]):
