@@ -235,6 +235,41 @@ def test_exact_ties_on_shared_edges(data):
     check(flat_scene([mesh], width, height, cull_back_faces=False, depth_test=data.draw(st.booleans())))
 
 
+def test_vertex_stage_is_the_references_on_extreme_positions():
+    """The vertex stage's words (snapped position, or NOT_OK; pixel-centre key) against the
+    reference's clip.outcodes, setup.to_window and setup.centre_range, vertex by vertex, on
+    positions up to float32's limits, infinite and NaN: where w is finite but g w overflows,
+    where x or y alone is not finite, on the guard band's edges."""
+    from softraster.backends import numba_backend, numba_kernels as K
+    from softraster.pipeline import setup, vertex
+
+    rng = np.random.default_rng(11)
+    n, width, height = 20_000, 97, 61
+    scale = rng.choice(np.array([0.5, 3.0, 3e2, 3e4, 1e30, 1e37, 3e38, np.inf, np.nan], F32), (n, 3))
+    with np.errstate(over="ignore"):
+        pos = (rng.normal(size=(n, 3)) * scale).astype(F32)
+    view = numba_backend._View(width, height)
+    scene = figure_scene("fig2-default", width=width, height=height)
+    for m in [scene.uniforms(scene.draws[0])[0],
+              np.diag(F32([1, 1, 1e-3, 1])),  # (the guard band at |x| about 339: scale 3e2 straddles it)
+              np.diag(F32([1, 1, 1, 1e37]))]:  # (w finite, g w infinite)
+        m = np.asarray(m, F32)
+        xy, key = np.empty(n, np.int64), np.empty(n, np.uint32)
+        K._vertex_range(*[np.ascontiguousarray(pos[:, i]) for i in range(3)], m, view.view, width, height, xy, key)
+        with np.errstate(all="ignore"):
+            pos_clip = vertex.transform_positions(pos, m)
+            win = setup.to_window(pos_clip, width, height, clip.GUARD_BAND_PX)
+            ok = (clip.outcodes(pos_clip, view.planes) == 0) & win.valid
+            x_fix, y_fix = np.where(ok, win.x_fix, 0), np.where(ok, win.y_fix, 0)
+        first_x, last_x = setup.centre_range(x_fix, x_fix, width)
+        first_y, last_y = setup.centre_range(y_fix, y_fix, height)
+        kx = np.minimum(first_x, width) + np.maximum(last_x, -1) + 1
+        ky = np.minimum(first_y, height) + np.maximum(last_y, -1) + 1
+        assert 0 < ok.sum() < n
+        np.testing.assert_array_equal(xy, np.where(ok, (y_fix << 32) | (x_fix & 0xFFFFFFFF), K.NOT_OK))
+        np.testing.assert_array_equal(key, np.where(ok, kx | (ky << 16), K.KEY_ALWAYS).astype(np.uint32))
+
+
 def test_edge_rule_is_the_references():
     """The kernels' edge function and tie rule against ``setup.edge_coefficients``."""
     from softraster.backends import numba_kernels as K

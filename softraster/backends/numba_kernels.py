@@ -190,10 +190,12 @@ def _vertex_range(px, py, pz, m, view, width, height, xy, key):
         cy = ((m10 * x + m11 * y) + m12 * z) + m13
         cz = ((m20 * x + m21 * y) + m22 * z) + m23
         cw = ((m30 * x + m31 * y) + m32 * z) + m33
-        # clip.outcodes: inside every plane, and finite (x - x == 0 is false for NaN and inf)
+        # clip.outcodes: inside every plane, and finite (x - x == 0 is false for NaN and inf).
+        # Only w is tested: inside the planes and with w finite, z is finite, and an infinite x
+        # or y (where g w overflows) makes x_win or y_win infinite, which is not valid below.
         gx_w, gy_w = gx * cw, gy * cw
         inside = (cz >= -cw) & (cz <= cw) & (cx >= -gx_w) & (cx <= gx_w) & (cy >= -gy_w) & (cy <= gy_w)
-        finite = (cx - cx == zero) & (cy - cy == zero) & (cz - cz == zero) & (cw - cw == zero)
+        finite = cw - cw == zero
         # setup.to_window (its isfinite(z_win) holds here: |z| <= w and w > 0)
         x_win = (cx / cw + np.float32(1.0)) * half_w
         y_win = (cy / cw + np.float32(1.0)) * half_h
