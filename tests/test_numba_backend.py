@@ -352,7 +352,8 @@ def test_batches_on_threads_give_the_same_frame(monkeypatch, threads, per_batch,
 
 def test_in_threads_does_every_range_once_and_alongside_once():
     """The backend's thread pool: every item in exactly one range, ``alongside`` called once
-    (on whatever thread), for any number of threads and items; what a thread raises is raised."""
+    (on whatever thread), for any number of threads, items and ranges; what a thread raises
+    is raised."""
     from softraster.backends import numba_backend
 
     def record(lo, hi, out):
@@ -360,9 +361,9 @@ def test_in_threads_does_every_range_once_and_alongside_once():
 
     for threads in (1, 2, 3):
         for n_items in (0, 1, 5, 40):
-            for with_side in (False, True):
+            for with_side, blocks in ((False, None), (True, None), (True, 1), (False, 7), (True, 100)):
                 done, side = [], []
-                numba_backend._in_threads(threads, n_items, record, done,
+                numba_backend._in_threads(threads, n_items, record, done, blocks=blocks,
                                           alongside=(lambda: side.append(1)) if with_side else None)
                 assert sorted(done) == list(range(n_items)) and len(side) == with_side
 

@@ -29,10 +29,16 @@ pixels encoded into it; ``Frame.linear``, ``depth`` and ``primitive`` are made w
 linear colour, primitive, bookkeeping: 44 bytes a pixel) are kept between renders of one
 frame size (:class:`_Pixels`): a frame neither clears nor faults in a 1280 x 720 buffer, it
 sets back what it touched. Per-vertex scratch buffers are made once per ``render`` call and
-reused by every batch: a few bytes per vertex, at most about 80 MiB per batch
-(:data:`BATCH_VERTICES`). Small frames run on one thread,
-and so do the raster and shade stages of batches that keep few triangles: a parallel region
-costs more than it saves there, and far more when other processes hold the cores.
+reused by every batch: a few bytes per vertex, at most about 130 MiB per batch
+(:data:`BATCH_VERTICES`; the raster's inputs twice, see below). Small frames run on one
+thread, and so do the raster and shade stages of batches that keep few triangles: a parallel
+region costs more than it saves there, and far more when other processes hold the cores.
+Those stages of such a batch run on one thread *while the next batch is set up* on the
+others (:func:`_next_batch`), so that no core waits for the rasterizer: batch ``k + 1``'s
+vertex stage and setup write the other side of the scratch than batch ``k``'s raster reads,
+and batch ``k``'s raster ends before batch ``k + 1``'s begins. A batch of many draws is cut
+into work items of two draws each (:func:`~.numba_kernels.draw_stages`: both draws' vertex
+stage, then their setup in one pass over the shared index buffer).
 """
 
 from __future__ import annotations
@@ -59,8 +65,8 @@ BAND_SHIFT = 3
 BLOCKS_PER_THREAD = 4
 #: Vertices / triangles per parallel work item, at least.
 MIN_CHUNK = 4096
-#: Vertex (and triangle) scratch entries a batch of draws may use: 12 bytes per vertex and
-#: 8 per triangle, at most 80 MiB in all.
+#: Vertex (and triangle) scratch entries a batch of draws may use: 20 bytes per vertex and
+#: 12 per triangle (the raster's inputs twice: :class:`_Scratch`), at most 128 MiB in all.
 BATCH_VERTICES = 1 << 22
 #: Frames with less work than this (vertices + triangles + pixels / 4) run on one thread:
 #: a parallel region costs more than it saves there (and much more when the cores are busy).
@@ -322,7 +328,7 @@ def thread_count() -> int:
     return max(1, int(numba.config.NUMBA_NUM_THREADS))
 
 
-def _in_threads(n_threads: int, n_items: int, kernel, *args, alongside=None) -> None:
+def _in_threads(n_threads: int, n_items: int, kernel, *args, alongside=None, blocks=None) -> None:
     """``kernel(lo, hi, *args)`` on ranges of ``range(n_items)``, on up to ``n_threads``
     threads at once: the calling thread and a pool's threads take the next of (at most
     ``BLOCKS_PER_THREAD`` per thread) even ranges until none is left, so that a thread the OS
@@ -332,7 +338,9 @@ def _in_threads(n_threads: int, n_items: int, kernel, *args, alongside=None) -> 
 
     ``alongside()`` (if given) runs once meanwhile, on the first pool thread that starts,
     before it takes ranges; or on the calling thread after its ranges where none has started
-    by then (one thread left to this process). It must not touch what the kernel writes."""
+    by then (one thread left to this process). It must not touch what the kernel writes.
+    ``blocks``: the number of ranges, at most (default ``BLOCKS_PER_THREAD`` per thread; more
+    where items are long, so that the threads end together)."""
     n = min(n_threads, n_items + (alongside is not None))
     if n <= 1:
         if alongside is not None:
@@ -344,7 +352,7 @@ def _in_threads(n_threads: int, n_items: int, kernel, *args, alongside=None) -> 
         if _EXECUTOR is None or _EXECUTOR._max_workers < n - 1:
             _EXECUTOR = ThreadPoolExecutor(max_workers=n - 1, thread_name_prefix="softraster-numba")
         executor = _EXECUTOR
-    n_blocks = min(n_items, BLOCKS_PER_THREAD * n)
+    n_blocks = min(n_items, BLOCKS_PER_THREAD * n if blocks is None else blocks)
     cuts = [n_items * k // n_blocks for k in range(n_blocks + 1)]
     blocks = iter(range(n_blocks))  # (next() on it is atomic under the GIL)
     unclaimed = threading.Lock()  # taken by the thread that runs alongside()
@@ -530,10 +538,10 @@ def _set_up(scene, batch, batch_id, view, scratch, n_groups, timer, alongside=No
     n_pairs = (n_draws + 1) // 2
     if n_groups == 1 or n_pairs >= BLOCKS_PER_THREAD * n_groups:  # a work item per two draws: both stages at once
         rec_count, cross_count = np.zeros((n_draws, 1), np.int64), np.zeros((n_draws, 1), np.int64)
-        with timer("vertex"):  # (the setup's time too: one loop per draw does both)
+        with timer("vertex"):  # (the setup's time too: one loop per pair does both)
             _in_threads(n_groups, n_pairs, K.draw_stages, indices, n_tri, px, py, pz, mats, view.view, width, height,
                         cull, scratch.xy, scratch.key, scratch.rec, rec_count, scratch.crossing, cross_count,
-                        alongside=alongside)
+                        alongside=alongside, blocks=n_pairs)  # (a range per pair: two draws' whole stages each)
     else:  # few draws: each cut into ranges of vertices, then of triangles
         _say_if_compiling(K.SPLIT_KERNELS)
         # 1. vertex shader (positions), outcodes, divide, viewport, snap
