@@ -37,6 +37,7 @@ from numba import njit
 from ..pipeline import output
 from ..tolerance import VIEWPORT_ROUNDING
 from .numba_kernels import _LOOP_PASSES, fragment_colour
+from .numba_cache import key_on_dependencies
 
 F32 = np.float32
 #: The sRGB formula's branch point (``output.linear_to_srgb``).
@@ -338,3 +339,6 @@ def code_range(scene, batch, cand: np.ndarray, subpixel_bits: int, n_threads: in
     return draw_code_range(scene, batch.draw, every, every, frags.pix[rows], frags.edge[rows], local.reshape(-1, 3), a,
                            b, reach, batch.tris.area2[frags.tri[rows]], win.x_win[used], win.y_win[used],
                            win.inv_w[used], geom.varyings_at(used), subpixel_bits, n_threads)
+
+# each kernel's disk cache follows the helpers and constants it is compiled from, in any module
+key_on_dependencies(globals())

@@ -70,6 +70,7 @@ from ..pipeline.depth import SEQ_BITS, SEQ_LIMIT
 from ..pipeline.raster import DEPTH_MAX
 from ..pipeline.setup import HALF, ONE, SUBPIXEL_BITS
 from . import NUMBA_LOOP_PASSES_NOTE
+from .numba_cache import key_on_dependencies
 
 #: Flags of one vertex (:func:`vertex_flags`): bits 0-5 outside clip plane ``p``
 #: (``clip.clip_planes`` order: near, far, left, right, bottom, top), as ``clip.outcodes``.
@@ -851,3 +852,6 @@ def finish_pixels(lo, hi, pixels, linear, linear_bits, primitive, key, stamp, sr
 #: The kernels the backend calls on every render (and :func:`setup_pieces`, when a triangle is
 #: clipped); the others are compiled into them.
 KERNELS = (vertex_stage, setup_triangles, rasterize, shade_pixels, finish_pixels)
+
+# each kernel's disk cache follows the helpers and constants it is compiled from, in any module
+key_on_dependencies(globals())

@@ -23,6 +23,7 @@ from numba import njit
 
 from ..pipeline.setup import HALF, ONE, SUBPIXEL_BITS
 from .numba_kernels import _doubled_area, _edge, np_maximum
+from .numba_cache import key_on_dependencies
 
 #: flag bits of :func:`uncertain_triangles`' ``flags``
 FRONT, SURE_FACING, WIDE = 1, 2, 4
@@ -423,3 +424,6 @@ def finish_bounds(lo_item, hi_item, slot, span_lo, span_hi, reason, n_sure, dept
 
 KERNELS = (uncertain_triangles, tolerant_fragments, used_corners, pass1_blockers, resolve_pairs, candidates,
            pass2_accumulate, finish_bounds)
+
+# each kernel's disk cache follows the helpers and constants it is compiled from, in any module
+key_on_dependencies(globals())

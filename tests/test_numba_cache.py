@@ -1,0 +1,122 @@
+"""softraster.backends.numba_cache: a kernel's disk cache follows what it is compiled from."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+import textwrap
+import types
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+numba = pytest.importorskip("numba")
+
+from softraster.backends.numba_cache import dependency_digest  # noqa: E402
+
+HELPERS = """
+import numpy as np
+from numba import njit
+SCALE = {scale}
+TABLE = np.array({table}, np.float32)
+
+@njit(inline="{inline}")
+def helper(x):
+    return x * SCALE + TABLE[0]
+
+@njit
+def unrelated(x):
+    return x - {unrelated}
+"""
+
+KERNEL = """
+from numba import njit
+from helpers import helper
+
+@njit
+def kernel(x):
+    return helper(x) + 1
+"""
+
+
+def _kernel(scale=2, table="[0.5]", inline="always", unrelated=1, blank_lines=0):
+    """``kernel`` of a module that calls ``helper`` of another (both built from source, never compiled)."""
+    helpers = types.ModuleType("helpers")
+    exec(compile("\n" * blank_lines + HELPERS.format(scale=scale, table=table, inline=inline, unrelated=unrelated),
+                 "helpers.py", "exec"), helpers.__dict__)
+    sys.modules["helpers"] = helpers
+    try:
+        namespace = {"__name__": "kernels"}
+        exec(compile(KERNEL, "kernels.py", "exec"), namespace)
+    finally:
+        del sys.modules["helpers"]
+    return namespace["kernel"]
+
+
+def test_the_digest_follows_a_callee_in_another_module_its_globals_and_options():
+    base = dependency_digest(_kernel())
+    assert dependency_digest(_kernel()) == base
+    assert dependency_digest(_kernel(scale=3)) != base  # a constant the callee reads
+    assert dependency_digest(_kernel(table="[0.25]")) != base  # an array it reads
+    assert dependency_digest(_kernel(inline="never")) != base  # its compile options
+
+
+def test_the_digest_ignores_what_the_kernel_does_not_reach():
+    base = dependency_digest(_kernel())
+    assert dependency_digest(_kernel(unrelated=5)) == base  # another function of the helpers' module
+    assert dependency_digest(_kernel(blank_lines=3)) == base  # line numbers
+
+
+def test_the_digest_follows_the_helpers_code():
+    edited = _kernel()
+    base = dependency_digest(edited)
+    helper_src = HELPERS.format(scale=2, table="[0.5]", inline="always", unrelated=1).replace("x * SCALE", "x / SCALE")
+    helpers = types.ModuleType("helpers")
+    exec(compile(helper_src, "helpers.py", "exec"), helpers.__dict__)
+    edited.py_func.__globals__["helper"] = helpers.helper
+    assert dependency_digest(edited) != base
+
+
+CHILD = """
+import json, sys
+import numpy as np
+from softraster.backends import numba_tolerance_kernels as K
+assert K.__file__.startswith(sys.argv[1]), K.__file__
+# one unsure fragment, key 0.5, over farthest_z = -inf: pass 1 keeps np_maximum(-inf, 0.5)
+farthest = np.full(1, -np.inf)
+i64, f64, b1 = np.zeros(1, np.int64), np.zeros(1, np.float64), np.zeros(1, np.bool_)
+K.pass1_blockers(i64, i64, b1, b1, np.full(1, 0.5), f64, i64, True, np.zeros(1, np.bool_), np.full(1, np.inf),
+                 farthest, i64, i64)
+stats = K.pass1_blockers.stats
+print(json.dumps({"farthest": float(farthest[0]), "hits": sum(stats.cache_hits.values())}))
+"""
+
+
+def test_an_edit_of_an_inlined_helper_module_recompiles_the_kernels_that_inline_it(tmp_path):
+    """numba_tolerance_kernels.pass1_blockers inlines numba_kernels.np_maximum: after an edit
+    of numba_kernels.py alone, a warm disk cache must not give the old helper's result."""
+    import softraster
+
+    copy = tmp_path / "src"
+    shutil.copytree(Path(softraster.__file__).parent, copy / "softraster",
+                    ignore=shutil.ignore_patterns("__pycache__", "assets"))
+    env = dict(os.environ, PYTHONPATH=str(copy), NUMBA_CACHE_DIR=str(tmp_path / "cache"))
+
+    def run():
+        out = subprocess.run([sys.executable, "-c", CHILD, str(copy)], env=env, cwd=tmp_path, capture_output=True,
+                             text=True, timeout=300)
+        assert out.returncode == 0, out.stderr
+        return json.loads(out.stdout.strip().splitlines()[-1])
+
+    assert run() == {"farthest": 0.5, "hits": 0}  # compiled
+    assert run() == {"farthest": 0.5, "hits": 1}  # loaded from the cache
+    helpers = copy / "softraster" / "backends" / "numba_kernels.py"
+    source = helpers.read_text()
+    old = "    if a > b or a != a:\n        return a\n    return b\n"
+    assert source.count(old) == 1, "numba_kernels.np_maximum changed: update this test's edit"
+    helpers.write_text(source.replace(old, textwrap.indent("return a\n", "    ")))  # np_maximum(a, b) = a
+    assert run() == {"farthest": -np.inf, "hits": 0}  # compiled again, with the edited helper
