@@ -24,7 +24,7 @@ import softraster as sr
 from softraster import vmlib
 from softraster.assets import assets_dir
 from softraster.figures import FIGURES, figure_scene
-from softraster.mesh import SimpleMeshData, to_indexed
+from softraster.mesh import SimpleMeshData, to_indexed, to_soup
 from softraster.pipeline import clip
 from softraster.pipeline.render import STAGES, StageTimer, render_numpy
 from softraster.scene import Draw, DirectionalLight, OrbitCamera, Scene
@@ -348,6 +348,22 @@ def test_frames_of_one_size_share_no_pixels():
     frames = [numba_render(s) for s in scenes]  # nothing read before the last render
     for scene, frame in zip(scenes, frames):
         assert_same_frame(render_numpy(scene), frame)
+
+
+def test_scratch_kept_between_renders_forgets_the_meshes():
+    """The per-vertex buffers kept between renders (a mesh's coordinates among them) hold
+    nothing of the last render: a mesh changed in place, or another mesh of as many vertices
+    (a soup and its indexed twin), renders as the reference does."""
+    soup = to_soup(figure_scene("fig2-default").draws[0].mesh)
+    positions = soup.positions.copy()
+    mesh = SimpleMeshData(positions.copy(), soup.colors, soup.normals)  # (its own arrays, to change)
+    scene = Scene([Draw(mesh)], width=48, height=40, camera=OrbitCamera(0.3, 0.2, 6.0))
+    assert_same_frame(render_numpy(scene), numba_render(scene))
+    mesh.positions[:] = positions[::-1]  # the same vertex count, other triangles
+    assert_same_frame(render_numpy(scene), numba_render(scene))
+    other = SimpleMeshData(positions * F32(0.5), soup.colors, soup.normals)
+    both = scene.replace(draws=[Draw(other), Draw(mesh, shading="normals"), Draw(to_indexed(other))])
+    assert_same_frame(render_numpy(both), numba_render(both))
 
 
 

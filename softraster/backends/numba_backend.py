@@ -186,7 +186,10 @@ class _Frame:
 
 class _Scratch:
     """Per-vertex and per-triangle buffers, grown to the largest batch and reused by every
-    batch, and each mesh's positions as three coordinate arrays (the vertex loop vectorises)."""
+    batch, and each mesh's positions as three coordinate arrays (the vertex loop vectorises).
+    Kept between renders (:func:`_take_scratch`): what a render learnt of its meshes is
+    forgotten (their arrays may change in place), the memory is not (faulting in fresh pages
+    cost a figure-3 soup frame some 3 ms)."""
 
     def __init__(self):
         self.xy = np.zeros(0, np.int64)
@@ -194,6 +197,14 @@ class _Scratch:
         self.rec = np.zeros(0, np.int32)
         self.crossing = np.zeros(0, np.int32)
         self._meshes = {}  # id(mesh) -> (mesh, (px, py, pz), indices, bounds)
+        self._spare = {}  # V -> free (3, V) float32 arrays for meshes' coordinates
+
+    def forget(self):
+        """Forget this render's meshes; their coordinate arrays become free for the next."""
+        for entry in self._meshes.values():
+            columns = entry[1]
+            self._spare.setdefault(columns[0].shape[0], []).append(columns[3])
+        self._meshes = {}
 
     def reserve(self, n_vertices: int, n_triangles: int):
         if self.xy.shape[0] < n_vertices:
@@ -216,11 +227,41 @@ class _Scratch:
         ``(lo, hi)`` object-space box (None if the mesh is empty)."""
         entry = self._meshes.get(id(mesh))
         if entry is None or entry[0] is not mesh:
-            pos_columns = vertex.position_columns(mesh.positions)  # (3, V): each row contiguous
-            indices = mesh.indices if mesh.is_indexed else np.arange(mesh.vertex_count, dtype=np.uint32)
+            spare = self._spare.get(mesh.vertex_count)
+            pos_columns = spare.pop() if spare else np.empty((3, mesh.vertex_count), F32)
+            np.copyto(pos_columns, mesh.positions.T)  # vertex.position_columns: each row contiguous
+            indices = mesh.indices if mesh.is_indexed else _soup_indices(mesh.vertex_count)
             bounds = mesh_bounds(mesh, pos_columns)  # (the box only decides which draws to skip)
-            entry = self._meshes[id(mesh)] = (mesh, tuple(pos_columns), indices, bounds)
-        return entry[1:]
+            entry = self._meshes[id(mesh)] = (mesh, (*pos_columns, pos_columns), indices, bounds)
+        return entry[1][:3], entry[2], entry[3]
+
+
+_SCRATCH_POOL: list = []  # free _Scratch, at most POOL_SIZE (as _POOL)
+
+
+def _take_scratch() -> _Scratch:
+    with _POOL_LOCK:
+        return _SCRATCH_POOL.pop() if _SCRATCH_POOL else _Scratch()
+
+
+def _give_back_scratch(scratch: _Scratch) -> None:
+    scratch.forget()
+    with _POOL_LOCK:
+        _SCRATCH_POOL.append(scratch)
+        del _SCRATCH_POOL[:-POOL_SIZE]
+
+
+_SOUP_INDICES = np.zeros(0, np.uint32)
+
+
+def _soup_indices(n: int) -> np.ndarray:
+    """``(n,) uint32`` ``0, 1, 2, ...``: a soup's index buffer, a view of one array grown as
+    needed (nothing writes it; not flagged read-only, which Numba would compile the kernels
+    for again)."""
+    global _SOUP_INDICES
+    if _SOUP_INDICES.shape[0] < n:
+        _SOUP_INDICES = np.arange(max(n, 2 * _SOUP_INDICES.shape[0]), dtype=np.uint32)
+    return _SOUP_INDICES[:n]
 
 
 class _View:
@@ -372,7 +413,14 @@ def render(scene: Scene, progress=None, timer=None, **_options) -> Frame:
 def _render(scene, progress, timer, offsets, n_groups):
     with timer("output"):  # the clear
         fb = _Frame(scene, n_groups)
-    scratch = _Scratch()
+    scratch = _take_scratch()
+    try:
+        return _render_with(scene, progress, timer, offsets, n_groups, fb, scratch)
+    finally:
+        _give_back_scratch(scratch)
+
+
+def _render_with(scene, progress, timer, offsets, n_groups, fb, scratch):
     view = _View(scene.width, scene.height)
     n_draws = len(scene.draws)
     with timer("clip and setup"):
