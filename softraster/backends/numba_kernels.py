@@ -553,8 +553,11 @@ def _doubled_area(xa, ya, xb, yb, xc, yc):
 @njit(cache=True, inline="always")
 def _record(s, n_mesh_rec, n_tri, rec, indices, n_vert, pieces):
     """Corners (swapped as set up), draw in the batch and triangle index of record ``s``: a
-    mesh triangle (``s < B T``, entry ``s`` of ``rec``) or a piece (``pieces[s - B T]``)."""
-    return _record_of_draw(s, s // n_tri, n_mesh_rec, n_tri, rec, indices, n_vert, pieces)
+    mesh triangle (``s < B T``, entry ``s`` of ``rec``) or a piece (``pieces[s - B T]``).
+    (A batch of one draw, ``B = 1``, skips the integer division: on a dense mesh it costs
+    the shading of a pixel as much as its divisions do.)"""
+    b = s // n_tri if n_mesh_rec > n_tri else 0
+    return _record_of_draw(s, b, n_mesh_rec, n_tri, rec, indices, n_vert, pieces)
 
 
 @njit(cache=True, inline="always")
