@@ -57,6 +57,8 @@ def backend_options(function) -> list[str]:
 
 
 def _check_options(backend: str, function, options: dict) -> None:
+    if not options:  # (inspect.signature costs a small frame some 30 us)
+        return
     known = backend_options(function)
     for name in options:
         if name not in known:
