@@ -338,6 +338,17 @@ def test_in_threads_does_every_range_once_and_alongside_once():
         with pytest.raises(ArithmeticError, match="alongside"):
             numba_backend._in_threads(threads, 10, record, [], alongside=fail)
 
+    def fail_first(lo, hi, out):
+        if lo == 0:
+            raise ArithmeticError("range")
+        record(lo, hi, out)
+
+    for threads in (2, 3):  # a range that raises, on whatever thread: raised once the others are done
+        done = []
+        with pytest.raises(ArithmeticError, match="range"):
+            numba_backend._in_threads(threads, 40, fail_first, done)
+        assert len(done) == len(set(done)) and set(done) <= set(range(1, 40))
+
 
 def test_numbas_thread_count_limits_the_backends_threads():
     """``numba.set_num_threads`` (what a batch worker sets) is the backend's thread count too."""

@@ -39,7 +39,7 @@ from __future__ import annotations
 
 import sys
 import threading
-from concurrent.futures import ThreadPoolExecutor, wait
+from concurrent.futures import ThreadPoolExecutor
 
 import numba
 import numpy as np
@@ -369,8 +369,9 @@ def _in_threads(n_threads: int, n_items: int, kernel, *args, alongside=None) -> 
     threads at once: the calling thread and a pool's threads take the next of (at most
     ``BLOCKS_PER_THREAD`` per thread) even ranges until none is left, so that a thread the OS
     has not yet run (the cores busy with other processes) leaves its ranges to the others:
-    the calling thread cancels the pool's tasks that have not started by the time it runs
-    out of work. (The kernels release the GIL and write disjoint outputs.)
+    the calling thread waits for the ranges taken, not for the pool's threads (one that
+    starts after every range is taken finds none, and nobody waits for it to be scheduled).
+    (The kernels release the GIL and write disjoint outputs.)
 
     ``alongside()`` (if given) runs once meanwhile, on the first pool thread that starts,
     before it takes ranges; or on the calling thread after its ranges where none has started
@@ -390,24 +391,35 @@ def _in_threads(n_threads: int, n_items: int, kernel, *args, alongside=None) -> 
     cuts = [n_items * k // n_blocks for k in range(n_blocks + 1)]
     blocks = iter(range(n_blocks))  # (next() on it is atomic under the GIL)
     unclaimed = threading.Lock()  # taken by the thread that runs alongside()
+    left = [n_blocks + (alongside is not None)]  # tasks not yet done
+    counting = threading.Lock()
+    finished = threading.Event()
+    errors = []
+
+    def run(task, *task_args):
+        try:
+            task(*task_args)
+        except BaseException as exc:  # (raised on the calling thread, below)
+            errors.append(exc)
+        finally:
+            with counting:
+                left[0] -= 1
+                if left[0] == 0:
+                    finished.set()
 
     def work(side=False):
         if side and alongside is not None and unclaimed.acquire(blocking=False):
-            alongside()
+            run(alongside)
         for k in blocks:
-            kernel(cuts[k], cuts[k + 1], *args)
+            run(kernel, cuts[k], cuts[k + 1], *args)
 
-    others = [executor.submit(work, True) for _ in range(n - 1)]
-    try:
-        work()
-        work(True)  # (alongside(), if no pool thread has taken it)
-    finally:
-        for f in others:
-            f.cancel()
-        wait(others)
-    for f in others:
-        if not f.cancelled():
-            f.result()  # (raises what a thread raised)
+    for _ in range(n - 1):
+        executor.submit(work, True)
+    work()
+    work(True)  # (alongside(), if no pool thread has taken it)
+    finished.wait()  # for the ranges a pool thread took, not for a thread that starts too late to take any
+    if errors:
+        raise errors[0]
 
 
 def _n_chunks(n_items: int, n_work: int) -> int:
