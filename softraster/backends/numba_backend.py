@@ -397,7 +397,7 @@ def _in_threads(n_threads: int, n_items: int, kernel, *args, alongside=None, blo
         executor = _EXECUTOR
     n_blocks = min(n_items, BLOCKS_PER_THREAD * n if blocks is None else blocks)
     cuts = [n_items * k // n_blocks for k in range(n_blocks + 1)]
-    blocks = iter(range(n_blocks))  # (next() on it is atomic under the GIL)
+    ranges = iter(range(n_blocks))  # (next() on it is atomic under the GIL)
     unclaimed = threading.Lock()  # taken by the thread that runs alongside()
     left = [n_blocks + (alongside is not None)]  # tasks not yet done
     counting = threading.Lock()
@@ -418,7 +418,7 @@ def _in_threads(n_threads: int, n_items: int, kernel, *args, alongside=None, blo
     def work(side=False):
         if side and alongside is not None and unclaimed.acquire(blocking=False):
             run(alongside)
-        for k in blocks:
+        for k in ranges:
             run(kernel, cuts[k], cuts[k + 1], *args)
 
     for _ in range(n - 1):
