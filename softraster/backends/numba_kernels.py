@@ -63,7 +63,8 @@ import sys
 import warnings
 
 import numpy as np
-from numba import njit
+from numba import njit, types
+from numba.extending import intrinsic
 from numba.core.errors import NumbaPerformanceWarning
 
 from ..pipeline.depth import SEQ_BITS, SEQ_LIMIT
@@ -157,6 +158,25 @@ def _chunk(i, n_items, n_chunks):
 # ---- stage 1-3, per vertex -----------------------------------------------------------------
 
 
+@intrinsic
+def _prefer_512_bit_vectors(typingctx):
+    """Asks LLVM to vectorise the calling function's loops with 512-bit registers where the CPU
+    has them (the function attribute ``"prefer-vector-width"="512"``): for AVX-512 CPUs LLVM
+    prefers 256-bit ones, and the vertex loop runs some 1.4 times faster with 16 lanes than
+    with 8 on this project's machine. The same operations lane by lane: the same bits. A hint
+    only: on other CPUs, or if llvmlite's attribute set changes (it takes LLVM's keyword
+    attributes only; this string attribute is added past that check), nothing changes."""
+
+    def codegen(context, builder, signature, args):
+        try:
+            set.add(builder.function.attributes, '"prefer-vector-width"="512"')
+        except Exception:  # (a hint: never worth failing for)
+            pass
+        return context.get_dummy_value()
+
+    return types.none(), codegen
+
+
 @njit(cache=True, inline="always")
 def _clip_position(x, y, z, m, r):
     """Row ``r`` of ``vertex.transform_positions``: ``((m0 x + m1 y) + m2 z) + m3``, float32."""
@@ -184,6 +204,7 @@ def _vertex_range(px, py, pz, m, view, width, height, xy, key):
     y_flip, w32, h32 = _I32(height * ONE), _I32(width), _I32(height)
     half, bits, i0, i1 = _I32(HALF), _I32(SUBPIXEL_BITS), _I32(0), _I32(1)
     xy_halves = xy.view(np.int32)  # (x_fix, y_fix) of vertex v at 2 v, 2 v + 1
+    _prefer_512_bit_vectors()
     for v in range(px.shape[0]):
         x, y, z = px[v], py[v], pz[v]
         # vertex.transform_positions (w = 1: the last column is added as is)
