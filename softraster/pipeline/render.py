@@ -154,28 +154,34 @@ class DrawGeometry:
 
     def varyings_at(self, idx: np.ndarray) -> np.ndarray:
         """``(..., 6) float32`` v2fColor, v2fNormal of vertices ``idx`` (any int array shape)."""
-        flat = idx.ravel()
+        rows = self.varying_rows_at(idx.ravel())
+        return np.ascontiguousarray(rows.T).reshape(idx.shape + (6,))
+
+    def varying_rows_at(self, idx: np.ndarray) -> np.ndarray:
+        """:meth:`varyings_at` varying-major, ``(6, N) float32``, for ``(N,)`` vertices ``idx``."""
         n_own = self.vs.pos_clip.shape[0]
-        own = flat < n_own
+        own = idx < n_own
         if own.all():
-            out = self.vs.varyings(flat)
-        else:
-            out = np.empty((flat.size, 6), np.float32)
-            out[own] = self.vs.varyings(flat[own])
-            out[~own] = self.clip_varyings[flat[~own] - n_own]
-        return out.reshape(idx.shape + (6,))
+            return self.vs.varying_rows(idx)
+        out = np.empty((6, idx.size), np.float32)
+        out[:, own] = self.vs.varying_rows(idx[own])
+        out[:, ~own] = self.clip_varyings[idx[~own] - n_own].T
+        return out
 
     def corner_varyings(self, tri: np.ndarray) -> np.ndarray:
-        """``(T, 3, 6) float32`` :meth:`varyings_at` the corners of triangles ``tri`` ((T, 3) int).
+        """``(6, 3, T) float32``: varying k (:meth:`varyings_at`) at corner i of triangle t of
+        ``tri`` ((T, 3) int) is ``[k, i, t]``, each a contiguous row over the triangles, as
+        the fragment stage gathers them.
 
         The vertex shader is a pure function of its vertex, so these are the same bits however
         they are evaluated: once per corner, or once per vertex and then gathered, whichever
         is fewer (a distant mesh keeps few of its triangles, a near one shares its vertices).
         """
         n_vertices = self.vs.pos_clip.shape[0] + self.clip_varyings.shape[0]
+        corner = tri.T  # (3, T)
         if n_vertices < tri.size:
-            return np.take(self.varyings_at(np.arange(n_vertices)), tri, axis=0)
-        return self.varyings_at(tri)
+            return np.take(self.varying_rows_at(np.arange(n_vertices)), corner, axis=1)
+        return self.varying_rows_at(corner.ravel()).reshape(6, 3, -1)
 
 
 @dataclass
@@ -322,24 +328,26 @@ def draw_fragments(scene: Scene, draw: Draw, geom: DrawGeometry, tris: setup.Tri
     negative_depths = clip_depth or variant.setup_corners != "snapped"
 
     # 4.-6. coverage and depth, depth test, fragment shading of the survivors. What fragments
-    # read at their triangle's corners is gathered once per set-up triangle ((T, 3) arrays),
-    # then per fragment by its triangle.
+    # read at their triangle's corners is gathered once per set-up triangle, corner-major
+    # ((3, T) rows, or (6, 3, T) for the varyings), then per fragment by its triangle
+    # (:func:`at_fragments`).
+    corner = tris.tri.T  # (3, T)
     with timer("raster"):
-        corner_z = win.at("z_win", tris.tri)
+        corner_z = win.at("z_win", corner)
         if variant.setup_corners != "snapped":
-            corner_x, corner_y = np.take(win.x_win, tris.tri), scene.height - np.take(win.y_win, tris.tri)
+            corner_x, corner_y = np.take(win.x_win, corner), scene.height - np.take(win.y_win, corner)
     with timer("shade"):
-        corner_inv_w = win.at("inv_w", tris.tri)
-        corner_varyings = geom.corner_varyings(tris.tri)  # (T, 3, 6)
+        corner_inv_w = win.at("inv_w", corner)
+        corner_varyings = geom.corner_varyings(tris.tri)  # (6, 3, T)
         dtype = np.float64 if variant.shader_precision == "float64" else F32
     for frags in timer.iterate("raster", raster.rasterize(tris, scene.width, tie_x=variant.tie_x, tie_y=variant.tie_y)):
         with timer("raster"):
             if variant.setup_corners == "snapped":
                 bary = raster.barycentrics(frags, tris)
             else:
-                bary = raster.barycentrics_at(frags, scene.width, np.take(corner_x, frags.tri, axis=0),
-                                              np.take(corner_y, frags.tri, axis=0))
-            d24 = raster.depth24(bary, np.take(corner_z, frags.tri, axis=0), variant.depth_format, clip_depth)
+                bary = raster.barycentrics_at(frags, scene.width, at_fragments(corner_x, frags.tri),
+                                              at_fragments(corner_y, frags.tri))
+            d24 = raster.depth24(bary, at_fragments(corner_z, frags.tri), variant.depth_format, clip_depth)
             key = depth.fragment_keys(d24, np.take(tris.seq, frags.tri), scene.depth_test, variant.depth_format,
                                       negative_depths)
             won = depth.depth_test(fb.key, frags.pix, key)
@@ -350,11 +358,29 @@ def draw_fragments(scene: Scene, draw: Draw, geom: DrawGeometry, tris: setup.Tri
             continue
         with timer("shade"):
             tri = frags.tri[won]
-            weights = shade.perspective_weights(np.take(bary, won, axis=0), np.take(corner_inv_w, tri, axis=0), dtype)
-            v = shade.interpolate(weights, np.take(corner_varyings, tri, axis=0).astype(dtype, copy=False))
+            weights = shade.perspective_weights(take_rows(bary, won), at_fragments(corner_inv_w, tri), dtype)
+            v = shade.interpolate(weights, at_fragments(corner_varyings, tri).astype(dtype, copy=False))
             pix = frags.pix[won]
             write_rows(fb.linear, pix, output.clamp01(shader(v)))
             fb.primitive[pix] = np.take(tris.seq, tri)
+
+
+def at_fragments(corner_rows: np.ndarray, tri: np.ndarray) -> np.ndarray:
+    """Corner values at fragments: ``(..., 3, T)`` corner-major rows (one contiguous row over
+    the triangles per corner and component) at the fragments' triangles ``tri`` ((F,) int)
+    -> ``(F, 3, ...)``, a transposed view of gathered rows (so NumPy's loops over the
+    fragments run along rows of F, not of 3 or 6)."""
+    return np.take(corner_rows, tri, axis=-1).T
+
+
+def take_rows(a: np.ndarray, idx: np.ndarray) -> np.ndarray:
+    """``a[idx]`` for an ``(N, K)`` array and ``(F,)`` indices, in ``a``'s layout: a transposed
+    view of ``(K, N)`` rows (as :class:`raster.Fragments`' edges and the weights made from
+    them are) is gathered along those rows, where ``np.take(a, idx, axis=0)`` would first
+    copy all of ``a``."""
+    if a.ndim == 2 and not a.flags.c_contiguous and a.T.flags.c_contiguous:
+        return np.take(a.T, idx, axis=1).T
+    return np.take(a, idx, axis=0)
 
 
 def write_rows(dest: np.ndarray, idx: np.ndarray, rows: np.ndarray) -> None:

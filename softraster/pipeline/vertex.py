@@ -39,9 +39,14 @@ class VertexOut:
 
     def varyings(self, idx: np.ndarray) -> np.ndarray:
         """``(N, 6) float32`` ``(v2fColor, v2fNormal)`` of the vertices ``idx`` ((N,) int)."""
-        out = np.empty((idx.size, 6), F32)
-        out[:, :3] = np.take(self.colors, idx, axis=0)  # (np.take: the rows colors[idx], several times faster)
-        out[:, 3:] = transform_normals(np.take(self.normals_obj, idx, axis=0), self.normal_matrix)
+        return np.ascontiguousarray(self.varying_rows(idx).T)
+
+    def varying_rows(self, idx: np.ndarray) -> np.ndarray:
+        """:meth:`varyings` varying-major, ``(6, N) float32``: row k is varying k of every vertex
+        (the layout the fragment stage reads: NumPy then loops along rows of N, not of 6)."""
+        out = np.empty((6, idx.size), F32)
+        out[:3] = np.take(self.colors, idx, axis=0).T  # (np.take: the rows colors[idx], several times faster)
+        out[3:] = transform_normals(np.take(self.normals_obj, idx, axis=0), self.normal_matrix).T
         return out
 
 
@@ -85,13 +90,14 @@ def normalize_rows(v: np.ndarray) -> np.ndarray:
 
 
 def transform_normals(normal_obj: np.ndarray, normal_matrix: np.ndarray) -> np.ndarray:
-    """``normalize(uNormalMatrix * iNormal)`` for ``(V, 3) float32`` rows."""
+    """``normalize(uNormalMatrix * iNormal)`` for ``(V, 3) float32`` rows (the result a
+    transposed view of ``(3, V)`` coordinate rows)."""
     x, y, z = normal_obj[:, 0], normal_obj[:, 1], normal_obj[:, 2]
     n = normal_matrix
-    out = np.empty_like(normal_obj)
+    rows = np.empty((3, normal_obj.shape[0]), F32)  # coordinate-major: contiguous rows to write and normalize
     for r in range(3):
-        out[:, r] = (n[r, 0] * x + n[r, 1] * y) + n[r, 2] * z
-    return normalize_rows(out)
+        rows[r] = (n[r, 0] * x + n[r, 1] * y) + n[r, 2] * z
+    return normalize_rows(rows.T)
 
 
 def run_vertex_stage(mesh, proj_camera_world: np.ndarray, normal_matrix: np.ndarray, pos_columns=None) -> VertexOut:
