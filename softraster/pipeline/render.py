@@ -15,7 +15,7 @@ from typing import Callable, Iterable, Iterator
 
 import numpy as np
 
-from ..frame import Frame
+from ..frame import Deferred, Frame
 from ..scene import Draw, Scene
 from ..variants import REFERENCE, Variant
 from . import clip, depth, output, raster, setup, shade, vertex
@@ -92,34 +92,46 @@ NO_TIMER = _NoTimer()
 
 
 class FrameBuffers:
-    """Colour, depth/ordering key and winning primitive of every pixel, flat ``(H*W, ...)``."""
+    """Colour, depth/ordering key and winning primitive of every pixel, flat ``(H*W, ...)``.
+
+    ``linear`` holds a colour only where a fragment wrote one (``primitive >= 0``); the clear
+    colour of the other pixels is filled in when the frame's ``linear`` is first read (most
+    callers read only ``color``).
+    """
 
     def __init__(self, scene: Scene, variant: Variant = REFERENCE):
         n = scene.width * scene.height
         self.depth_test, self.variant = scene.depth_test, variant
         self.key = depth.clear_keys(n, scene.depth_test, variant.depth_format)
-        self.linear = np.tile(output.clamp01(scene.clear_color), (n, 1))  # (n, 3) float32
+        self.linear = np.empty((n, 3), F32)
         self.primitive = np.full(n, -1, dtype=np.int64)
 
     def to_frame(self, scene: Scene, draw_offsets: np.ndarray, renderer: str) -> Frame:
         h, w = scene.height, scene.width
         rounding, depth_format = self.variant.encoder_rounding, self.variant.depth_format
         # the pixels no fragment wrote hold the clear values: encode (and convert) the others
-        written = self.primitive >= 0
-        clear = output.encode(output.clamp01(scene.clear_color), scene.srgb, rounding)
-        written = np.flatnonzero(written)  # (np.take and the indices: a boolean mask's slow path avoided)
-        color = np.tile(clear, (h * w, 1))
+        written = np.flatnonzero(self.primitive >= 0)  # (np.take and indices: a boolean mask's slow path avoided)
+        clear_linear = output.clamp01(scene.clear_color)
+        color = filled_rows(output.encode(clear_linear, scene.srgb, rounding), h * w)
         write_rows(color, written, output.encode(np.take(self.linear, written, axis=0), scene.srgb, rounding))
-        if self.depth_test:
+
+        def linear():
+            out = filled_rows(clear_linear, h * w)
+            write_rows(out, written, np.take(self.linear, written, axis=0))
+            return out.reshape(h, w, 3)
+
+        def depth_win():
+            if not self.depth_test:  # GL does not write depth while the test is off
+                return np.ones((h, w), F32)
             cleared = depth.depth_from_keys(depth.clear_keys(1, True, depth_format), depth_format)[0]
-            depth_win = np.full(h * w, cleared, F32)
-            depth_win[written] = depth.depth_from_keys(np.take(self.key, written), depth_format)
-        else:  # GL does not write depth while the test is off
-            depth_win = np.ones(h * w, F32)
+            out = np.full(h * w, cleared, F32)
+            out[written] = depth.depth_from_keys(np.take(self.key, written), depth_format)
+            return out.reshape(h, w)
+
         return Frame(
             color=color.reshape(h, w, 3),
-            linear=self.linear.reshape(h, w, 3),
-            depth=depth_win.reshape(h, w),
+            linear=Deferred(linear),
+            depth=Deferred(depth_win),
             primitive=self.primitive.reshape(h, w),
             draw_offsets=draw_offsets,
             renderer=renderer,
@@ -381,6 +393,19 @@ def take_rows(a: np.ndarray, idx: np.ndarray) -> np.ndarray:
     if a.ndim == 2 and not a.flags.c_contiguous and a.T.flags.c_contiguous:
         return np.take(a.T, idx, axis=1).T
     return np.take(a, idx, axis=0)
+
+
+def filled_rows(row: np.ndarray, n: int) -> np.ndarray:
+    """``(n, K)`` copies of the ``(K,)`` ``row``, made by copying ever longer runs of rows
+    (``np.tile`` writes them element by element, several times slower)."""
+    out = np.empty((n, row.size), row.dtype)
+    out[:1] = row
+    done = 1
+    while done < n:
+        k = min(done, n - done)
+        out[done:done + k] = out[:k]
+        done += k
+    return out
 
 
 def write_rows(dest: np.ndarray, idx: np.ndarray, rows: np.ndarray) -> None:

@@ -223,6 +223,19 @@ class Triangles:
     def __len__(self):
         return self.tri.shape[0]
 
+    @classmethod
+    def concatenate(cls, blocks: list[Triangles]) -> Triangles:
+        """The triangles of ``blocks``, in order (``tri``, ``x`` and ``y`` stay transposed views
+        of corner-major rows)."""
+        if len(blocks) == 1:
+            return blocks[0]
+        if not blocks:
+            empty = np.zeros((3, 0), np.int64)
+            return cls(empty.T, empty[0], empty.T, empty.T, empty[0], np.zeros((0, 4), np.int64))
+        tri, x, y = (np.concatenate([getattr(b, k).T for b in blocks], axis=1).T for k in ("tri", "x", "y"))
+        seq, area2, bbox = (np.concatenate([getattr(b, k) for b in blocks]) for k in ("seq", "area2", "bbox"))
+        return cls(tri, seq, x, y, area2, bbox)
+
 
 def doubled_area(x: np.ndarray, y: np.ndarray) -> np.ndarray:
     """``(T, 3) int64`` corners -> ``(T,) int64`` doubled signed area (image orientation)."""
@@ -265,6 +278,11 @@ def select(keep: np.ndarray, *arrays: np.ndarray) -> list[np.ndarray]:
     return [np.take(a, idx, axis=-1) for a in arrays]
 
 
+#: Triangles set up at a time once the first box test has narrowed them (as the rasterizer's
+#: chunks: a block's arrays stay in the processor's caches and in memory already mapped).
+SETUP_BLOCK = 1 << 15
+
+
 def setup_triangles(win: WindowVertices, tri: np.ndarray, seq: np.ndarray, cull_back_faces: bool,
                     width: int, height: int) -> Triangles:
     """Facing, culling and bounding boxes for ``(T, 3) int64`` triangles.
@@ -283,7 +301,17 @@ def setup_triangles(win: WindowVertices, tri: np.ndarray, seq: np.ndarray, cull_
     if not win.valid.all():
         keep &= np.take(win.valid, corner).all(axis=0)
     corner, x0, x1, seq = select(keep, corner, x0, x1, seq)
+    if corner.size >= win.valid.size:
+        win.y_fix  # (more corners than vertices: snap every vertex once, not each block's corners)
+    blocks = [_set_up_block(win, *(a[..., lo:lo + SETUP_BLOCK] for a in (corner, x0, x1, seq)), cull_back_faces, height)
+              for lo in range(0, corner.shape[1], SETUP_BLOCK)]
+    return Triangles.concatenate(blocks)
 
+
+def _set_up_block(win: WindowVertices, corner: np.ndarray, x0: np.ndarray, x1: np.ndarray, seq: np.ndarray,
+                  cull_back_faces: bool, height: int) -> Triangles:
+    """:func:`setup_triangles` from the box test along y on, for ``(3, T)`` corners whose
+    ``x0 .. x1`` (``(T,) int64``) hold a pixel centre."""
     y = win.at("y_fix", corner)
     y0, y1 = centre_range(y.min(axis=0), y.max(axis=0), height)
     corner, y, x0, x1, y0, y1, seq = select(y0 <= y1, corner, y, x0, x1, y0, y1, seq)
