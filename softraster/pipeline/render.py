@@ -9,7 +9,7 @@ import os
 from collections import deque
 from concurrent.futures import ThreadPoolExecutor
 from contextlib import nullcontext
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from time import perf_counter
 from typing import Callable, Iterable, Iterator
 
@@ -155,6 +155,9 @@ class DrawGeometry:
     tri : (T, 3) int64 -- triangles to set up, indices into ``win``
     seq : (T,) int64 -- their submission indices (pieces of a clipped triangle share one)
     clipped : (T,) bool -- the triangle is a piece that clipping made
+    varyings_per_vertex : whether :meth:`corner_varyings` evaluates the vertex shader once per
+        vertex (and keeps the result for the draw's next blocks) or once per corner; ``None``:
+        whichever is fewer for the triangles asked about
     """
 
     win: setup.WindowVertices
@@ -163,6 +166,13 @@ class DrawGeometry:
     clipped: np.ndarray
     vs: vertex.VertexOut
     clip_varyings: np.ndarray  # (N - V, 6) float32, varyings of the vertices clipping made
+    varyings_per_vertex: bool | None = None
+    _vertex_varying_rows: np.ndarray | None = field(default=None, repr=False)
+
+    @property
+    def n_vertices(self) -> int:
+        """The draw's own vertices and those clipping made."""
+        return self.vs.pos_clip.shape[0] + self.clip_varyings.shape[0]
 
     def varyings_at(self, idx: np.ndarray) -> np.ndarray:
         """``(..., 6) float32`` v2fColor, v2fNormal of vertices ``idx`` (any int array shape)."""
@@ -187,13 +197,16 @@ class DrawGeometry:
 
         The vertex shader is a pure function of its vertex, so these are the same bits however
         they are evaluated: once per corner, or once per vertex and then gathered, whichever
-        is fewer (a distant mesh keeps few of its triangles, a near one shares its vertices).
+        is fewer (a distant mesh keeps few of its triangles, a near one shares its vertices;
+        :attr:`varyings_per_vertex`).
         """
-        n_vertices = self.vs.pos_clip.shape[0] + self.clip_varyings.shape[0]
         corner = tri.T  # (3, T)
-        if n_vertices < tri.size:
-            return np.take(self.varying_rows_at(np.arange(n_vertices)), corner, axis=1)
-        return self.varying_rows_at(corner.ravel()).reshape(6, 3, -1)
+        per_vertex = self.n_vertices < tri.size if self.varyings_per_vertex is None else self.varyings_per_vertex
+        if not per_vertex:
+            return self.varying_rows_at(corner.ravel()).reshape(6, 3, -1)
+        if self._vertex_varying_rows is None:
+            self._vertex_varying_rows = self.varying_rows_at(np.arange(self.n_vertices))
+        return np.take(self._vertex_varying_rows, corner, axis=1)
 
 
 @dataclass
@@ -313,9 +326,11 @@ def draw_bounds(scene: Scene) -> list:
 
 
 def set_up_draw(scene: Scene, draw: Draw, first_seq: int, variant: Variant = REFERENCE, timer=NO_TIMER,
-                mesh_once: MeshOnce | None = None) -> tuple[DrawGeometry, setup.Triangles] | None:
-    """Stages 1-3 of one draw up to its set-up triangles: ``(geom, tris)``, or ``None`` when
-    the draw covers no pixel centre (``mesh_once``: :class:`MeshOnce` of its mesh, if known)."""
+                mesh_once: MeshOnce | None = None) -> tuple[DrawGeometry, list[Callable[[], setup.Triangles]]] | None:
+    """Stages 1-3 of one draw up to its blocks of triangles to set up (``(geom, blocks)``:
+    :func:`setup.triangle_blocks`, each call giving a block's set-up triangles), or ``None``
+    when the draw lies outside the frustum (``mesh_once``: :class:`MeshOnce` of its mesh, if
+    known)."""
     uniforms = scene.uniforms(draw)  # (once: the frustum test and the vertex shader both read them)
     with timer("clip and setup"):
         if draw_outside_frustum(scene, draw, False if mesh_once is None else mesh_once.bounds,
@@ -323,10 +338,12 @@ def set_up_draw(scene: Scene, draw: Draw, first_seq: int, variant: Variant = REF
             return None
     geom = draw_geometry(scene, draw, first_seq, timer, variant, mesh_once, uniforms)
 
-    # 3. (cont.) facing, culling, bounding boxes
+    # 3. (cont.) facing, culling, bounding boxes: the box test along x here, the rest block by block
     with timer("clip and setup"):
-        tris = setup.setup_triangles(geom.win, geom.tri, geom.seq, scene.cull_back_faces, scene.width, scene.height)
-    return (geom, tris) if len(tris) else None
+        blocks, n_triangles = setup.triangle_blocks(geom.win, geom.tri, geom.seq, scene.cull_back_faces, scene.width,
+                                                    scene.height)
+    geom.varyings_per_vertex = geom.n_vertices < 3 * n_triangles  # (for all the draw's blocks at once)
+    return geom, blocks
 
 
 def draw_fragments(scene: Scene, draw: Draw, geom: DrawGeometry, tris: setup.Triangles, fb: FrameBuffers,
@@ -454,15 +471,24 @@ def render_numpy(scene: Scene, progress=None, timer=None, variant: Variant | Non
         with (mesh_timer := own_timer())("vertex"):
             return MeshOnce.of(mesh), mesh_timer
 
-    def set_up(i: int):  # on a worker thread: stages 1-3 of draw i
+    def set_up_block(block):  # on a worker thread: one block of a draw's triangles
+        with (block_timer := own_timer())("clip and setup"):
+            return block(), block_timer
+
+    def set_up(i: int):  # on a worker thread: stages 1-3 of draw i, its blocks handed on to the pool
         draw, draw_timer = scene.draws[i], own_timer()
         once, _ = meshes[id(draw.mesh)].result()
-        return set_up_draw(scene, draw, int(offsets[i]), variant, draw_timer, once), draw_timer
+        geom_blocks = set_up_draw(scene, draw, int(offsets[i]), variant, draw_timer, once)
+        if geom_blocks is None:
+            return None, draw_timer
+        geom, blocks = geom_blocks
+        return (geom, [pool.submit(set_up_block, block) for block in blocks]), draw_timer
 
-    # Worker threads set up the next draws while this thread draws the fragments of the
-    # current one (NumPy lets go of the GIL inside its loops, so they run at once). The
-    # image cannot depend on it: each set-up is a function of its draw alone, and fragments
-    # reach the frame buffers here, one draw after another in submission order.
+    # Worker threads set up the next draws, and the next blocks of one draw's triangles, while
+    # this thread draws the fragments of the current block (NumPy lets go of the GIL inside
+    # its loops, so they run at once). The image cannot depend on it: each set-up is a
+    # function of its draw or block alone, and fragments reach the frame buffers here, block
+    # after block and draw after draw, in submission order.
     with ThreadPoolExecutor(SET_UP_THREADS) as pool:
         meshes = {}  # id(mesh) -> MeshOnce(mesh), made once: the roll draws one mesh 400 times
         for draw in scene.draws:
@@ -470,10 +496,13 @@ def render_numpy(scene: Scene, progress=None, timer=None, variant: Variant | Non
                 meshes[id(draw.mesh)] = pool.submit(mesh_once, draw.mesh)
         set_ups = _in_order(pool, set_up, len(scene.draws), 2 * SET_UP_THREADS)
         fb = FrameBuffers(scene, variant)  # (cleared while the first draws are set up)
-        for i, (set_up_i, draw_timer) in enumerate(set_ups):
+        for i, (geom_blocks, draw_timer) in enumerate(set_ups):
             timer.add(draw_timer)
-            if set_up_i is not None:
-                draw_fragments(scene, scene.draws[i], *set_up_i, fb, timer)
+            for block in [] if geom_blocks is None else geom_blocks[1]:
+                tris, block_timer = block.result()
+                timer.add(block_timer)
+                if len(tris):
+                    draw_fragments(scene, scene.draws[i], geom_blocks[0], tris, fb, timer)
             if progress is not None:
                 progress(i + 1, len(scene.draws))
     for once in meshes.values():

@@ -15,6 +15,7 @@ Flipping y flips orientation: a triangle that is counter-clockwise in GL's windo
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import partial
 from typing import Callable
 
 import numpy as np
@@ -293,6 +294,17 @@ def setup_triangles(win: WindowVertices, tri: np.ndarray, seq: np.ndarray, cull_
     get two corners swapped so that every edge function is positive inside (facing plays no
     further part: the seed's shaders do not read ``gl_FrontFacing``).
     """
+    blocks, _ = triangle_blocks(win, tri, seq, cull_back_faces, width, height)
+    return Triangles.concatenate([block() for block in blocks])
+
+
+def triangle_blocks(win: WindowVertices, tri: np.ndarray, seq: np.ndarray, cull_back_faces: bool,
+                    width: int, height: int) -> tuple[list[Callable[[], Triangles]], int]:
+    """:func:`setup_triangles` in pieces: the box test along x here, on all triangles; then
+    one call per block of at most :data:`SETUP_BLOCK` of the triangles it kept, in order,
+    each returning those of its block that :func:`setup_triangles` keeps. Each block is a
+    function of its own triangles alone, so blocks may be set up on any thread. Returns the
+    calls and how many triangles they hold in all."""
     # Corner-major (3, T) arrays: row k holds corner k of every triangle, so that each test
     # reads contiguous rows. Each is gathered once and narrowed with the triangles it keeps.
     corner = np.ascontiguousarray(tri.T)
@@ -303,9 +315,9 @@ def setup_triangles(win: WindowVertices, tri: np.ndarray, seq: np.ndarray, cull_
     corner, x0, x1, seq = select(keep, corner, x0, x1, seq)
     if corner.size >= win.valid.size:
         win.y_fix  # (more corners than vertices: snap every vertex once, not each block's corners)
-    blocks = [_set_up_block(win, *(a[..., lo:lo + SETUP_BLOCK] for a in (corner, x0, x1, seq)), cull_back_faces, height)
-              for lo in range(0, corner.shape[1], SETUP_BLOCK)]
-    return Triangles.concatenate(blocks)
+    blocks = [partial(_set_up_block, win, *(a[..., lo:lo + SETUP_BLOCK] for a in (corner, x0, x1, seq)), cull_back_faces,
+                      height) for lo in range(0, corner.shape[1], SETUP_BLOCK)]
+    return blocks, corner.shape[1]
 
 
 def _set_up_block(win: WindowVertices, corner: np.ndarray, x0: np.ndarray, x1: np.ndarray, seq: np.ndarray,
