@@ -70,6 +70,7 @@ from ..pipeline.depth import SEQ_BITS, SEQ_LIMIT
 from ..pipeline.raster import DEPTH_MAX
 from ..pipeline.setup import HALF, ONE, SUBPIXEL_BITS
 from . import NUMBA_LOOP_PASSES_NOTE
+from .numba_cache import key_on_dependencies
 
 #: Flags of one vertex (:func:`vertex_flags`): bits 0-5 outside clip plane ``p``
 #: (``clip.clip_planes`` order: near, far, left, right, bottom, top), as ``clip.outcodes``.
@@ -333,6 +334,25 @@ def _classify_slow(i0, i1, i2, v_first, px, py, pz, m, view):
     return _REJECT  # inside, but a corner is invalid in window space: setup drops it
 
 
+@njit(cache=True, inline="always")
+def _box_empty(k0, k1, k2):
+    """Whether ``setup.pixel_bbox`` of a triangle is empty, from its corners' keys: it is empty
+    in x (or y) iff their kx (ky) are equal and even (see the module docstring)."""
+    d = (k0 ^ k1) | (k0 ^ k2) | (k0 & _KEY_ODD)
+    return (d & _KEY_LOW) == 0 or (d >> _KEY_SHIFT) == 0
+
+
+@njit(cache=True, inline="always")
+def _facing(t, p0, p1, p2, cull_back_faces):
+    """``setup.setup_triangles``' facing and culling of triangle ``t`` (its corners' ``xy``
+    words, all ok): ``(kept, record)``, the record ``~t`` for a front face (y points down: a
+    negative area; corners 1 and 2 to be swapped), ``t`` for a back face that is kept."""
+    area2 = _doubled_area((p0 << 32) >> 32, p0 >> 32, (p1 << 32) >> 32, p1 >> 32, (p2 << 32) >> 32, p2 >> 32)
+    if area2 < 0:
+        return True, ~t
+    return not cull_back_faces and area2 != 0, t
+
+
 @njit(cache=True, error_model="numpy")
 def _setup_range(idx, n, t_first, v_first, xy, key, px, py, pz, m, view, cull_back_faces, out, crossing):
     """:func:`setup_triangles` on ``n`` triangles of one draw, ``t_first ..``.
@@ -347,10 +367,7 @@ def _setup_range(idx, n, t_first, v_first, xy, key, px, py, pz, m, view, cull_ba
     n_cross = 0
     for k in range(n):
         i0, i1, i2 = idx[3 * k], idx[3 * k + 1], idx[3 * k + 2]  # primitive assembly
-        # setup.pixel_bbox is empty in x (or y) iff the corners' kx (ky) are equal and even
-        k0, k1, k2 = key[i0], key[i1], key[i2]
-        d = (k0 ^ k1) | (k0 ^ k2) | (k0 & _KEY_ODD)
-        if (d & _KEY_LOW) == 0 or (d >> _KEY_SHIFT) == 0:
+        if _box_empty(key[i0], key[i1], key[i2]):
             continue
         p0, p1, p2 = xy[i0], xy[i1], xy[i2]
         if p0 == NOT_OK or p1 == NOT_OK or p2 == NOT_OK:
@@ -358,15 +375,40 @@ def _setup_range(idx, n, t_first, v_first, xy, key, px, py, pz, m, view, cull_ba
                 crossing[n_cross] = t_first + k
                 n_cross += 1
             continue
-        area2 = _doubled_area((p0 << 32) >> 32, p0 >> 32, (p1 << 32) >> 32, p1 >> 32, (p2 << 32) >> 32, p2 >> 32)
-        # facing and culling (y points down: front faces have negative area)
-        if area2 < 0:
-            out[n_out] = ~(t_first + k)  # a front face: corners 1 and 2 to be swapped
-            n_out += 1
-        elif not cull_back_faces and area2 != 0:
-            out[n_out] = t_first + k
-            n_out += 1
+        kept, out[n_out] = _facing(t_first + k, p0, p1, p2, cull_back_faces)  # (the next kept one overwrites a
+        n_out += kept  # record that is not kept)
     return n_out, n_cross
+
+
+@njit(cache=True, error_model="numpy")
+def _setup_pair(idx, n, xy_a, key_a, m_a, out_a, crossing_a, xy_b, key_b, m_b, out_b, crossing_b, px, py, pz, view,
+                cull_back_faces):
+    """:func:`_setup_range` of all the triangles of two draws ``a`` and ``b`` of one mesh, in
+    one pass over the index buffer (which the draws share: it is read from memory once for
+    both, some 13 % faster). Returns the numbers of kept and crossing triangles of ``a``,
+    then of ``b``. (The two draws' tests are written out, as in :func:`_setup_range`.)"""
+    n_out_a = n_cross_a = n_out_b = n_cross_b = 0
+    for k in range(n):
+        i0, i1, i2 = idx[3 * k], idx[3 * k + 1], idx[3 * k + 2]  # primitive assembly
+        if not _box_empty(key_a[i0], key_a[i1], key_a[i2]):
+            p0, p1, p2 = xy_a[i0], xy_a[i1], xy_a[i2]
+            if p0 == NOT_OK or p1 == NOT_OK or p2 == NOT_OK:
+                if _classify_slow(i0, i1, i2, 0, px, py, pz, m_a, view) == _CROSSING:
+                    crossing_a[n_cross_a] = k
+                    n_cross_a += 1
+            else:
+                kept, out_a[n_out_a] = _facing(k, p0, p1, p2, cull_back_faces)
+                n_out_a += kept
+        if not _box_empty(key_b[i0], key_b[i1], key_b[i2]):
+            p0, p1, p2 = xy_b[i0], xy_b[i1], xy_b[i2]
+            if p0 == NOT_OK or p1 == NOT_OK or p2 == NOT_OK:
+                if _classify_slow(i0, i1, i2, 0, px, py, pz, m_b, view) == _CROSSING:
+                    crossing_b[n_cross_b] = k
+                    n_cross_b += 1
+            else:
+                kept, out_b[n_out_b] = _facing(k, p0, p1, p2, cull_back_faces)
+                n_out_b += kept
+    return n_out_a, n_cross_a, n_out_b, n_cross_b
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
@@ -404,6 +446,32 @@ def setup_triangles(lo_item, hi_item, indices, n_tri, xy, key, px, py, pz, mats,
                                       mats[b], view, cull_back_faces, rec[r + lo:r + hi], crossing[r + lo:r + hi])
         rec_count[b, c] = n_out
         crossing_count[b, c] = n_cross
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def draw_stages(lo_item, hi_item, indices, n_tri, px, py, pz, mats, view, width, height, cull_back_faces, xy, key, rec,
+                rec_count, crossing, crossing_count):
+    """:func:`vertex_stage`, then :func:`setup_triangles`, of whole draws of a batch: work item
+    ``i`` is draws ``2 i`` and ``2 i + 1`` (the last one alone if ``B`` is odd), their
+    triangles set up in one pass (:func:`_setup_pair`). The same outputs as the two kernels
+    (``rec_count`` and ``crossing_count`` are ``(B, 1)``); the setup reads the draws' keys
+    while they are still in this core's cache, and no thread waits for the others between
+    the stages."""
+    n_vert, n_draws = px.shape[0], mats.shape[0]
+    for item in range(lo_item, hi_item):
+        a, b = 2 * item, min(2 * item + 1, n_draws - 1)
+        for d in range(a, b + 1):
+            _vertex_range(px, py, pz, mats[d], view, width, height, xy[d * n_vert:(d + 1) * n_vert],
+                          key[d * n_vert:(d + 1) * n_vert])
+        va, vb, ta, tb = a * n_vert, b * n_vert, a * n_tri, b * n_tri
+        if b > a:
+            rec_count[a, 0], crossing_count[a, 0], rec_count[b, 0], crossing_count[b, 0] = _setup_pair(
+                indices, n_tri, xy[va:], key[va:], mats[a], rec[ta:ta + n_tri], crossing[ta:ta + n_tri], xy[vb:],
+                key[vb:], mats[b], rec[tb:tb + n_tri], crossing[tb:tb + n_tri], px, py, pz, view, cull_back_faces)
+        else:
+            rec_count[a, 0], crossing_count[a, 0] = _setup_range(indices, n_tri, 0, 0, xy[va:], key[va:], px, py, pz,
+                                                                 mats[a], view, cull_back_faces, rec[ta:ta + n_tri],
+                                                                 crossing[ta:ta + n_tri])
 
 
 @njit(cache=True)
@@ -675,12 +743,56 @@ def fragment_colour(q0, q1, q2, v0, v1, v2, lit, light_dir, diffuse, ambient):
             clamp01((ambient[2] + n_dot_l * diffuse[2]) * cb))
 
 
+#: Pixels shaded together by :func:`shade_pixels` (:func:`_shade_run`), at most.
+SHADE_BLOCK = 64
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _run_fragment(pix, width, inv_width, a0, b0, c0, a1, b1, c1, a2, b2, c2, area2, iw0, iw1, iw2, v0, v1, v2, lit,
+                  light_dir, diffuse, ambient):
+    """The clamped colour of pixel ``pix`` (int64) of a triangle (its edges ``a, b, c``, its
+    doubled area, its corners' ``1/w`` and varyings): twin of ``raster.barycentrics``, then
+    :func:`fragment_colour`. Without branches: the pixel's row is ``pix * (1 / width)``
+    rounded down, corrected by one where the product rounded across an integer."""
+    row = np.int64(np.float64(pix) * inv_width)
+    rest = pix - row * width
+    row += np.int64(rest >= width) - np.int64(rest < 0)
+    cx, cy = (pix - row * width) * ONE + HALF, row * ONE + HALF
+    # raster.barycentrics, then shade.perspective_weights: q = f32(b) * (1/w)
+    q0 = np.float32(np.float64(a0 * cx + b0 * cy + c0) / area2) * iw0
+    q1 = np.float32(np.float64(a1 * cx + b1 * cy + c1) / area2) * iw1
+    q2 = np.float32(np.float64(a2 * cx + b2 * cy + c2) / area2) * iw2
+    return fragment_colour(q0, q1, q2, v0, v1, v2, lit, light_dir, diffuse, ambient)
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _shade_run(pixels, width, a0, b0, c0, a1, b1, c1, a2, b2, c2, area2, iw0, iw1, iw2, v0, v1, v2, lit, light_dir,
+               diffuse, ambient, out):
+    """The clamped colours of ``pixels`` ((n,) int32, ``n <= SHADE_BLOCK``), all held by one
+    triangle (see :func:`_run_fragment`), into ``out[:, :n]`` ((3, SHADE_BLOCK) float32):
+    one loop per shader, without branches, which the compiler vectorises (the divisions and
+    the square root dominate)."""
+    inv_width = 1.0 / width
+    if lit:
+        for k in range(pixels.shape[0]):
+            out[0, k], out[1, k], out[2, k] = _run_fragment(
+                np.int64(pixels[k]), width, inv_width, a0, b0, c0, a1, b1, c1, a2, b2, c2, area2, iw0, iw1, iw2, v0,
+                v1, v2, True, light_dir, diffuse, ambient)
+    else:
+        for k in range(pixels.shape[0]):
+            out[0, k], out[1, k], out[2, k] = _run_fragment(
+                np.int64(pixels[k]), width, inv_width, a0, b0, c0, a1, b1, c1, a2, b2, c2, area2, iw0, iw1, iw2, v0,
+                v1, v2, False, light_dir, diffuse, ambient)
+
+
 @njit(cache=True, nogil=True, parallel=_LOOP_PASSES, error_model="numpy")
 def shade_pixels(lo_group, hi_group, indices, n_tri, xy, rec, pieces, winner, won, won_start, won_count, px, py, pz, mats,
                  extra_depth, first_seq, width, colors, normals, nms, extra_var, lit, light_dir, diffuse, ambient,
                  linear, primitive):
-    """Shade the pixels a batch won, each with the triangle that holds it (the corners of the
-    previous pixel's triangle are kept: neighbours mostly share one).
+    """Shade the pixels a batch won, each with the triangle that holds it: runs of pixels
+    that follow each other in ``won`` held by one triangle (a triangle's pixels, in raster
+    order) are shaded together, :data:`SHADE_BLOCK` at most (:func:`_shade_run`); the
+    corners of the previous run's triangle are kept (a run ends at a block's end too).
 
     Twin of ``raster.barycentrics``, then :func:`fragment_colour`, followed by the
     reference's writes ``fb.linear[pix] = ...`` and ``fb.primitive[pix] = seq``. The fragment
@@ -697,17 +809,17 @@ def shade_pixels(lo_group, hi_group, indices, n_tri, xy, rec, pieces, winner, wo
     n_batch_vert = n_batch * n_vert
     n_mesh_rec = n_batch * n_tri
     zero = np.float32(0.0)
+    out = np.empty((3, SHADE_BLOCK), np.float32)
     for g in range(lo_group, hi_group):
-        # the winning record's corners, as of the last pixel (neighbours mostly share one)
+        # the winning record's corners and edges, as of the last run
         held = np.int64(-1)
-        b = t = xa = ya = xb = yb = xc = yc = np.int64(0)
+        b = seq = a0 = b0 = c0 = a1 = b1 = c1 = a2 = b2 = c2 = np.int64(0)
         area2 = 0.0
         iw0 = iw1 = iw2 = zero
         v0 = v1 = v2 = (zero, zero, zero, zero, zero, zero)
-        row = row_start = np.int64(0)  # the row of the last pixel, and its first pixel
-        for j in range(won_start[g], won_start[g] + won_count[g]):
-            pix = won[j]
-            s = np.int64(winner[pix])
+        j, end = won_start[g], won_start[g] + won_count[g]
+        while j < end:
+            s = np.int64(winner[won[j]])
             if s != held:
                 held = s
                 i0, i1, i2, b, t = _record(s, n_mesh_rec, n_tri, rec, indices, n_vert, pieces)
@@ -716,26 +828,36 @@ def shade_pixels(lo_group, hi_group, indices, n_tri, xy, rec, pieces, winner, wo
                 xb, yb = (p1 << 32) >> 32, p1 >> 32
                 xc, yc = (p2 << 32) >> 32, p2 >> 32
                 area2 = np.float64(_doubled_area(xa, ya, xb, yb, xc, yc))
+                a0, b0, c0, _ = _edge(xb, yb, xc, yc)
+                a1, b1, c1, _ = _edge(xc, yc, xa, ya)
+                a2, b2, c2, _ = _edge(xa, ya, xb, yb)
                 iw0 = window_depth(i0, b, n_vert, px, py, pz, mats, extra_depth)[1]
                 iw1 = window_depth(i1, b, n_vert, px, py, pz, mats, extra_depth)[1]
                 iw2 = window_depth(i2, b, n_vert, px, py, pz, mats, extra_depth)[1]
                 v0 = _varyings(i0, n_vert, n_batch_vert, b, colors, normals, nms, extra_var)
                 v1 = _varyings(i1, n_vert, n_batch_vert, b, colors, normals, nms, extra_var)
                 v2 = _varyings(i2, n_vert, n_batch_vert, b, colors, normals, nms, extra_var)
-            if pix < row_start or pix >= row_start + width:  # (a new row: neighbours mostly share one)
-                row = np.int64(pix) // width
-                row_start = row * width
-            cx, cy = (pix - row_start) * ONE + HALF, row * ONE + HALF
-            # raster.barycentrics, then shade.perspective_weights: q = f32(b) * (1/w)
-            a, bb_, c, _ = _edge(xb, yb, xc, yc)
-            q0 = np.float32(np.float64(a * cx + bb_ * cy + c) / area2) * iw0
-            a, bb_, c, _ = _edge(xc, yc, xa, ya)
-            q1 = np.float32(np.float64(a * cx + bb_ * cy + c) / area2) * iw1
-            a, bb_, c, _ = _edge(xa, ya, xb, yb)
-            q2 = np.float32(np.float64(a * cx + bb_ * cy + c) / area2) * iw2
-            linear[pix, 0], linear[pix, 1], linear[pix, 2] = fragment_colour(q0, q1, q2, v0, v1, v2, lit[b], light_dir,
-                                                                             diffuse, ambient)
-            primitive[pix] = first_seq[b] + t
+                seq = first_seq[b] + t
+            n = 1
+            n_max = min(SHADE_BLOCK, end - j)
+            while n < n_max and winner[won[j + n]] == s:
+                n += 1
+            if n == 1:  # (the rule on dense meshes: not worth a vector loop's set-up)
+                pix = np.int64(won[j])
+                linear[pix, 0], linear[pix, 1], linear[pix, 2] = _run_fragment(
+                    pix, width, 1.0 / width, a0, b0, c0, a1, b1, c1, a2, b2, c2, area2, iw0, iw1, iw2, v0, v1, v2,
+                    lit[b], light_dir, diffuse, ambient)
+                primitive[pix] = seq
+                j += 1
+                continue
+            run = won[j:j + n]
+            _shade_run(run, width, a0, b0, c0, a1, b1, c1, a2, b2, c2, area2, iw0, iw1, iw2, v0, v1, v2, lit[b],
+                       light_dir, diffuse, ambient, out)
+            for k in range(n):
+                pix = run[k]
+                linear[pix, 0], linear[pix, 1], linear[pix, 2] = out[0, k], out[1, k], out[2, k]
+                primitive[pix] = seq
+            j += n
 
 
 # ---- output --------------------------------------------------------------------------------
@@ -795,5 +917,10 @@ def finish_pixels(lo, hi, pixels, linear, linear_bits, primitive, key, stamp, sr
 
 
 #: The kernels the backend calls on every render (and :func:`setup_pieces`, when a triangle is
-#: clipped); the others are compiled into them.
-KERNELS = (vertex_stage, setup_triangles, rasterize, shade_pixels, finish_pixels)
+#: clipped, :data:`SPLIT_KERNELS` for batches of few draws on several threads); the others are
+#: compiled into them.
+KERNELS = (draw_stages, rasterize, shade_pixels, finish_pixels)
+SPLIT_KERNELS = (vertex_stage, setup_triangles)
+
+# each kernel's disk cache follows the helpers and constants it is compiled from, in any module
+key_on_dependencies(globals())

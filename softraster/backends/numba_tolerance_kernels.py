@@ -23,6 +23,7 @@ from numba import njit
 
 from ..pipeline.setup import HALF, ONE, SUBPIXEL_BITS
 from .numba_kernels import _doubled_area, _edge, np_maximum
+from .numba_cache import key_on_dependencies
 
 #: flag bits of :func:`uncertain_triangles`' ``flags``
 FRONT, SURE_FACING, WIDE = 1, 2, 4
@@ -99,8 +100,10 @@ def uncertain_triangles(x_fix, y_fix, valid, tri, clipped, width, height, cull_b
     reach_out = np.int64(np.ceil(3 * delta_out))
     w_fix, h_fix = width * ONE, height * ONE
     back = np.empty(3 * n_tri, np.uint64)  # reversed edges of the kept triangles of sure facing
-    n_back = 0
-    n = 0
+    # (int64 from the start: a literal 0 would have Numba type, and compile, shared_edges once
+    # more for the literal while it infers the loop's types)
+    n_back = np.int64(0)
+    n = np.int64(0)
     for t in range(n_tri):
         i0, i1, i2 = tri[t, 0], tri[t, 1], tri[t, 2]
         if not (valid[i0] and valid[i1] and valid[i2]):
@@ -421,3 +424,6 @@ def finish_bounds(lo_item, hi_item, slot, span_lo, span_hi, reason, n_sure, dept
 
 KERNELS = (uncertain_triangles, tolerant_fragments, used_corners, pass1_blockers, resolve_pairs, candidates,
            pass2_accumulate, finish_bounds)
+
+# each kernel's disk cache follows the helpers and constants it is compiled from, in any module
+key_on_dependencies(globals())
