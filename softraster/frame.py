@@ -117,6 +117,11 @@ class Frame:
 
         return save_png(path, self.color, overwrite=overwrite)
 
+    def __getstate__(self) -> dict:
+        """Pickled with every array made (a :class:`Deferred`'s maker need not pickle: a batch's
+        worker processes send their frames back)."""
+        return {k: v.make() if isinstance(v, Deferred) else v for k, v in self.__dict__.items()}
+
     def __repr__(self) -> str:
         """Size, renderer and counts, never the arrays."""
         draws = len(self.draw_offsets) - 1

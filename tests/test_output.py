@@ -97,3 +97,22 @@ def test_rendered_colours_are_clamped_then_encoded(srgb):
     half = 188 if srgb else 128  # 255 * srgb(0.5) = 187.516; 255 * 0.5 = 127.5 -> 128
     np.testing.assert_array_equal(frame.color[inside], np.tile([255, 0, half], (6, 1)))
     np.testing.assert_array_equal(frame.linear[inside], np.tile(np.array([1.0, 0.0, 0.5], F32), (6, 1)))
+
+
+def test_srgb_buckets_give_the_search_answer_at_every_bucket_edge_and_threshold():
+    """The sRGB encoder's bucket lookup (``output.srgb_buckets``) against the plain search
+    among the thresholds: both ends of every bucket of float32 values in [0, 1], the float32
+    values next to every threshold, and -0.0."""
+    one = int(F32(1.0).view(np.uint32))
+    starts = np.arange(0, one + 1, 1 << output.BUCKET_SHIFT, dtype=np.uint32)
+    ends = np.minimum(starts + np.uint32((1 << output.BUCKET_SHIFT) - 1), np.uint32(one))
+    near = output.SRGB_THRESHOLDS.astype(F32)[:, None]
+    steps = [near]
+    up, down = near, near
+    for _ in range(4):
+        up, down = np.nextafter(up, F32(2)), np.nextafter(down, F32(-1))
+        steps += [up, down]
+    c = np.concatenate([starts.view(F32), ends.view(F32), np.concatenate(steps, axis=1).ravel(), [F32(-0.0)]])
+    want = np.searchsorted(output.SRGB_THRESHOLDS, c.astype(np.float64), side="right").astype(np.uint8)
+    np.testing.assert_array_equal(output.encode(c, True), want)
+    assert np.unique(want).size == 256  # every code is reached

@@ -112,3 +112,16 @@ def test_a_deferred_frame_array_is_made_once_when_first_read():
     with pytest.raises(NoPrimitiveIdsError):  # a deferred None is None
         frame.covered
     assert [f.name for f in dataclasses.fields(Frame)][:5] == ["color", "linear", "depth", "primitive", "draw_offsets"]
+
+
+@pytest.mark.parametrize("backend", ["numpy", "numba"])
+def test_a_frame_pickles_with_the_arrays_it_makes_when_read(scene, backend):
+    """Both backends hand ``linear`` and ``depth`` over as ``Deferred``; a pickled frame (a
+    batch's worker process sends it back) carries them made, equal to the original's."""
+    import pickle
+
+    frame = sr.render(scene, backend)
+    back = pickle.loads(pickle.dumps(frame))
+    for name in ("color", "linear", "depth", "primitive"):
+        assert_array_equal(getattr(back, name), getattr(frame, name), err_msg=name)
+    assert back.draw_offsets.tolist() == frame.draw_offsets.tolist() and back.renderer == frame.renderer

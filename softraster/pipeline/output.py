@@ -3,8 +3,9 @@
 The sRGB encoder is the exact formula (``12.92 c`` below 0.0031308, else
 ``1.055 c^(1/2.4) - 0.055``), **exactly rounded**: rather than evaluating ``pow`` (whose
 last bit differs between libms), a float32 value is placed among the 255 linear values at
-which the exactly computed code crosses ``k + 1/2``. The thresholds are computed once in
-float64 from the inverse formula; the result is the same on every machine and backend.
+which the exactly computed code crosses ``k + 1/2`` (:func:`srgb_buckets` narrows it to two
+codes by its leading bits, one comparison picks between them). The thresholds are computed
+once in float64 from the inverse formula; the result is the same on every machine and backend.
 """
 
 from __future__ import annotations
@@ -28,6 +29,31 @@ def linear_to_srgb(c: np.ndarray) -> np.ndarray:
 
 #: ``(255,) float64``: code k+1 starts at linear value SRGB_THRESHOLDS[k].
 SRGB_THRESHOLDS = srgb_to_linear((np.arange(255) + 0.5) / 255.0)
+
+#: float32 values share a bucket of :func:`srgb_buckets` when their bit patterns do but for
+#: the last 16 bits (the sign, the exponent and 7 bits of the mantissa pick the bucket).
+BUCKET_SHIFT = 16
+
+
+def srgb_buckets(thresholds: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """A lookup with the answers of ``np.searchsorted(thresholds, c, side="right")`` for every
+    float32 ``c`` in [0, 1]: ``(first, bounds)``.
+
+    ``first`` ``(B,) uint8``: the answer for the smallest float32 of each bucket of
+    ``2**16`` consecutive bit patterns; ``bounds`` ``(T + 1,) float64``: the thresholds, then
+    +inf. No bucket holds more than one threshold (checked here), so the answer for ``c`` in
+    bucket ``b`` is ``first[b] + (bounds[first[b]] <= c)``: the same comparison.
+    """
+    bits = np.arange((int(np.float32(1.0).view(np.uint32)) >> BUCKET_SHIFT) + 1, dtype=np.uint32) << BUCKET_SHIFT
+    first = np.searchsorted(thresholds, bits.view(np.float32).astype(np.float64), side="right")
+    last_bits = bits | np.uint32((1 << BUCKET_SHIFT) - 1)
+    last = np.searchsorted(thresholds, last_bits.view(np.float32).astype(np.float64), side="right")
+    if (last - first).max() > 1 or thresholds.shape[0] > 255:
+        raise ValueError("srgb_buckets: a bucket of float32 values holds two thresholds")
+    return first.astype(np.uint8), np.append(thresholds.astype(np.float64), np.inf)
+
+
+_SRGB_FIRST, _SRGB_BOUNDS = srgb_buckets(SRGB_THRESHOLDS)
 
 
 def clamp01(linear: np.ndarray) -> np.ndarray:
@@ -63,6 +89,12 @@ def encode(linear: np.ndarray, srgb: bool, rounding: str = "nearest") -> np.ndar
         else:
             code = down if rounding == "down" else up
         return np.clip(code, 0, 255).astype(np.uint8)
+    if srgb and linear.dtype == F32:
+        # the code is the number of thresholds at or below the value: found by its bucket
+        # (srgb_buckets), then one comparison (as fast as a table, and as exact as the search)
+        bucket = (linear.view(np.uint32) & np.uint32(0x7FFFFFFF)) >> np.uint32(BUCKET_SHIFT)  # (-0.0: bucket 0)
+        first = np.take(_SRGB_FIRST, bucket)
+        return first + (np.take(_SRGB_BOUNDS, first) <= linear)
     if srgb:
         return np.searchsorted(SRGB_THRESHOLDS, linear, side="right").astype(np.uint8)
     return np.floor(linear.astype(np.float64) * 255.0 + 0.5).astype(np.uint8)

@@ -306,24 +306,26 @@ def triangle_blocks(win: WindowVertices, tri: np.ndarray, seq: np.ndarray, cull_
     function of its own triangles alone, so blocks may be set up on any thread. Returns the
     calls and how many triangles they hold in all."""
     # Corner-major (3, T) arrays: row k holds corner k of every triangle, so that each test
-    # reads contiguous rows. Each is gathered once and narrowed with the triangles it keeps.
+    # reads contiguous rows. Each block gathers its own triangles' entries.
     corner = np.ascontiguousarray(tri.T)
     x0, x1 = centre_range(*_x_fix_range(win, corner), width)
     keep = x0 <= x1
     if not win.valid.all():
         keep &= np.take(win.valid, corner).all(axis=0)
-    corner, x0, x1, seq = select(keep, corner, x0, x1, seq)
-    if corner.size >= win.valid.size:
+    kept = np.flatnonzero(keep)
+    if 3 * kept.size >= win.valid.size:
         win.y_fix  # (more corners than vertices: snap every vertex once, not each block's corners)
-    blocks = [partial(_set_up_block, win, *(a[..., lo:lo + SETUP_BLOCK] for a in (corner, x0, x1, seq)), cull_back_faces,
-                      height) for lo in range(0, corner.shape[1], SETUP_BLOCK)]
-    return blocks, corner.shape[1]
+    blocks = [partial(_set_up_block, win, kept[lo:lo + SETUP_BLOCK], corner, x0, x1, seq, cull_back_faces, height)
+              for lo in range(0, kept.size, SETUP_BLOCK)]
+    return blocks, kept.size
 
 
-def _set_up_block(win: WindowVertices, corner: np.ndarray, x0: np.ndarray, x1: np.ndarray, seq: np.ndarray,
-                  cull_back_faces: bool, height: int) -> Triangles:
-    """:func:`setup_triangles` from the box test along y on, for ``(3, T)`` corners whose
-    ``x0 .. x1`` (``(T,) int64``) hold a pixel centre."""
+def _set_up_block(win: WindowVertices, kept: np.ndarray, corner: np.ndarray, x0: np.ndarray, x1: np.ndarray,
+                  seq: np.ndarray, cull_back_faces: bool, height: int) -> Triangles:
+    """:func:`setup_triangles` from the box test along y on, for the triangles ``kept``
+    (``(K,) int64`` indices into the ``(3, T)`` corners, ``(T,)`` ``x0``, ``x1`` and ``seq``),
+    whose ``x0 .. x1`` hold a pixel centre."""
+    corner, x0, x1, seq = (np.take(a, kept, axis=-1) for a in (corner, x0, x1, seq))
     y = win.at("y_fix", corner)
     y0, y1 = centre_range(y.min(axis=0), y.max(axis=0), height)
     corner, y, x0, x1, y0, y1, seq = select(y0 <= y1, corner, y, x0, x1, y0, y1, seq)
