@@ -498,6 +498,28 @@ def test_progress_is_called_per_draw():
     assert calls == [(1, 2), (2, 2)]
 
 
+def test_position_columns_and_bounds_are_the_references():
+    """``K.position_columns``: the columns bit for bit, the box as ``render.mesh_bounds`` (NaN
+    in a column makes its bounds NaN; a zero's sign aside) on special values."""
+    from softraster.backends import numba_kernels as K
+    from softraster.pipeline import vertex
+    from softraster.pipeline.render import mesh_bounds
+
+    rng = np.random.default_rng(5)
+    special = np.array([0.0, -0.0, np.inf, -np.inf, np.nan, 1e-45, -3e38], F32)
+    for n in (3, 6, 999):
+        pos = rng.normal(size=(n, 3)).astype(F32)
+        if n > 3:
+            pos.reshape(-1)[rng.integers(0, pos.size, n // 2 + 1)] = rng.choice(special, n // 2 + 1)
+        mesh = SimpleMeshData(pos, np.zeros_like(pos), np.zeros_like(pos))
+        columns, lo, hi = np.empty((3, n), F32), np.empty(3, F32), np.empty(3, F32)
+        K.position_columns(mesh.positions, columns, lo, hi)
+        np.testing.assert_array_equal(columns.view(np.uint32), vertex.position_columns(pos).view(np.uint32))
+        ref_lo, ref_hi = mesh_bounds(mesh)
+        np.testing.assert_array_equal(lo, ref_lo)  # (NaN equals NaN here, and 0 equals -0)
+        np.testing.assert_array_equal(hi, ref_hi)
+
+
 def test_scalar_helpers_follow_numpy_on_special_values():
     from softraster.backends import numba_kernels as K
     from softraster.pipeline import output

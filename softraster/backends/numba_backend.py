@@ -48,7 +48,7 @@ from .. import vmlib
 from ..errors import SingularMatrixError
 from ..frame import Deferred, Frame
 from ..pipeline import clip, depth, output, setup, vertex
-from ..pipeline.render import NO_TIMER, draw_offsets, mesh_bounds
+from ..pipeline.render import NO_TIMER, draw_offsets
 from ..scene import Scene
 from . import numba_kernels as K
 
@@ -247,9 +247,11 @@ class _Scratch:
         if entry is None or entry[0] is not mesh:
             spare = self._spare.get(mesh.vertex_count)
             pos_columns = spare.pop() if spare else np.empty((3, mesh.vertex_count), F32)
-            np.copyto(pos_columns, mesh.positions.T)  # vertex.position_columns: each row contiguous
             indices = mesh.indices if mesh.is_indexed else _soup_indices(mesh.vertex_count)
-            bounds = mesh_bounds(mesh, pos_columns)  # (the box only decides which draws to skip)
+            bounds = None  # render.mesh_bounds (the box only decides which draws to skip)
+            if mesh.vertex_count:
+                bounds = np.empty(3, F32), np.empty(3, F32)
+                K.position_columns(mesh.positions, pos_columns, *bounds)  # each coordinate contiguous
             entry = self._meshes[id(mesh)] = (mesh, (*pos_columns, pos_columns), indices, bounds)
         return entry[1][:3], entry[2], entry[3]
 

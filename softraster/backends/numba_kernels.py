@@ -242,6 +242,31 @@ def vertex_stage(lo_item, hi_item, px, py, pz, mats, view, width, height, n_chun
                       key[base + lo:base + hi])
 
 
+@njit(cache=True, nogil=True)
+def position_columns(positions, columns, lo, hi):
+    """``columns[:] = positions.T`` (twin of ``vertex.position_columns``: ``(V, 3)`` float32
+    -> ``(3, V)``) and, in the same pass, ``lo`` / ``hi`` ``(3,) float32`` the columns'
+    ``min`` / ``max`` (``render.mesh_bounds``; NaN where a column holds one, as there).
+    ``V >= 1``. (NumPy's transposing copy and its two reductions read the positions three
+    times: a figure-3 soup's 6 MB cost a frame 1.3 ms.) A zero's sign in ``lo`` / ``hi`` may
+    differ from NumPy's (which of 0 and -0 a reduction keeps is its own): the box only
+    decides which draws are skipped, and either sign gives the same test."""
+    x_lo = x_hi = positions[0, 0]
+    y_lo = y_hi = positions[0, 1]
+    z_lo = z_hi = positions[0, 2]
+    nan_x = nan_y = nan_z = False
+    for v in range(positions.shape[0]):
+        x, y, z = positions[v, 0], positions[v, 1], positions[v, 2]
+        columns[0, v], columns[1, v], columns[2, v] = x, y, z
+        x_lo, x_hi, nan_x = min(x_lo, x), max(x_hi, x), nan_x | (x != x)
+        y_lo, y_hi, nan_y = min(y_lo, y), max(y_hi, y), nan_y | (y != y)
+        z_lo, z_hi, nan_z = min(z_lo, z), max(z_hi, z), nan_z | (z != z)
+    nan = np.float32(np.nan)
+    lo[0], hi[0] = (nan, nan) if nan_x else (x_lo, x_hi)
+    lo[1], hi[1] = (nan, nan) if nan_y else (y_lo, y_hi)
+    lo[2], hi[2] = (nan, nan) if nan_z else (z_lo, z_hi)
+
+
 @njit(cache=True, error_model="numpy")
 def vertex_flags(v, px, py, pz, m, view):
     """Exact flags of mesh vertex ``v`` under ``m`` (bits ``OUTSIDE_MASK``, ``NONFINITE``,
@@ -922,7 +947,7 @@ def finish_pixels(lo, hi, pixels, linear, linear_bits, primitive, key, stamp, sr
 #: The kernels the backend calls on every render (and :func:`setup_pieces`, when a triangle is
 #: clipped, :data:`SPLIT_KERNELS` for batches of few draws on several threads); the others are
 #: compiled into them.
-KERNELS = (draw_stages, rasterize, shade_pixels, finish_pixels)
+KERNELS = (position_columns, draw_stages, rasterize, shade_pixels, finish_pixels)
 SPLIT_KERNELS = (vertex_stage, setup_triangles)
 
 # each kernel's disk cache follows the helpers and constants it is compiled from, in any module
