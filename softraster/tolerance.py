@@ -226,6 +226,11 @@ def draws_near_window(scene: Scene, window, pad: int) -> set:
             if not draw_outside_frustum(scene, draw, box, planes)}
 
 
+def _draws_reaching(scene: Scene, window, subpixel_bits: int) -> set:
+    """:func:`draws_near_window` of ``window`` widened by the tolerant rasterization's reach."""
+    return draws_near_window(scene, window, _window_pad(_margin_px(subpixel_bits)))
+
+
 def _near_window(geom, window, margin_px: float):
     """``geom`` with only the triangles whose snapped corners come near ``window`` (``x0, x1,
     y0, y1``, inclusive pixels): every triangle whose widened box reaches a centre inside
@@ -253,12 +258,14 @@ def _within(window, tris: setup.Triangles, *per_triangle: np.ndarray):
     return (kept, *(a[keep] for a in per_triangle))
 
 
-def _fragments(scene: Scene, subpixel_bits: int, window=None):
+def _fragments(scene: Scene, subpixel_bits: int, window=None, reaching: set | None = None):
     """Yield a :class:`_Batch` per chunk of every draw's tolerant rasterization (of the
-    pixel centres inside ``window``, ``x0, x1, y0, y1`` inclusive, if given)."""
+    pixel centres inside ``window``, ``x0, x1, y0, y1`` inclusive, if given; ``reaching``:
+    :func:`_draws_reaching` of it, if the caller has it)."""
     margin_px = _margin_px(subpixel_bits)
     offsets = draw_offsets(scene)
-    reaching = None if window is None else draws_near_window(scene, window, _window_pad(margin_px))
+    if window is not None and reaching is None:
+        reaching = _draws_reaching(scene, window, subpixel_bits)
     for d, draw in enumerate(scene.draws):
         if reaching is not None and d not in reaching:  # it cannot reach the window: no geometry needed
             continue
@@ -409,6 +416,7 @@ def compute_tolerance(scene: Scene, subpixel_bits: int = 8, *, window=None) -> T
     _margin_px(subpixel_bits)  # validates
     x0, y0, w, h = _window_box(scene, window)
     n = w * h
+    reaching = None if window is None else _draws_reaching(scene, window, subpixel_bits)  # (once for both passes)
 
     def local(pix):  # frame pixel index -> index in the window
         return pix if window is None else (pix // scene.width - y0) * w + (pix % scene.width - x0)
@@ -419,7 +427,7 @@ def compute_tolerance(scene: Scene, subpixel_bits: int = 8, *, window=None) -> T
     # for a pair, the earliest that may be there.)
     depth_test = scene.depth_test
     paired, blocker, farthest = _pass1_buffers(n, depth_test)
-    for bt in _fragments(scene, subpixel_bits, window):
+    for bt in _fragments(scene, subpixel_bits, window, reaching):
         pix, unsure = local(bt.frags.pix), ~bt.sure
         paired[pix[bt.blocks & unsure]] = True
         key = bt.z + bt.z_slack if depth_test else bt.tris.seq[bt.frags.tri]  # as deep as it may be
@@ -434,7 +442,7 @@ def compute_tolerance(scene: Scene, subpixel_bits: int = 8, *, window=None) -> T
     # pass 2: shade every candidate that the blocker does not certainly hide; keep the
     # range of unrounded codes (u) they span
     lo, hi, reason, n_sure = _pass2_buffers(n)
-    for bt in _fragments(scene, subpixel_bits, window):
+    for bt in _fragments(scene, subpixel_bits, window, reaching):
         pix = local(bt.frags.pix)
         if scene.depth_test:
             cand = bt.z - bt.z_slack <= blocker[pix]  # may be nearer than what surely blocks

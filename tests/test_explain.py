@@ -20,6 +20,7 @@ from softraster.cli import main
 from softraster.explain import explain_pixels
 from softraster.figures import figure_scene
 from softraster.testing import flat_scene, pixels_to_ndc, triangle_soup
+from softraster import tolerance
 from softraster.tolerance import compute_tolerance
 
 F32 = np.float32
@@ -273,10 +274,13 @@ def test_explain_pixels_gives_the_histories_explain_gives_one_by_one():
         assert a.to_dict() == b.to_dict() == sr.explain(scene, x, y).to_dict()
 
 
-def test_a_window_of_the_tolerance_equals_the_whole_frame_there():
+def test_a_window_of_the_tolerance_equals_the_whole_frame_there(monkeypatch):
     scene = figure_scene("fig3-lit-three-quarter", width=160, height=90)
     full = compute_tolerance(scene)
+    near, draws_near_window = [], tolerance.draws_near_window  # (found once, for both passes)
+    monkeypatch.setattr(tolerance, "draws_near_window", lambda *a: near.append(a) or draws_near_window(*a))
     part = compute_tolerance(scene, window=(61, 98, 20, 57))
+    assert len(near) == 1
     for got, want in ((part.lower, full.lower), (part.upper, full.upper), (part.reason, full.reason)):
         np.testing.assert_array_equal(got, want[20:58, 61:99])
     with pytest.raises(ValueError, match=r"window \(5, 4, 0, 0\) .* is not a box inside the 160x90 frame"):
