@@ -30,23 +30,11 @@ from softraster.figures import figure_scene
 
 def candidates(scene, bits):
     """``[(batch, cand), ...]``: pass 2's candidates of ``scene``, as ``compute_tolerance``
-    selects them (its pass 1 repeated here)."""
-    n, depth_test = scene.width * scene.height, scene.depth_test
-    paired, blocker, farthest = tolerance._pass1_buffers(n, depth_test)
-    nearest, farthest_of = (np.minimum, np.maximum) if depth_test else (np.maximum, np.minimum)
-    for bt in tolerance._fragments(scene, bits):
-        unsure = ~bt.sure
-        key = bt.z + bt.z_slack if depth_test else bt.tris.seq[bt.frags.tri]
-        paired[bt.frags.pix[bt.blocks & unsure]] = True
-        nearest.at(blocker, bt.frags.pix[bt.sure], key[bt.sure])
-        farthest_of.at(farthest, bt.frags.pix[unsure], key[unsure])
-    tolerance._resolve_pairs(blocker, farthest, paired, depth_test)
+    selects them (its own pass 1 and selection)."""
+    blocker = tolerance._blockers(scene, bits)
     out = []
     for bt in tolerance._fragments(scene, bits):
-        if depth_test:
-            cand = bt.z - bt.z_slack <= blocker[bt.frags.pix]
-        else:
-            cand = bt.tris.seq[bt.frags.tri] >= blocker[bt.frags.pix]
+        cand = tolerance._candidates(scene, bt, blocker, bt.frags.pix)
         if np.any(cand):
             out.append((bt, cand))
     return out

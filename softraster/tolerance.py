@@ -415,18 +415,47 @@ def compute_tolerance(scene: Scene, subpixel_bits: int = 8, *, window=None) -> T
     """
     _margin_px(subpixel_bits)  # validates
     x0, y0, w, h = _window_box(scene, window)
-    n = w * h
+    n, local = w * h, _window_index(scene, window)
     reaching = None if window is None else _draws_reaching(scene, window, subpixel_bits)  # (once for both passes)
+    blocker = _blockers(scene, subpixel_bits, window, reaching)
 
-    def local(pix):  # frame pixel index -> index in the window
-        return pix if window is None else (pix // scene.width - y0) * w + (pix % scene.width - x0)
+    # pass 2: shade every candidate that the blocker does not certainly hide; keep the
+    # range of unrounded codes (u) they span
+    lo, hi, reason, n_sure = _pass2_buffers(n)
+    for bt in _fragments(scene, subpixel_bits, window, reaching):
+        pix = local(bt.frags.pix)
+        cand = _candidates(scene, bt, blocker, pix)
+        if not np.any(cand):
+            continue
+        umin, umax = _code_range(scene, bt, cand, subpixel_bits)
+        pix = pix[cand]
+        np.minimum.at(lo, pix, umin)
+        np.maximum.at(hi, pix, umax)
+        np.bitwise_or.at(reason, pix[np.any(umax - umin > 0.5, axis=1)], np.uint8(INTERP))
+        np.bitwise_or.at(reason, pix[~bt.sure[cand]], np.uint8(EDGE))
+        np.add.at(n_sure, pix[bt.sure[cand]], 1)
+    return _finish(scene, blocker, lo, hi, reason, n_sure, (h, w), subpixel_bits)
 
-    # pass 1: what certainly blocks each pixel: the nearest sure fragment; where only "one
-    # of two neighbours across a shared edge" is sure, the farthest fragment that may be
-    # there. (Depth test off: the latest sure submission paints over everything before it;
-    # for a pair, the earliest that may be there.)
+
+def _window_index(scene: Scene, window):
+    """``local(pix)``: frame pixel indices -> indices in ``window``'s box, row by row (the
+    frame's own for ``window=None``)."""
+    x0, y0, w, _ = _window_box(scene, window)
+    if window is None:
+        return lambda pix: pix
+    return lambda pix: (pix // scene.width - y0) * w + (pix % scene.width - x0)
+
+
+def _blockers(scene: Scene, subpixel_bits: int, window=None, reaching: set | None = None) -> np.ndarray:
+    """Pass 1 of :func:`compute_tolerance`: what certainly blocks each pixel of ``window``
+    (``(h * w,)``, indexed as :func:`_window_index`): the nearest sure fragment's depth key;
+    where only "one of two neighbours across a shared edge" is sure, the farthest fragment
+    that may be there. (Depth test off: the latest sure submission index, which paints over
+    everything before it; for a pair, the earliest that may be there.)"""
     depth_test = scene.depth_test
-    paired, blocker, farthest = _pass1_buffers(n, depth_test)
+    _, _, w, h = _window_box(scene, window)
+    local = _window_index(scene, window)
+    paired, blocker, farthest = _pass1_buffers(w * h, depth_test)
     for bt in _fragments(scene, subpixel_bits, window, reaching):
         pix, unsure = local(bt.frags.pix), ~bt.sure
         paired[pix[bt.blocks & unsure]] = True
@@ -438,26 +467,15 @@ def compute_tolerance(scene: Scene, subpixel_bits: int = 8, *, window=None) -> T
             np.maximum.at(blocker, pix[bt.sure], key[bt.sure])
             np.minimum.at(farthest, pix[unsure], key[unsure])
     _resolve_pairs(blocker, farthest, paired, depth_test)
+    return blocker
 
-    # pass 2: shade every candidate that the blocker does not certainly hide; keep the
-    # range of unrounded codes (u) they span
-    lo, hi, reason, n_sure = _pass2_buffers(n)
-    for bt in _fragments(scene, subpixel_bits, window, reaching):
-        pix = local(bt.frags.pix)
-        if scene.depth_test:
-            cand = bt.z - bt.z_slack <= blocker[pix]  # may be nearer than what surely blocks
-        else:
-            cand = bt.tris.seq[bt.frags.tri] >= blocker[pix]
-        if not np.any(cand):
-            continue
-        umin, umax = _code_range(scene, bt, cand, subpixel_bits)
-        pix = pix[cand]
-        np.minimum.at(lo, pix, umin)
-        np.maximum.at(hi, pix, umax)
-        np.bitwise_or.at(reason, pix[np.any(umax - umin > 0.5, axis=1)], np.uint8(INTERP))
-        np.bitwise_or.at(reason, pix[~bt.sure[cand]], np.uint8(EDGE))
-        np.add.at(n_sure, pix[bt.sure[cand]], 1)
-    return _finish(scene, blocker, lo, hi, reason, n_sure, (h, w), subpixel_bits)
+
+def _candidates(scene: Scene, bt: _Batch, blocker: np.ndarray, pix: np.ndarray) -> np.ndarray:
+    """Pass 2's selection: ``(F,) bool``, the fragments of ``bt`` (at ``pix``, indices into
+    ``blocker``) that :func:`_blockers` does not certainly hide."""
+    if scene.depth_test:
+        return bt.z - bt.z_slack <= blocker[pix]  # may be nearer than what surely blocks
+    return bt.tris.seq[bt.frags.tri] >= blocker[pix]
 
 
 def _pass1_buffers(n: int, depth_test: bool):
