@@ -9,13 +9,13 @@ import os
 from collections import deque
 from concurrent.futures import ThreadPoolExecutor
 from contextlib import nullcontext
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from time import perf_counter
 from typing import Callable, Iterable, Iterator
 
 import numpy as np
 
-from ..frame import Frame
+from ..frame import Deferred, Frame
 from ..scene import Draw, Scene
 from ..variants import REFERENCE, Variant
 from . import clip, depth, output, raster, setup, shade, vertex
@@ -92,34 +92,46 @@ NO_TIMER = _NoTimer()
 
 
 class FrameBuffers:
-    """Colour, depth/ordering key and winning primitive of every pixel, flat ``(H*W, ...)``."""
+    """Colour, depth/ordering key and winning primitive of every pixel, flat ``(H*W, ...)``.
+
+    ``linear`` holds a colour only where a fragment wrote one (``primitive >= 0``); the clear
+    colour of the other pixels is filled in when the frame's ``linear`` is first read (most
+    callers read only ``color``).
+    """
 
     def __init__(self, scene: Scene, variant: Variant = REFERENCE):
         n = scene.width * scene.height
         self.depth_test, self.variant = scene.depth_test, variant
         self.key = depth.clear_keys(n, scene.depth_test, variant.depth_format)
-        self.linear = np.tile(output.clamp01(scene.clear_color), (n, 1))  # (n, 3) float32
+        self.linear = np.empty((n, 3), F32)
         self.primitive = np.full(n, -1, dtype=np.int64)
 
     def to_frame(self, scene: Scene, draw_offsets: np.ndarray, renderer: str) -> Frame:
         h, w = scene.height, scene.width
         rounding, depth_format = self.variant.encoder_rounding, self.variant.depth_format
         # the pixels no fragment wrote hold the clear values: encode (and convert) the others
-        written = self.primitive >= 0
-        clear = output.encode(output.clamp01(scene.clear_color), scene.srgb, rounding)
-        written = np.flatnonzero(written)  # (np.take and the indices: a boolean mask's slow path avoided)
-        color = np.tile(clear, (h * w, 1))
+        written = np.flatnonzero(self.primitive >= 0)  # (np.take and indices: a boolean mask's slow path avoided)
+        clear_linear = output.clamp01(scene.clear_color)
+        color = filled_rows(output.encode(clear_linear, scene.srgb, rounding), h * w)
         write_rows(color, written, output.encode(np.take(self.linear, written, axis=0), scene.srgb, rounding))
-        if self.depth_test:
+
+        def linear():
+            out = filled_rows(clear_linear, h * w)
+            write_rows(out, written, np.take(self.linear, written, axis=0))
+            return out.reshape(h, w, 3)
+
+        def depth_win():
+            if not self.depth_test:  # GL does not write depth while the test is off
+                return np.ones((h, w), F32)
             cleared = depth.depth_from_keys(depth.clear_keys(1, True, depth_format), depth_format)[0]
-            depth_win = np.full(h * w, cleared, F32)
-            depth_win[written] = depth.depth_from_keys(np.take(self.key, written), depth_format)
-        else:  # GL does not write depth while the test is off
-            depth_win = np.ones(h * w, F32)
+            out = np.full(h * w, cleared, F32)
+            out[written] = depth.depth_from_keys(np.take(self.key, written), depth_format)
+            return out.reshape(h, w)
+
         return Frame(
             color=color.reshape(h, w, 3),
-            linear=self.linear.reshape(h, w, 3),
-            depth=depth_win.reshape(h, w),
+            linear=Deferred(linear),
+            depth=Deferred(depth_win),
             primitive=self.primitive.reshape(h, w),
             draw_offsets=draw_offsets,
             renderer=renderer,
@@ -143,6 +155,9 @@ class DrawGeometry:
     tri : (T, 3) int64 -- triangles to set up, indices into ``win``
     seq : (T,) int64 -- their submission indices (pieces of a clipped triangle share one)
     clipped : (T,) bool -- the triangle is a piece that clipping made
+    varyings_per_vertex : whether :meth:`corner_varyings` evaluates the vertex shader once per
+        vertex (and keeps the result for the draw's next blocks) or once per corner; ``None``:
+        whichever is fewer for the triangles asked about
     """
 
     win: setup.WindowVertices
@@ -151,31 +166,47 @@ class DrawGeometry:
     clipped: np.ndarray
     vs: vertex.VertexOut
     clip_varyings: np.ndarray  # (N - V, 6) float32, varyings of the vertices clipping made
+    varyings_per_vertex: bool | None = None
+    _vertex_varying_rows: np.ndarray | None = field(default=None, repr=False)
+
+    @property
+    def n_vertices(self) -> int:
+        """The draw's own vertices and those clipping made."""
+        return self.vs.pos_clip.shape[0] + self.clip_varyings.shape[0]
 
     def varyings_at(self, idx: np.ndarray) -> np.ndarray:
         """``(..., 6) float32`` v2fColor, v2fNormal of vertices ``idx`` (any int array shape)."""
-        flat = idx.ravel()
+        rows = self.varying_rows_at(idx.ravel())
+        return np.ascontiguousarray(rows.T).reshape(idx.shape + (6,))
+
+    def varying_rows_at(self, idx: np.ndarray) -> np.ndarray:
+        """:meth:`varyings_at` varying-major, ``(6, N) float32``, for ``(N,)`` vertices ``idx``."""
         n_own = self.vs.pos_clip.shape[0]
-        own = flat < n_own
+        own = idx < n_own
         if own.all():
-            out = self.vs.varyings(flat)
-        else:
-            out = np.empty((flat.size, 6), np.float32)
-            out[own] = self.vs.varyings(flat[own])
-            out[~own] = self.clip_varyings[flat[~own] - n_own]
-        return out.reshape(idx.shape + (6,))
+            return self.vs.varying_rows(idx)
+        out = np.empty((6, idx.size), np.float32)
+        out[:, own] = self.vs.varying_rows(idx[own])
+        out[:, ~own] = self.clip_varyings[idx[~own] - n_own].T
+        return out
 
     def corner_varyings(self, tri: np.ndarray) -> np.ndarray:
-        """``(T, 3, 6) float32`` :meth:`varyings_at` the corners of triangles ``tri`` ((T, 3) int).
+        """``(6, 3, T) float32``: varying k (:meth:`varyings_at`) at corner i of triangle t of
+        ``tri`` ((T, 3) int) is ``[k, i, t]``, each a contiguous row over the triangles, as
+        the fragment stage gathers them.
 
         The vertex shader is a pure function of its vertex, so these are the same bits however
         they are evaluated: once per corner, or once per vertex and then gathered, whichever
-        is fewer (a distant mesh keeps few of its triangles, a near one shares its vertices).
+        is fewer (a distant mesh keeps few of its triangles, a near one shares its vertices;
+        :attr:`varyings_per_vertex`).
         """
-        n_vertices = self.vs.pos_clip.shape[0] + self.clip_varyings.shape[0]
-        if n_vertices < tri.size:
-            return np.take(self.varyings_at(np.arange(n_vertices)), tri, axis=0)
-        return self.varyings_at(tri)
+        corner = tri.T  # (3, T)
+        per_vertex = self.n_vertices < tri.size if self.varyings_per_vertex is None else self.varyings_per_vertex
+        if not per_vertex:
+            return self.varying_rows_at(corner.ravel()).reshape(6, 3, -1)
+        if self._vertex_varying_rows is None:
+            self._vertex_varying_rows = self.varying_rows_at(np.arange(self.n_vertices))
+        return np.take(self._vertex_varying_rows, corner, axis=1)
 
 
 @dataclass
@@ -295,9 +326,11 @@ def draw_bounds(scene: Scene) -> list:
 
 
 def set_up_draw(scene: Scene, draw: Draw, first_seq: int, variant: Variant = REFERENCE, timer=NO_TIMER,
-                mesh_once: MeshOnce | None = None) -> tuple[DrawGeometry, setup.Triangles] | None:
-    """Stages 1-3 of one draw up to its set-up triangles: ``(geom, tris)``, or ``None`` when
-    the draw covers no pixel centre (``mesh_once``: :class:`MeshOnce` of its mesh, if known)."""
+                mesh_once: MeshOnce | None = None) -> tuple[DrawGeometry, list[Callable[[], setup.Triangles]]] | None:
+    """Stages 1-3 of one draw up to its blocks of triangles to set up (``(geom, blocks)``:
+    :func:`setup.triangle_blocks`, each call giving a block's set-up triangles), or ``None``
+    when the draw lies outside the frustum (``mesh_once``: :class:`MeshOnce` of its mesh, if
+    known)."""
     uniforms = scene.uniforms(draw)  # (once: the frustum test and the vertex shader both read them)
     with timer("clip and setup"):
         if draw_outside_frustum(scene, draw, False if mesh_once is None else mesh_once.bounds,
@@ -305,10 +338,12 @@ def set_up_draw(scene: Scene, draw: Draw, first_seq: int, variant: Variant = REF
             return None
     geom = draw_geometry(scene, draw, first_seq, timer, variant, mesh_once, uniforms)
 
-    # 3. (cont.) facing, culling, bounding boxes
+    # 3. (cont.) facing, culling, bounding boxes: the box test along x here, the rest block by block
     with timer("clip and setup"):
-        tris = setup.setup_triangles(geom.win, geom.tri, geom.seq, scene.cull_back_faces, scene.width, scene.height)
-    return (geom, tris) if len(tris) else None
+        blocks, n_triangles = setup.triangle_blocks(geom.win, geom.tri, geom.seq, scene.cull_back_faces, scene.width,
+                                                    scene.height)
+    geom.varyings_per_vertex = geom.n_vertices < 3 * n_triangles  # (for all the draw's blocks at once)
+    return geom, blocks
 
 
 def draw_fragments(scene: Scene, draw: Draw, geom: DrawGeometry, tris: setup.Triangles, fb: FrameBuffers,
@@ -322,24 +357,26 @@ def draw_fragments(scene: Scene, draw: Draw, geom: DrawGeometry, tris: setup.Tri
     negative_depths = clip_depth or variant.setup_corners != "snapped"
 
     # 4.-6. coverage and depth, depth test, fragment shading of the survivors. What fragments
-    # read at their triangle's corners is gathered once per set-up triangle ((T, 3) arrays),
-    # then per fragment by its triangle.
+    # read at their triangle's corners is gathered once per set-up triangle, corner-major
+    # ((3, T) rows, or (6, 3, T) for the varyings), then per fragment by its triangle
+    # (:func:`at_fragments`).
+    corner = tris.tri.T  # (3, T)
     with timer("raster"):
-        corner_z = win.at("z_win", tris.tri)
+        corner_z = win.at("z_win", corner)
         if variant.setup_corners != "snapped":
-            corner_x, corner_y = np.take(win.x_win, tris.tri), scene.height - np.take(win.y_win, tris.tri)
+            corner_x, corner_y = np.take(win.x_win, corner), scene.height - np.take(win.y_win, corner)
     with timer("shade"):
-        corner_inv_w = win.at("inv_w", tris.tri)
-        corner_varyings = geom.corner_varyings(tris.tri)  # (T, 3, 6)
+        corner_inv_w = win.at("inv_w", corner)
+        corner_varyings = geom.corner_varyings(tris.tri)  # (6, 3, T)
         dtype = np.float64 if variant.shader_precision == "float64" else F32
     for frags in timer.iterate("raster", raster.rasterize(tris, scene.width, tie_x=variant.tie_x, tie_y=variant.tie_y)):
         with timer("raster"):
             if variant.setup_corners == "snapped":
                 bary = raster.barycentrics(frags, tris)
             else:
-                bary = raster.barycentrics_at(frags, scene.width, np.take(corner_x, frags.tri, axis=0),
-                                              np.take(corner_y, frags.tri, axis=0))
-            d24 = raster.depth24(bary, np.take(corner_z, frags.tri, axis=0), variant.depth_format, clip_depth)
+                bary = raster.barycentrics_at(frags, scene.width, at_fragments(corner_x, frags.tri),
+                                              at_fragments(corner_y, frags.tri))
+            d24 = raster.depth24(bary, at_fragments(corner_z, frags.tri), variant.depth_format, clip_depth)
             key = depth.fragment_keys(d24, np.take(tris.seq, frags.tri), scene.depth_test, variant.depth_format,
                                       negative_depths)
             won = depth.depth_test(fb.key, frags.pix, key)
@@ -350,11 +387,42 @@ def draw_fragments(scene: Scene, draw: Draw, geom: DrawGeometry, tris: setup.Tri
             continue
         with timer("shade"):
             tri = frags.tri[won]
-            weights = shade.perspective_weights(np.take(bary, won, axis=0), np.take(corner_inv_w, tri, axis=0), dtype)
-            v = shade.interpolate(weights, np.take(corner_varyings, tri, axis=0).astype(dtype, copy=False))
+            weights = shade.perspective_weights(take_rows(bary, won), at_fragments(corner_inv_w, tri), dtype)
+            v = shade.interpolate(weights, at_fragments(corner_varyings, tri).astype(dtype, copy=False))
             pix = frags.pix[won]
             write_rows(fb.linear, pix, output.clamp01(shader(v)))
             fb.primitive[pix] = np.take(tris.seq, tri)
+
+
+def at_fragments(corner_rows: np.ndarray, tri: np.ndarray) -> np.ndarray:
+    """Corner values at fragments: ``(..., 3, T)`` corner-major rows (one contiguous row over
+    the triangles per corner and component) at the fragments' triangles ``tri`` ((F,) int)
+    -> ``(F, 3, ...)``, a transposed view of gathered rows (so NumPy's loops over the
+    fragments run along rows of F, not of 3 or 6)."""
+    return np.take(corner_rows, tri, axis=-1).T
+
+
+def take_rows(a: np.ndarray, idx: np.ndarray) -> np.ndarray:
+    """``a[idx]`` for an ``(N, K)`` array and ``(F,)`` indices, in ``a``'s layout: a transposed
+    view of ``(K, N)`` rows (as :class:`raster.Fragments`' edges and the weights made from
+    them are) is gathered along those rows, where ``np.take(a, idx, axis=0)`` would first
+    copy all of ``a``."""
+    if a.ndim == 2 and not a.flags.c_contiguous and a.T.flags.c_contiguous:
+        return np.take(a.T, idx, axis=1).T
+    return np.take(a, idx, axis=0)
+
+
+def filled_rows(row: np.ndarray, n: int) -> np.ndarray:
+    """``(n, K)`` copies of the ``(K,)`` ``row``, made by copying ever longer runs of rows
+    (``np.tile`` writes them element by element, several times slower)."""
+    out = np.empty((n, row.size), row.dtype)
+    out[:1] = row
+    done = 1
+    while done < n:
+        k = min(done, n - done)
+        out[done:done + k] = out[:k]
+        done += k
+    return out
 
 
 def write_rows(dest: np.ndarray, idx: np.ndarray, rows: np.ndarray) -> None:
@@ -403,15 +471,24 @@ def render_numpy(scene: Scene, progress=None, timer=None, variant: Variant | Non
         with (mesh_timer := own_timer())("vertex"):
             return MeshOnce.of(mesh), mesh_timer
 
-    def set_up(i: int):  # on a worker thread: stages 1-3 of draw i
+    def set_up_block(block):  # on a worker thread: one block of a draw's triangles
+        with (block_timer := own_timer())("clip and setup"):
+            return block(), block_timer
+
+    def set_up(i: int):  # on a worker thread: stages 1-3 of draw i, its blocks handed on to the pool
         draw, draw_timer = scene.draws[i], own_timer()
         once, _ = meshes[id(draw.mesh)].result()
-        return set_up_draw(scene, draw, int(offsets[i]), variant, draw_timer, once), draw_timer
+        geom_blocks = set_up_draw(scene, draw, int(offsets[i]), variant, draw_timer, once)
+        if geom_blocks is None:
+            return None, draw_timer
+        geom, blocks = geom_blocks
+        return (geom, [pool.submit(set_up_block, block) for block in blocks]), draw_timer
 
-    # Worker threads set up the next draws while this thread draws the fragments of the
-    # current one (NumPy lets go of the GIL inside its loops, so they run at once). The
-    # image cannot depend on it: each set-up is a function of its draw alone, and fragments
-    # reach the frame buffers here, one draw after another in submission order.
+    # Worker threads set up the next draws, and the next blocks of one draw's triangles, while
+    # this thread draws the fragments of the current block (NumPy lets go of the GIL inside
+    # its loops, so they run at once). The image cannot depend on it: each set-up is a
+    # function of its draw or block alone, and fragments reach the frame buffers here, block
+    # after block and draw after draw, in submission order.
     with ThreadPoolExecutor(SET_UP_THREADS) as pool:
         meshes = {}  # id(mesh) -> MeshOnce(mesh), made once: the roll draws one mesh 400 times
         for draw in scene.draws:
@@ -419,10 +496,13 @@ def render_numpy(scene: Scene, progress=None, timer=None, variant: Variant | Non
                 meshes[id(draw.mesh)] = pool.submit(mesh_once, draw.mesh)
         set_ups = _in_order(pool, set_up, len(scene.draws), 2 * SET_UP_THREADS)
         fb = FrameBuffers(scene, variant)  # (cleared while the first draws are set up)
-        for i, (set_up_i, draw_timer) in enumerate(set_ups):
+        for i, (geom_blocks, draw_timer) in enumerate(set_ups):
             timer.add(draw_timer)
-            if set_up_i is not None:
-                draw_fragments(scene, scene.draws[i], *set_up_i, fb, timer)
+            for block in [] if geom_blocks is None else geom_blocks[1]:
+                tris, block_timer = block.result()
+                timer.add(block_timer)
+                if len(tris):
+                    draw_fragments(scene, scene.draws[i], geom_blocks[0], tris, fb, timer)
             if progress is not None:
                 progress(i + 1, len(scene.draws))
     for once in meshes.values():

@@ -15,6 +15,7 @@ Flipping y flips orientation: a triangle that is counter-clockwise in GL's windo
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import partial
 from typing import Callable
 
 import numpy as np
@@ -223,6 +224,19 @@ class Triangles:
     def __len__(self):
         return self.tri.shape[0]
 
+    @classmethod
+    def concatenate(cls, blocks: list[Triangles]) -> Triangles:
+        """The triangles of ``blocks``, in order (``tri``, ``x`` and ``y`` stay transposed views
+        of corner-major rows)."""
+        if len(blocks) == 1:
+            return blocks[0]
+        if not blocks:
+            empty = np.zeros((3, 0), np.int64)
+            return cls(empty.T, empty[0], empty.T, empty.T, empty[0], np.zeros((0, 4), np.int64))
+        tri, x, y = (np.concatenate([getattr(b, k).T for b in blocks], axis=1).T for k in ("tri", "x", "y"))
+        seq, area2, bbox = (np.concatenate([getattr(b, k) for b in blocks]) for k in ("seq", "area2", "bbox"))
+        return cls(tri, seq, x, y, area2, bbox)
+
 
 def doubled_area(x: np.ndarray, y: np.ndarray) -> np.ndarray:
     """``(T, 3) int64`` corners -> ``(T,) int64`` doubled signed area (image orientation)."""
@@ -265,6 +279,11 @@ def select(keep: np.ndarray, *arrays: np.ndarray) -> list[np.ndarray]:
     return [np.take(a, idx, axis=-1) for a in arrays]
 
 
+#: Triangles set up at a time once the first box test has narrowed them (as the rasterizer's
+#: chunks: a block's arrays stay in the processor's caches and in memory already mapped).
+SETUP_BLOCK = 1 << 15
+
+
 def setup_triangles(win: WindowVertices, tri: np.ndarray, seq: np.ndarray, cull_back_faces: bool,
                     width: int, height: int) -> Triangles:
     """Facing, culling and bounding boxes for ``(T, 3) int64`` triangles.
@@ -275,15 +294,38 @@ def setup_triangles(win: WindowVertices, tri: np.ndarray, seq: np.ndarray, cull_
     get two corners swapped so that every edge function is positive inside (facing plays no
     further part: the seed's shaders do not read ``gl_FrontFacing``).
     """
+    blocks, _ = triangle_blocks(win, tri, seq, cull_back_faces, width, height)
+    return Triangles.concatenate([block() for block in blocks])
+
+
+def triangle_blocks(win: WindowVertices, tri: np.ndarray, seq: np.ndarray, cull_back_faces: bool,
+                    width: int, height: int) -> tuple[list[Callable[[], Triangles]], int]:
+    """:func:`setup_triangles` in pieces: the box test along x here, on all triangles; then
+    one call per block of at most :data:`SETUP_BLOCK` of the triangles it kept, in order,
+    each returning those of its block that :func:`setup_triangles` keeps. Each block is a
+    function of its own triangles alone, so blocks may be set up on any thread. Returns the
+    calls and how many triangles they hold in all."""
     # Corner-major (3, T) arrays: row k holds corner k of every triangle, so that each test
-    # reads contiguous rows. Each is gathered once and narrowed with the triangles it keeps.
+    # reads contiguous rows. Each block gathers its own triangles' entries.
     corner = np.ascontiguousarray(tri.T)
     x0, x1 = centre_range(*_x_fix_range(win, corner), width)
     keep = x0 <= x1
     if not win.valid.all():
         keep &= np.take(win.valid, corner).all(axis=0)
-    corner, x0, x1, seq = select(keep, corner, x0, x1, seq)
+    kept = np.flatnonzero(keep)
+    if 3 * kept.size >= win.valid.size:
+        win.y_fix  # (more corners than vertices: snap every vertex once, not each block's corners)
+    blocks = [partial(_set_up_block, win, kept[lo:lo + SETUP_BLOCK], corner, x0, x1, seq, cull_back_faces, height)
+              for lo in range(0, kept.size, SETUP_BLOCK)]
+    return blocks, kept.size
 
+
+def _set_up_block(win: WindowVertices, kept: np.ndarray, corner: np.ndarray, x0: np.ndarray, x1: np.ndarray,
+                  seq: np.ndarray, cull_back_faces: bool, height: int) -> Triangles:
+    """:func:`setup_triangles` from the box test along y on, for the triangles ``kept``
+    (``(K,) int64`` indices into the ``(3, T)`` corners, ``(T,)`` ``x0``, ``x1`` and ``seq``),
+    whose ``x0 .. x1`` hold a pixel centre."""
+    corner, x0, x1, seq = (np.take(a, kept, axis=-1) for a in (corner, x0, x1, seq))
     y = win.at("y_fix", corner)
     y0, y1 = centre_range(y.min(axis=0), y.max(axis=0), height)
     corner, y, x0, x1, y0, y1, seq = select(y0 <= y1, corner, y, x0, x1, y0, y1, seq)
