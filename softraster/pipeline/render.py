@@ -346,37 +346,60 @@ def set_up_draw(scene: Scene, draw: Draw, first_seq: int, variant: Variant = REF
     return geom, blocks
 
 
+@dataclass
+class CornerValues:
+    """What fragments read at their set-up triangles' corners, gathered once per triangle,
+    corner-major (row i holds corner i of every triangle), to be gathered again per fragment
+    by its triangle (:func:`at_fragments`).
+
+    z, inv_w : (3, T) float32 -- window depth and 1/w
+    varyings : (6, 3, T) float32 -- :meth:`DrawGeometry.corner_varyings`
+    x, y : (3, T) float32 or None -- the unsnapped corners in pixels, image orientation, for a
+        variant whose attribute planes start from them (``setup_corners``), else ``None``
+    """
+
+    z: np.ndarray
+    inv_w: np.ndarray
+    varyings: np.ndarray
+    x: np.ndarray | None = None
+    y: np.ndarray | None = None
+
+    @classmethod
+    def of(cls, scene: Scene, geom: DrawGeometry, tris: setup.Triangles, variant: Variant = REFERENCE,
+           timer=NO_TIMER) -> CornerValues:
+        win, corner = geom.win, tris.tri.T  # (3, T)
+        with timer("raster"):
+            z = win.at("z_win", corner)
+            x = y = None
+            if variant.setup_corners != "snapped":
+                x, y = np.take(win.x_win, corner), scene.height - np.take(win.y_win, corner)
+        with timer("shade"):
+            return cls(z, win.at("inv_w", corner), geom.corner_varyings(tris.tri), x, y)
+
+
 def draw_fragments(scene: Scene, draw: Draw, geom: DrawGeometry, tris: setup.Triangles, fb: FrameBuffers,
-                   timer=NO_TIMER) -> None:
-    """Stages 4-6 of one draw (:func:`set_up_draw`'s triangles) into ``fb``."""
-    variant, win = fb.variant, geom.win
+                   timer=NO_TIMER, corners: CornerValues | None = None) -> None:
+    """Stages 4-6 of one draw's set-up triangles (a block of :func:`set_up_draw`'s) into ``fb``
+    (``corners``: their :class:`CornerValues`, if the caller has them)."""
+    variant = fb.variant
     shader = fragment_shader(scene, draw)
     # A fragment's depth is finite and in [0, 1] but for two variants: a homogeneous rasterizer
     # clips by depth (d24 = -1), and unsnapped set-up corners of a degenerate triangle give NaN.
     clip_depth = variant.clipping == "homogeneous"
     negative_depths = clip_depth or variant.setup_corners != "snapped"
 
-    # 4.-6. coverage and depth, depth test, fragment shading of the survivors. What fragments
-    # read at their triangle's corners is gathered once per set-up triangle, corner-major
-    # ((3, T) rows, or (6, 3, T) for the varyings), then per fragment by its triangle
-    # (:func:`at_fragments`).
-    corner = tris.tri.T  # (3, T)
-    with timer("raster"):
-        corner_z = win.at("z_win", corner)
-        if variant.setup_corners != "snapped":
-            corner_x, corner_y = np.take(win.x_win, corner), scene.height - np.take(win.y_win, corner)
-    with timer("shade"):
-        corner_inv_w = win.at("inv_w", corner)
-        corner_varyings = geom.corner_varyings(tris.tri)  # (6, 3, T)
-        dtype = np.float64 if variant.shader_precision == "float64" else F32
+    # 4.-6. coverage and depth, depth test, fragment shading of the survivors, reading the
+    # triangles' corner values at each fragment
+    c = CornerValues.of(scene, geom, tris, variant, timer) if corners is None else corners
+    dtype = np.float64 if variant.shader_precision == "float64" else F32
     for frags in timer.iterate("raster", raster.rasterize(tris, scene.width, tie_x=variant.tie_x, tie_y=variant.tie_y)):
         with timer("raster"):
             if variant.setup_corners == "snapped":
                 bary = raster.barycentrics(frags, tris)
             else:
-                bary = raster.barycentrics_at(frags, scene.width, at_fragments(corner_x, frags.tri),
-                                              at_fragments(corner_y, frags.tri))
-            d24 = raster.depth24(bary, at_fragments(corner_z, frags.tri), variant.depth_format, clip_depth)
+                bary = raster.barycentrics_at(frags, scene.width, at_fragments(c.x, frags.tri),
+                                              at_fragments(c.y, frags.tri))
+            d24 = raster.depth24(bary, at_fragments(c.z, frags.tri), variant.depth_format, clip_depth)
             key = depth.fragment_keys(d24, np.take(tris.seq, frags.tri), scene.depth_test, variant.depth_format,
                                       negative_depths)
             won = depth.depth_test(fb.key, frags.pix, key)
@@ -387,8 +410,8 @@ def draw_fragments(scene: Scene, draw: Draw, geom: DrawGeometry, tris: setup.Tri
             continue
         with timer("shade"):
             tri = frags.tri[won]
-            weights = shade.perspective_weights(take_rows(bary, won), at_fragments(corner_inv_w, tri), dtype)
-            v = shade.interpolate(weights, at_fragments(corner_varyings, tri).astype(dtype, copy=False))
+            weights = shade.perspective_weights(take_rows(bary, won), at_fragments(c.inv_w, tri), dtype)
+            v = shade.interpolate(weights, at_fragments(c.varyings, tri).astype(dtype, copy=False))
             pix = frags.pix[won]
             write_rows(fb.linear, pix, output.clamp01(shader(v)))
             fb.primitive[pix] = np.take(tris.seq, tri)
@@ -471,9 +494,11 @@ def render_numpy(scene: Scene, progress=None, timer=None, variant: Variant | Non
         with (mesh_timer := own_timer())("vertex"):
             return MeshOnce.of(mesh), mesh_timer
 
-    def set_up_block(block):  # on a worker thread: one block of a draw's triangles
+    def set_up_block(geom, block):  # on a worker thread: one block of a draw's triangles, and their corners
         with (block_timer := own_timer())("clip and setup"):
-            return block(), block_timer
+            tris = block()
+        corners = CornerValues.of(scene, geom, tris, variant, block_timer) if len(tris) else None
+        return tris, corners, block_timer
 
     def set_up(i: int):  # on a worker thread: stages 1-3 of draw i, its blocks handed on to the pool
         draw, draw_timer = scene.draws[i], own_timer()
@@ -482,7 +507,7 @@ def render_numpy(scene: Scene, progress=None, timer=None, variant: Variant | Non
         if geom_blocks is None:
             return None, draw_timer
         geom, blocks = geom_blocks
-        return (geom, [pool.submit(set_up_block, block) for block in blocks]), draw_timer
+        return (geom, [pool.submit(set_up_block, geom, block) for block in blocks]), draw_timer
 
     # Worker threads set up the next draws, and the next blocks of one draw's triangles, while
     # this thread draws the fragments of the current block (NumPy lets go of the GIL inside
@@ -499,10 +524,10 @@ def render_numpy(scene: Scene, progress=None, timer=None, variant: Variant | Non
         for i, (geom_blocks, draw_timer) in enumerate(set_ups):
             timer.add(draw_timer)
             for block in [] if geom_blocks is None else geom_blocks[1]:
-                tris, block_timer = block.result()
+                tris, corners, block_timer = block.result()
                 timer.add(block_timer)
                 if len(tris):
-                    draw_fragments(scene, scene.draws[i], geom_blocks[0], tris, fb, timer)
+                    draw_fragments(scene, scene.draws[i], geom_blocks[0], tris, fb, timer, corners)
             if progress is not None:
                 progress(i + 1, len(scene.draws))
     for once in meshes.values():
