@@ -234,12 +234,11 @@ def _differing(counts: dict) -> int:
 
 def _stored_reference(corpus: Path, entry, digest: str, subpixel_bits: int):
     """``(StoredReference or None, how)``: the entry's reference in a rendered corpus, if up to date."""
-    from ..testing.baseline import StaleBaseline, load_baseline
+    from ..testing.baseline import current_baseline
 
-    try:
-        stored = load_baseline(corpus / entry.id, scene_hash=digest, version=__version__, subpixel_bits=subpixel_bits)
-    except StaleBaseline as exc:
-        return None, f"rendered (the stored one is stale: {exc})"
+    stored, stale = current_baseline(corpus / entry.id, scene_hash=digest, subpixel_bits=subpixel_bits)
+    if stale is not None:
+        return None, f"rendered (the stored one is stale: {stale})"
     if stored is None:
         return None, f"rendered (none stored in {corpus})"
     return stored, "stored"

@@ -12,7 +12,8 @@ One check's baseline is two files with a common stem::
 
 A stored reference is *used* only while the scene's hash, the softraster version, the
 reference's code and the sub-pixel bits all match and the PNG still holds the pixels it was written with; otherwise
-:func:`load_baseline` says why it is stale, and the caller renders afresh.
+:func:`load_baseline` says why it is stale (:func:`current_baseline`: as a value), and the caller renders
+afresh.
 """
 
 from __future__ import annotations
@@ -117,6 +118,18 @@ def save_baseline(stem, color, covered, tolerance: Tolerance, *, scene_hash: str
 
 class StaleBaseline(Exception):
     """A baseline exists but does not describe this scene any more; ``str()`` says why."""
+
+
+def current_baseline(stem, *, scene_hash: str, subpixel_bits: int) -> tuple[StoredReference | None, str | None]:
+    """:func:`load_baseline` for this softraster version, as its users read it:
+    ``(stored, None)`` where an up-to-date reference is stored, ``(None, why)`` where the
+    stored one is stale (:class:`StaleBaseline`'s message), ``(None, None)`` where none is."""
+    from .. import __version__
+
+    try:
+        return load_baseline(stem, scene_hash=scene_hash, version=__version__, subpixel_bits=subpixel_bits), None
+    except StaleBaseline as exc:
+        return None, str(exc)
 
 
 def load_baseline(stem, *, scene_hash: str, version: str, subpixel_bits: int) -> StoredReference | None:

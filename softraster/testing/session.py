@@ -274,20 +274,18 @@ class CheckSession:
     def _reference(self, stem: Path, scene, digest: str, subpixel_bits: int, label: str):
         """``(reference, how, note)``: stored, or rendered (and stored when generating)."""
         from .. import __version__
-        from .baseline import StaleBaseline, load_baseline, save_baseline
+        from .baseline import current_baseline, save_baseline
 
         if self.generate:
             frame = render_reference(scene, subpixel_bits, self.backend)
             save_baseline(stem, frame.color, frame.covered, frame.tolerance, scene_hash=digest, version=__version__,
                           label=label, renderer=frame.renderer)
             return frame, GENERATED, ""
-        try:
-            stored = load_baseline(stem, scene_hash=digest, version=__version__, subpixel_bits=subpixel_bits)
-        except StaleBaseline as exc:
-            return render_reference(scene, subpixel_bits, self.backend), STALE, str(exc)
-        if stored is None:
-            return render_reference(scene, subpixel_bits, self.backend), RENDERED, ""
-        return stored, STORED, ""
+        stored, stale = current_baseline(stem, scene_hash=digest, subpixel_bits=subpixel_bits)
+        if stored is not None:
+            return stored, STORED, ""
+        how, note = (RENDERED, "") if stale is None else (STALE, stale)
+        return render_reference(scene, subpixel_bits, self.backend), how, note
 
     def _link(self, path: Path) -> str:
         """``path`` relative to the results folder where it lies inside it, else absolute."""
