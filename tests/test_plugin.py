@@ -6,6 +6,7 @@ reference renders they cause are counted through ``softraster.render.render``.
 """
 
 import json
+import subprocess
 import sys
 import tempfile
 
@@ -522,6 +523,36 @@ def test_reference_code_names_files_of_the_package():
     assert [name for name in REFERENCE_CODE if not (root / name).exists()] == []
     numba_files = {f.relative_to(root).as_posix() for f in (root / "backends").glob("numba_*.py")}
     assert numba_files and numba_files <= set(REFERENCE_CODE)
+
+
+RENDER_A_REFERENCE = """
+import sys
+from softraster.figures import figure_scene
+from softraster.testing.reference import render_reference
+scene = figure_scene("fig2-default", width=32, height=18)
+render_reference(scene, 8, "numba"), render_reference(scene, 8, "numpy")
+print("\\n".join(m.__file__ for name, m in sys.modules.items() if name.split(".")[0] == "softraster"))
+"""
+
+
+def test_every_module_a_reference_is_rendered_with_is_hashed_or_named_as_not_shaping_it():
+    """A module that joins the reference's rendering (in a fresh process, by either backend,
+    bounds included) must be put in REFERENCE_CODE, or in NOT_REFERENCE_CODE by decision."""
+    from pathlib import Path
+
+    from softraster.testing.baseline import NOT_REFERENCE_CODE, REFERENCE_CODE
+
+    root = Path(softraster.__file__).parent
+    out = subprocess.run([sys.executable, "-c", RENDER_A_REFERENCE], capture_output=True, text=True, timeout=600)
+    assert out.returncode == 0, out.stderr
+    loaded = {Path(f).relative_to(root).as_posix() for f in out.stdout.split()}
+    assert {"backends/numba_kernels.py", "tolerance.py", "frame.py"} <= loaded
+
+    def listed(name):
+        return any(name == entry or name.startswith(entry + "/") for entry in REFERENCE_CODE + NOT_REFERENCE_CODE)
+
+    assert sorted(name for name in loaded if not listed(name)) == []
+    assert not set(REFERENCE_CODE) & set(NOT_REFERENCE_CODE)
 
 def test_help_leaves_the_last_results_alone(suite):
     results = suite.path / ".softraster-results"

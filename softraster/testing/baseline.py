@@ -33,11 +33,21 @@ BASELINE_FORMAT = 1
 #: The modules that make a reference and its bounds (relative to the package): a stored
 #: reference records their hash, so a change of the pipeline or the tolerance model between
 #: two releases (a development checkout) makes it stale as a new version does. The Numba
-#: backend's files are among them: it renders and bounds references by default.
-REFERENCE_CODE = ("pipeline", "tolerance.py", "variants.py", "render.py", "backends/numpy_backend.py",
-                  "backends/numba_backend.py", "backends/numba_kernels.py", "backends/numba_tolerance.py",
-                  "backends/numba_tolerance_kernels.py", "backends/numba_bounds_shade.py", "scene.py", "vmlib.py",
-                  "mesh.py")
+#: backend's files are among them: it renders and bounds references by default; so are the
+#: backend table (``backends/__init__.py``: which module renders) and ``frame.py`` (the
+#: covered pixels a reference stores are ``Frame.covered``).
+REFERENCE_CODE = ("pipeline", "tolerance.py", "variants.py", "render.py", "frame.py", "backends/__init__.py",
+                  "backends/numpy_backend.py", "backends/numba_backend.py", "backends/numba_kernels.py",
+                  "backends/numba_tolerance.py", "backends/numba_tolerance_kernels.py", "backends/numba_bounds_shade.py",
+                  "backends/numba_cache.py", "scene.py", "vmlib.py", "mesh.py")
+#: The package's other modules that rendering a reference loads, none of which shapes it: the
+#: package's imports (``__init__.py``: the API; comparison, cross-check, explain, file and
+#: message helpers it imports but a render does not call), the figures and assets (the scene's
+#: content, meshes included, is hashed as the scene), the testing package (it asks for the
+#: render). ``tests/test_plugin.py`` checks that every module a reference's rendering loads is
+#: in one of the two lists.
+NOT_REFERENCE_CODE = ("__init__.py", "assets.py", "compare.py", "crosscheck.py", "errors.py", "explain.py",
+                      "figures.py", "fileio.py", "testing", "wording.py")
 
 
 @functools.lru_cache(maxsize=1)
