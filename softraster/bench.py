@@ -72,10 +72,6 @@ class Measurement:
         return self.triangles / self.best
 
 
-def scene_triangles(scene: Scene) -> int:
-    return sum(d.mesh.triangle_count for d in scene.draws)
-
-
 def _log(message: str) -> None:
     print(message, file=sys.stderr, flush=True)
 

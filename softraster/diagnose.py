@@ -487,7 +487,7 @@ def diagnose(scene: Scene, result, facts: ImageFacts | None = None, backend: str
 
     t0 = time.perf_counter()
     if backend == "auto":
-        backend = "numba" if sum(d.mesh.triangle_count for d in scene.draws) >= NUMBA_TRIANGLES else "numpy"
+        backend = "numba" if scene.triangle_count >= NUMBA_TRIANGLES else "numpy"
     evidence = _Evidence(scene, facts or ImageFacts())
     other = result.other.astype(np.int16)
     admitted = result.classes != UNEXPLAINED

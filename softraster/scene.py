@@ -276,7 +276,7 @@ class Scene:
             if not isinstance(d, Draw):
                 raise SceneError(f"Scene.draws[{i}]: expected a Draw, got {type(d).__name__}")
         object.__setattr__(self, "draws", draws)
-        triangles = sum(d.mesh.triangle_count for d in draws)
+        triangles = self.triangle_count
         if triangles >= SEQ_LIMIT:  # the depth buffer's key numbers every triangle in 40 bits
             raise LimitError(f"Scene: {triangles:,} triangles in all draws, more than the {SEQ_LIMIT - 1:,} a frame can number")
         for name in ("width", "height"):
@@ -300,6 +300,11 @@ class Scene:
                 raise SceneError(f"Scene.{name}: expected true or false, got {getattr(self, name)!r}")
 
     @property
+    def triangle_count(self) -> int:
+        """Triangles submitted in all draws (a mesh drawn twice counts twice)."""
+        return sum(d.mesh.triangle_count for d in self.draws)
+
+    @property
     def world2camera(self) -> np.ndarray:
         """``(4, 4) float32``."""
         return self.camera.world2camera if isinstance(self.camera, OrbitCamera) else self.camera
@@ -321,7 +326,7 @@ class Scene:
         meshes = len({id(d.mesh) for d in self.draws})
         shadings = ", ".join(f"{sum(d.shading == s for d in self.draws)} {s}" for s in SHADINGS
                              if any(d.shading == s for d in self.draws))
-        triangles = sum(d.mesh.triangle_count for d in self.draws)
+        triangles = self.triangle_count
         draws = plural(len(self.draws), "draw") + (f" ({shadings})" if shadings else "")
         camera = repr(self.camera) if isinstance(self.camera, OrbitCamera) else f"matrix {_short_matrix(self.camera)}"
         projection = "default" if self.projection is None else _short_matrix(self.projection)

@@ -342,3 +342,10 @@ def test_reprs_show_sizes_and_key_values_not_arrays():
     frame = sr.render(small, tolerance=True)
     assert repr(frame) == (f"Frame(160x90, renderer='softraster numpy', 1 draw, {int(frame.covered.sum()):,} covered pixels, "
                            "tolerance for 8 sub-pixel bits)")
+
+
+def test_triangle_count_counts_every_draw_of_a_mesh():
+    cylinder = sr.make_cylinder(16)
+    scene = sr.Scene(draws=[sr.Draw(MESH), sr.Draw(cylinder), sr.Draw(cylinder)])
+    assert scene.triangle_count == 1 + 2 * cylinder.triangle_count
+    assert sr.Scene(draws=[]).triangle_count == 0

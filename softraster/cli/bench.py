@@ -131,7 +131,7 @@ def run(args) -> int:
     results = []
     try:
         for (name, mode), scene in scenes.items():
-            n_tri = B.scene_triangles(scene)
+            n_tri = scene.triangle_count
             runners = []
             for backend in args.backends:
                 m = B.Measurement(name, mode, backend, n_tri)

@@ -275,7 +275,7 @@ def run(args) -> int:
     write_outputs(outputs, image, frames[0], masks[0], args.force)
 
     draws = sum(len(s.draws) for s in scenes)
-    triangles = sum(d.mesh.triangle_count for s in scenes for d in s.draws)
+    triangles = sum(s.triangle_count for s in scenes)
     pixels = sum(s.width * s.height for s in scenes)
     if any(m is None for m in masks):
         coverage = "covered pixels unknown (no primitive ids, no depth test)"
