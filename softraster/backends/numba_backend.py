@@ -196,7 +196,7 @@ class _Scratch:
 
     The buffers the raster and shade stages read (``xy``, ``rec``) come in two sides: a batch
     is set up into one (:meth:`flip` to the other first) while the batch before it is still
-    rasterized from the other (:func:`_next_batch`).
+    rasterized from the other (:func:`_next_batch`; the second side is made only then).
 
     Kept between renders (:func:`_take_scratch`): what a render learnt of its meshes is
     forgotten (their arrays may change in place), the memory is not (faulting in fresh pages
@@ -578,9 +578,9 @@ def _next_batch(scene, batch, batch_id, pending, view, fb, scratch, n_groups, ti
     if pending is not None:
         if n_groups > 1 and pending.raster_groups == 1:
             alongside = lambda: _raster_and_shade(scene, pending, fb, timer)  # noqa: E731
+            scratch.flip()  # (else the side pending was set up in is free again: one side is enough)
         else:
             _raster_and_shade(scene, pending, fb, timer)
-    scratch.flip()
     _set_up(scene, batch, batch_id, view, scratch, n_groups, timer, alongside)
     return batch
 
