@@ -270,6 +270,29 @@ def test_vertex_stage_is_the_references_on_extreme_positions():
         np.testing.assert_array_equal(key, np.where(ok, kx | (ky << 16), K.KEY_ALWAYS).astype(np.uint32))
 
 
+@pytest.mark.parametrize("cull", [True, False])
+def test_triangles_smaller_than_a_pixel_around_its_centre(cull):
+    """Triangles of a fraction of a pixel, each within a pixel's width of a centre (corners on
+    the centre, on its row or column, or anywhere near): those whose box holds the one centre
+    are dropped in setup where they miss it (the rasterizer's test, its tie rule included),
+    kept where they cover it. Both windings, several draws of one mesh: the same bits."""
+    from softraster.testing import fixed_to_ndc, flat_scene
+
+    rng = np.random.default_rng(5)
+    width, height, n = 24, 16, 3000
+    centre = np.stack([rng.integers(0, width, n) * 256 + 128, rng.integers(0, height, n) * 256 + 128], axis=1)
+    corners = centre[:, None, :] + rng.choice([-160, -128, -64, -1, 0, 1, 64, 128, 160], (n, 3, 2))
+    on_centre = rng.random(n) < 0.2
+    corners[on_centre, 0] = centre[on_centre]
+    xy = corners.reshape(-1, 2)
+    ndc = fixed_to_ndc(xy[:, 0], xy[:, 1], width, height)
+    pos = np.concatenate([ndc, rng.uniform(-0.5, 0.5, (ndc.shape[0], 1)).astype(F32)], axis=1)
+    mesh = SimpleMeshData(pos, rng.uniform(0, 1, pos.shape).astype(F32), np.tile(F32([0, 0, 1]), (pos.shape[0], 1)))
+    scene = flat_scene([mesh, to_indexed(mesh), mesh], width, height, cull_back_faces=cull)
+    frame = check(scene)
+    assert 0 < frame.covered.sum() < width * height
+
+
 def test_edge_rule_is_the_references():
     """The kernels' edge function and tie rule against ``setup.edge_coefficients``."""
     from softraster.backends import numba_kernels as K

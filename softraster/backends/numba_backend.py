@@ -619,7 +619,8 @@ def _set_up(scene, batch, batch_id, view, scratch, n_groups, timer, alongside=No
             rec_count = np.zeros((n_draws, n_chunks), np.int64)
             cross_count = np.zeros((n_draws, n_chunks), np.int64)
             _in_threads(n_groups, n_draws * n_chunks, K.setup_triangles, indices, n_tri, scratch.xy, scratch.key, px,
-                        py, pz, mats, view.view, cull, n_chunks, scratch.rec, rec_count, scratch.crossing, cross_count)
+                        py, pz, mats, view.view, cull, width, height, n_chunks, scratch.rec, rec_count,
+                        scratch.crossing, cross_count)
     # clip the few crossing triangles
     with timer("clip and setup"):
         normal_mats = np.ascontiguousarray(np.array(batch.normal_mats, F32))

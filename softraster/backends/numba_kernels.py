@@ -391,18 +391,43 @@ def _box_empty(k0, k1, k2):
 
 
 @njit(cache=True, inline="always")
-def _facing(t, p0, p1, p2, cull_back_faces):
+def _kept(t, p0, p1, p2, cull_back_faces, width, height):
     """``setup.setup_triangles``' facing and culling of triangle ``t`` (its corners' ``xy``
     words, all ok): ``(kept, record)``, the record ``~t`` for a front face (y points down: a
-    negative area; corners 1 and 2 to be swapped), ``t`` for a back face that is kept."""
+    negative area; corners 1 and 2 to be swapped), ``t`` for a back face that is kept.
+
+    Also not kept: a triangle whose pixel-centre box is a single centre that it does not
+    cover (the rasterizer's test of that centre, :func:`_covers`): it makes no fragment. Most
+    triangles of a dense mesh far away that pass the box test are such (the roll's: 70 %), and
+    here the test costs a few operations where the rasterizer would gather the corners again."""
     area2 = _doubled_area((p0 << 32) >> 32, p0 >> 32, (p1 << 32) >> 32, p1 >> 32, (p2 << 32) >> 32, p2 >> 32)
     if area2 < 0:
-        return True, ~t
-    return not cull_back_faces and area2 != 0, t
+        kept, record, q1, q2 = True, ~t, p2, p1  # (the corners in the rasterizer's order)
+    else:
+        kept, record, q1, q2 = not cull_back_faces and area2 != 0, t, p1, p2
+    if kept:
+        x0, x1, y0, y1 = _box(p0, p1, p2, width, height)
+        if x0 == x1 and y0 == y1:
+            kept = _covers(p0, q1, q2, x0 * ONE + HALF, y0 * ONE + HALF)
+    return kept, record
+
+
+@njit(cache=True, inline="always")
+def _covers(p0, p1, p2, cx, cy):
+    """Whether the triangle of corners ``p0, p1, p2`` (``xy`` words, in the rasterizer's order)
+    covers the point ``(cx, cy)`` (fixed point): :func:`rasterize`'s test, ``E + bias >= 0``
+    on its three edges (``raster.rasterize`` with the tie rule of :func:`_edge`)."""
+    xa, ya = (p0 << 32) >> 32, p0 >> 32
+    xb, yb = (p1 << 32) >> 32, p1 >> 32
+    xc, yc = (p2 << 32) >> 32, p2 >> 32
+    a0, b0, c0, t0 = _edge(xb, yb, xc, yc)  # edge i runs from corner i+1 to i+2
+    a1, b1, c1, t1 = _edge(xc, yc, xa, ya)
+    a2, b2, c2, t2 = _edge(xa, ya, xb, yb)
+    return a0 * cx + b0 * cy + c0 + t0 >= 0 and a1 * cx + b1 * cy + c1 + t1 >= 0 and a2 * cx + b2 * cy + c2 + t2 >= 0
 
 
 @njit(cache=True, error_model="numpy")
-def _setup_range(idx, n, t_first, v_first, xy, key, px, py, pz, m, view, cull_back_faces, out, crossing):
+def _setup_range(idx, n, t_first, v_first, xy, key, px, py, pz, m, view, cull_back_faces, width, height, out, crossing):
     """:func:`setup_triangles` on ``n`` triangles of one draw, ``t_first ..``.
 
     ``idx`` is the index buffer from triangle ``t_first`` on; ``xy`` and ``key`` start at the
@@ -423,14 +448,14 @@ def _setup_range(idx, n, t_first, v_first, xy, key, px, py, pz, m, view, cull_ba
                 crossing[n_cross] = t_first + k
                 n_cross += 1
             continue
-        kept, out[n_out] = _facing(t_first + k, p0, p1, p2, cull_back_faces)  # (the next kept one overwrites a
-        n_out += kept  # record that is not kept)
+        kept, out[n_out] = _kept(t_first + k, p0, p1, p2, cull_back_faces, width, height)  # (the next kept one
+        n_out += kept  # overwrites a record that is not kept)
     return n_out, n_cross
 
 
 @njit(cache=True, error_model="numpy")
 def _setup_pair(idx, n, xy_a, key_a, m_a, out_a, crossing_a, xy_b, key_b, m_b, out_b, crossing_b, px, py, pz, view,
-                cull_back_faces):
+                cull_back_faces, width, height):
     """:func:`_setup_range` of all the triangles of two draws ``a`` and ``b`` of one mesh, in
     one pass over the index buffer (which the draws share: it is read from memory once for
     both, some 13 % faster). Returns the numbers of kept and crossing triangles of ``a``,
@@ -445,7 +470,7 @@ def _setup_pair(idx, n, xy_a, key_a, m_a, out_a, crossing_a, xy_b, key_b, m_b, o
                     crossing_a[n_cross_a] = k
                     n_cross_a += 1
             else:
-                kept, out_a[n_out_a] = _facing(k, p0, p1, p2, cull_back_faces)
+                kept, out_a[n_out_a] = _kept(k, p0, p1, p2, cull_back_faces, width, height)
                 n_out_a += kept
         if not _box_empty(key_b[i0], key_b[i1], key_b[i2]):
             p0, p1, p2 = xy_b[i0], xy_b[i1], xy_b[i2]
@@ -454,14 +479,14 @@ def _setup_pair(idx, n, xy_a, key_a, m_a, out_a, crossing_a, xy_b, key_b, m_b, o
                     crossing_b[n_cross_b] = k
                     n_cross_b += 1
             else:
-                kept, out_b[n_out_b] = _facing(k, p0, p1, p2, cull_back_faces)
+                kept, out_b[n_out_b] = _kept(k, p0, p1, p2, cull_back_faces, width, height)
                 n_out_b += kept
     return n_out_a, n_cross_a, n_out_b, n_cross_b
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def setup_triangles(lo_item, hi_item, indices, n_tri, xy, key, px, py, pz, mats, view, cull_back_faces, n_chunks, rec, rec_count,
-                    crossing, crossing_count):
+def setup_triangles(lo_item, hi_item, indices, n_tri, xy, key, px, py, pz, mats, view, cull_back_faces, width, height,
+                    n_chunks, rec, rec_count, crossing, crossing_count):
     """Classify and set up the triangles of a batch of draws; keep those that can cover a
     pixel centre.
 
@@ -469,14 +494,16 @@ def setup_triangles(lo_item, hi_item, indices, n_tri, xy, key, px, py, pz, mats,
     ``setup.setup_triangles`` (with ``setup.doubled_area`` and ``setup.pixel_bbox``). The
     tests are the reference's, in a cheaper order (the kept set is their intersection, so
     the order cannot matter): the pixel-centre box first, because most triangles of a dense
-    mesh far away (the roll: about 0.02 px each) hold no pixel centre.
+    mesh far away (the roll: about 0.02 px each) hold no pixel centre. One test of the
+    rasterizer's is made here too (:func:`_kept`): a triangle whose box is one centre it
+    does not cover is dropped (``raster.rasterize`` makes no fragment of it).
 
     Parameters
     ----------
     indices : (3 T,) uint32 -- index buffer (a soup's is ``0, 1, 2, ..., 3 T - 1``)
     n_tri : int, T
     xy, key : (>= B V,) -- :func:`vertex_stage` output
-    px, py, pz, mats, view -- as for :func:`vertex_stage`
+    px, py, pz, mats, view, width, height -- as for :func:`vertex_stage`
     n_chunks : int -- triangle ranges per draw, work items as for :func:`vertex_stage`
     rec : (>= B T,) int32, out -- kept triangle ``t`` of draw ``b``, chunk ``c``: from entry
         ``b T + lo_c`` (``lo_c`` the chunk's first triangle), ``rec_count[b, c]`` of them;
@@ -491,7 +518,8 @@ def setup_triangles(lo_item, hi_item, indices, n_tri, xy, key, px, py, pz, mats,
         r = b * n_tri
         base = b * n_vert
         n_out, n_cross = _setup_range(indices[3 * lo:3 * hi], hi - lo, lo, 0, xy[base:], key[base:], px, py, pz,
-                                      mats[b], view, cull_back_faces, rec[r + lo:r + hi], crossing[r + lo:r + hi])
+                                      mats[b], view, cull_back_faces, width, height, rec[r + lo:r + hi],
+                                      crossing[r + lo:r + hi])
         rec_count[b, c] = n_out
         crossing_count[b, c] = n_cross
 
@@ -515,11 +543,12 @@ def draw_stages(lo_item, hi_item, indices, n_tri, px, py, pz, mats, view, width,
         if b > a:
             rec_count[a, 0], crossing_count[a, 0], rec_count[b, 0], crossing_count[b, 0] = _setup_pair(
                 indices, n_tri, xy[va:], key[va:], mats[a], rec[ta:ta + n_tri], crossing[ta:ta + n_tri], xy[vb:],
-                key[vb:], mats[b], rec[tb:tb + n_tri], crossing[tb:tb + n_tri], px, py, pz, view, cull_back_faces)
+                key[vb:], mats[b], rec[tb:tb + n_tri], crossing[tb:tb + n_tri], px, py, pz, view, cull_back_faces,
+                width, height)
         else:
             rec_count[a, 0], crossing_count[a, 0] = _setup_range(indices, n_tri, 0, 0, xy[va:], key[va:], px, py, pz,
-                                                                 mats[a], view, cull_back_faces, rec[ta:ta + n_tri],
-                                                                 crossing[ta:ta + n_tri])
+                                                                 mats[a], view, cull_back_faces, width, height,
+                                                                 rec[ta:ta + n_tri], crossing[ta:ta + n_tri])
 
 
 @njit(cache=True)
