@@ -652,9 +652,10 @@ def rasterize(lo_group, hi_group, indices, n_tri, xy, rec, rec_count, pieces, pi
                     p0, p1, p2 = xy[i0], xy[i1], xy[i2]
                     x0, x1, y0, y1 = _box(p0, p1, p2, width, height)
                     row0 = y0  # the first row of this group's bands at or below y0
-                    band = row0 >> band_shift
-                    if band % n_groups != g:
-                        row0 = (band + (g - band) % n_groups) << band_shift
+                    if n_groups > 1:  # (an integer division: on a dense mesh as dear as the triangle)
+                        band = row0 >> band_shift
+                        if band % n_groups != g:
+                            row0 = (band + (g - band) % n_groups) << band_shift
                     if row0 > y1:
                         continue
                     xa, ya = (p0 << 32) >> 32, p0 >> 32
@@ -710,7 +711,7 @@ def rasterize(lo_group, hi_group, indices, n_tri, xy, rec, rec_count, pieces, pi
                                             won[won_start[g] + n_won] = pix
                                             n_won += 1
                                             if last < 0:
-                                                gf = (row >> band_shift) % frame_groups
+                                                gf = (row >> band_shift) % frame_groups if frame_groups > 1 else 0
                                                 touched[touched_start[gf] + touched_count[gf]] = pix
                                                 touched_count[gf] += 1
                                 e0 += a0 * ONE
