@@ -894,14 +894,6 @@ def shade_pixels(lo_group, hi_group, indices, n_tri, xy, rec, pieces, winner, wo
             n_max = min(SHADE_BLOCK, end - j)
             while n < n_max and winner[won[j + n]] == s:
                 n += 1
-            if n == 1:  # (the rule on dense meshes: not worth a vector loop's set-up)
-                pix = np.int64(won[j])
-                linear[pix, 0], linear[pix, 1], linear[pix, 2] = _run_fragment(
-                    pix, width, 1.0 / width, a0, b0, c0, a1, b1, c1, a2, b2, c2, area2, iw0, iw1, iw2, v0, v1, v2,
-                    lit[b], light_dir, diffuse, ambient)
-                primitive[pix] = seq
-                j += 1
-                continue
             run = won[j:j + n]
             _shade_run(run, width, a0, b0, c0, a1, b1, c1, a2, b2, c2, area2, iw0, iw1, iw2, v0, v1, v2, lit[b],
                        light_dir, diffuse, ambient, out)
