@@ -516,10 +516,10 @@ def draw_stages(lo_item, hi_item, indices, n_tri, px, py, pz, mats, view, width,
             rec_count[a, 0], crossing_count[a, 0], rec_count[b, 0], crossing_count[b, 0] = _setup_pair(
                 indices, n_tri, xy[va:], key[va:], mats[a], rec[ta:ta + n_tri], crossing[ta:ta + n_tri], xy[vb:],
                 key[vb:], mats[b], rec[tb:tb + n_tri], crossing[tb:tb + n_tri], px, py, pz, view, cull_back_faces)
-        else:
-            rec_count[a, 0], crossing_count[a, 0] = _setup_range(indices, n_tri, 0, 0, xy[va:], key[va:], px, py, pz,
-                                                                 mats[a], view, cull_back_faces, rec[ta:ta + n_tri],
-                                                                 crossing[ta:ta + n_tri])
+        else:  # (t_first an int64 as setup_triangles passes it, not a literal 0: one compile of _setup_range)
+            rec_count[a, 0], crossing_count[a, 0] = _setup_range(indices, n_tri, np.int64(0), 0, xy[va:], key[va:], px,
+                                                                 py, pz, mats[a], view, cull_back_faces,
+                                                                 rec[ta:ta + n_tri], crossing[ta:ta + n_tri])
 
 
 @njit(cache=True)
