@@ -12,7 +12,9 @@ region for many draws:
    transformed vertex; a soup transforms every corner): clip position, outcodes, window
    position, snap, and each vertex's first / last pixel centre;
 3. ``setup_triangles``: the pixel-centre box first (most triangles of the roll hold no pixel
-   centre and cost three 8-byte loads), then classification, facing and culling. The rare
+   centre and cost three 4-byte loads), then classification, facing and culling, and for a
+   box of one centre the rasterizer's coverage test of it (most of the roll's kept
+   triangles miss theirs: dropped here, they cost the rasterizer nothing). The rare
    triangles that cross the near/far plane (or the guard band) are clipped by the
    reference's own code (:func:`clip.clip_triangles`, :func:`setup.to_window`) and set up
    after their draw's other triangles, as in the reference;
