@@ -458,8 +458,10 @@ def _setup_pair(idx, n, xy_a, key_a, m_a, out_a, crossing_a, xy_b, key_b, m_b, o
                 cull_back_faces, width, height):
     """:func:`_setup_range` of all the triangles of two draws ``a`` and ``b`` of one mesh, in
     one pass over the index buffer (which the draws share: it is read from memory once for
-    both, some 13 % faster). Returns the numbers of kept and crossing triangles of ``a``,
-    then of ``b``. (The two draws' tests are written out, as in :func:`_setup_range`.)"""
+    both, 7-20 % faster). Returns the numbers of kept and crossing triangles of ``a``, then of
+    ``b``. (The two draws' tests are written out, as in :func:`_setup_range`: a helper that
+    takes the arrays was measured 20 times slower, its array arguments reference-counted per
+    triangle; a loop over the draws, 1.7 times.)"""
     n_out_a = n_cross_a = n_out_b = n_cross_b = 0
     for k in range(n):
         i0, i1, i2 = idx[3 * k], idx[3 * k + 1], idx[3 * k + 2]  # primitive assembly
