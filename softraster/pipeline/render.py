@@ -94,23 +94,25 @@ NO_TIMER = _NoTimer()
 class FrameBuffers:
     """Colour, depth/ordering key and winning primitive of every pixel, flat ``(H*W, ...)``.
 
-    ``linear`` holds a colour only where a fragment wrote one (``primitive >= 0``); the clear
-    colour of the other pixels is filled in when the frame's ``linear`` is first read (most
-    callers read only ``color``).
+    A pixel some fragment wrote holds a key below the cleared one (a fragment wins only by a
+    smaller key), so ``linear`` and ``primitive`` hold values only where ``key`` has changed;
+    the clear values of the other pixels are filled in when the frame's ``linear`` and
+    ``primitive`` are first read (most callers read only ``color``).
     """
 
     def __init__(self, scene: Scene, variant: Variant = REFERENCE):
         n = scene.width * scene.height
         self.depth_test, self.variant = scene.depth_test, variant
         self.key = depth.clear_keys(n, scene.depth_test, variant.depth_format)
+        self.cleared_key = self.key[:1].copy()
         self.linear = np.empty((n, 3), F32)
-        self.primitive = np.full(n, -1, dtype=np.int64)
+        self.primitive = np.empty(n, dtype=np.int64)
 
     def to_frame(self, scene: Scene, draw_offsets: np.ndarray, renderer: str) -> Frame:
         h, w = scene.height, scene.width
         rounding, depth_format = self.variant.encoder_rounding, self.variant.depth_format
         # the pixels no fragment wrote hold the clear values: encode (and convert) the others
-        written = np.flatnonzero(self.primitive >= 0)  # (np.take and indices: a boolean mask's slow path avoided)
+        written = np.flatnonzero(self.key != self.cleared_key)  # (np.take and indices: a boolean mask's slow path avoided)
         clear_linear = output.clamp01(scene.clear_color)
         color = filled_rows(output.encode(clear_linear, scene.srgb, rounding), h * w)
         write_rows(color, written, output.encode(np.take(self.linear, written, axis=0), scene.srgb, rounding))
@@ -120,10 +122,15 @@ class FrameBuffers:
             write_rows(out, written, np.take(self.linear, written, axis=0))
             return out.reshape(h, w, 3)
 
+        def primitive():
+            out = np.full(h * w, -1, np.int64)
+            out[written] = np.take(self.primitive, written)
+            return out.reshape(h, w)
+
         def depth_win():
             if not self.depth_test:  # GL does not write depth while the test is off
                 return np.ones((h, w), F32)
-            cleared = depth.depth_from_keys(depth.clear_keys(1, True, depth_format), depth_format)[0]
+            cleared = depth.depth_from_keys(self.cleared_key, depth_format)[0]
             out = np.full(h * w, cleared, F32)
             out[written] = depth.depth_from_keys(np.take(self.key, written), depth_format)
             return out.reshape(h, w)
@@ -132,7 +139,7 @@ class FrameBuffers:
             color=color.reshape(h, w, 3),
             linear=Deferred(linear),
             depth=Deferred(depth_win),
-            primitive=self.primitive.reshape(h, w),
+            primitive=Deferred(primitive),
             draw_offsets=draw_offsets,
             renderer=renderer,
         )
