@@ -516,10 +516,10 @@ def draw_stages(lo_item, hi_item, indices, n_tri, px, py, pz, mats, view, width,
             rec_count[a, 0], crossing_count[a, 0], rec_count[b, 0], crossing_count[b, 0] = _setup_pair(
                 indices, n_tri, xy[va:], key[va:], mats[a], rec[ta:ta + n_tri], crossing[ta:ta + n_tri], xy[vb:],
                 key[vb:], mats[b], rec[tb:tb + n_tri], crossing[tb:tb + n_tri], px, py, pz, view, cull_back_faces)
-        else:
-            rec_count[a, 0], crossing_count[a, 0] = _setup_range(indices, n_tri, 0, 0, xy[va:], key[va:], px, py, pz,
-                                                                 mats[a], view, cull_back_faces, rec[ta:ta + n_tri],
-                                                                 crossing[ta:ta + n_tri])
+        else:  # (t_first an int64 as setup_triangles passes it, not a literal 0: one compile of _setup_range)
+            rec_count[a, 0], crossing_count[a, 0] = _setup_range(indices, n_tri, np.int64(0), 0, xy[va:], key[va:], px,
+                                                                 py, pz, mats[a], view, cull_back_faces,
+                                                                 rec[ta:ta + n_tri], crossing[ta:ta + n_tri])
 
 
 @njit(cache=True)
@@ -673,9 +673,10 @@ def rasterize(lo_group, hi_group, indices, n_tri, xy, rec, rec_count, pieces, pi
                     p0, p1, p2 = xy[i0], xy[i1], xy[i2]
                     x0, x1, y0, y1 = _box(p0, p1, p2, width, height)
                     row0 = y0  # the first row of this group's bands at or below y0
-                    band = row0 >> band_shift
-                    if band % n_groups != g:
-                        row0 = (band + (g - band) % n_groups) << band_shift
+                    if n_groups > 1:  # (an integer division: on a dense mesh as dear as the triangle)
+                        band = row0 >> band_shift
+                        if band % n_groups != g:
+                            row0 = (band + (g - band) % n_groups) << band_shift
                     if row0 > y1:
                         continue
                     xa, ya = (p0 << 32) >> 32, p0 >> 32
@@ -731,7 +732,7 @@ def rasterize(lo_group, hi_group, indices, n_tri, xy, rec, rec_count, pieces, pi
                                             won[won_start[g] + n_won] = pix
                                             n_won += 1
                                             if last < 0:
-                                                gf = (row >> band_shift) % frame_groups
+                                                gf = (row >> band_shift) % frame_groups if frame_groups > 1 else 0
                                                 touched[touched_start[gf] + touched_count[gf]] = pix
                                                 touched_count[gf] += 1
                                 e0 += a0 * ONE
@@ -893,14 +894,6 @@ def shade_pixels(lo_group, hi_group, indices, n_tri, xy, rec, pieces, winner, wo
             n_max = min(SHADE_BLOCK, end - j)
             while n < n_max and winner[won[j + n]] == s:
                 n += 1
-            if n == 1:  # (the rule on dense meshes: not worth a vector loop's set-up)
-                pix = np.int64(won[j])
-                linear[pix, 0], linear[pix, 1], linear[pix, 2] = _run_fragment(
-                    pix, width, 1.0 / width, a0, b0, c0, a1, b1, c1, a2, b2, c2, area2, iw0, iw1, iw2, v0, v1, v2,
-                    lit[b], light_dir, diffuse, ambient)
-                primitive[pix] = seq
-                j += 1
-                continue
             run = won[j:j + n]
             _shade_run(run, width, a0, b0, c0, a1, b1, c1, a2, b2, c2, area2, iw0, iw1, iw2, v0, v1, v2, lit[b],
                        light_dir, diffuse, ambient, out)
