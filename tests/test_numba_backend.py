@@ -272,16 +272,17 @@ def test_vertex_stage_is_the_references_on_extreme_positions():
 
 @pytest.mark.parametrize("cull", [True, False])
 def test_triangles_smaller_than_a_pixel_around_its_centre(cull):
-    """Triangles of a fraction of a pixel, each within a pixel's width of a centre (corners on
-    the centre, on its row or column, or anywhere near): those whose box holds the one centre
-    are dropped in setup where they miss it (the rasterizer's test, its tie rule included),
-    kept where they cover it. Both windings, several draws of one mesh: the same bits."""
+    """Triangles of about a pixel, each around a centre (corners on the centre, on its row or
+    column, on the next ones, or anywhere near): those whose box holds up to four centres are
+    dropped in setup where they miss them all (the rasterizer's test, its tie rule included),
+    kept where they cover one; larger boxes are kept. Both windings, several draws of one
+    mesh: the same bits."""
     from softraster.testing import fixed_to_ndc, flat_scene
 
     rng = np.random.default_rng(5)
     width, height, n = 24, 16, 3000
     centre = np.stack([rng.integers(0, width, n) * 256 + 128, rng.integers(0, height, n) * 256 + 128], axis=1)
-    corners = centre[:, None, :] + rng.choice([-160, -128, -64, -1, 0, 1, 64, 128, 160], (n, 3, 2))
+    corners = centre[:, None, :] + rng.choice([-300, -160, -128, -64, -1, 0, 1, 64, 128, 160, 384], (n, 3, 2))
     on_centre = rng.random(n) < 0.2
     corners[on_centre, 0] = centre[on_centre]
     xy = corners.reshape(-1, 2)

@@ -390,16 +390,21 @@ def _box_empty(k0, k1, k2):
     return (d & _KEY_LOW) == 0 or (d >> _KEY_SHIFT) == 0
 
 
+#: Boxes of at most this many pixel centres are tested centre by centre in setup (:func:`_kept`).
+TESTED_CENTRES = 4
+
+
 @njit(cache=True, inline="always")
 def _kept(t, p0, p1, p2, cull_back_faces, width, height):
     """``setup.setup_triangles``' facing and culling of triangle ``t`` (its corners' ``xy``
     words, all ok): ``(kept, record)``, the record ``~t`` for a front face (y points down: a
     negative area; corners 1 and 2 to be swapped), ``t`` for a back face that is kept.
 
-    Also not kept: a triangle whose pixel-centre box is a single centre that it does not
-    cover (the rasterizer's test of that centre, :func:`_covers`): it makes no fragment. Most
-    triangles of a dense mesh far away that pass the box test are such (the roll's: 70 %), and
-    here the test costs a few operations where the rasterizer would gather the corners again."""
+    Also not kept: a triangle whose pixel-centre box holds at most :data:`TESTED_CENTRES`
+    centres and that covers none of them (the rasterizer's test of each, :func:`_covers`): it
+    makes no fragment. Most triangles of a dense mesh that pass the box test are such (the
+    roll's, one centre each: 70 %; figure 3's: a fifth more), and here the test costs a few
+    operations where the rasterizer would gather the corners again."""
     area2 = _doubled_area((p0 << 32) >> 32, p0 >> 32, (p1 << 32) >> 32, p1 >> 32, (p2 << 32) >> 32, p2 >> 32)
     if area2 < 0:
         kept, record, q1, q2 = True, ~t, p2, p1  # (the corners in the rasterizer's order)
@@ -407,8 +412,11 @@ def _kept(t, p0, p1, p2, cull_back_faces, width, height):
         kept, record, q1, q2 = not cull_back_faces and area2 != 0, t, p1, p2
     if kept:
         x0, x1, y0, y1 = _box(p0, p1, p2, width, height)
-        if x0 == x1 and y0 == y1:
-            kept = _covers(p0, q1, q2, x0 * ONE + HALF, y0 * ONE + HALF)
+        if (x1 - x0 + 1) * (y1 - y0 + 1) <= TESTED_CENTRES:
+            kept = False
+            for row in range(y0, y1 + 1):
+                for col in range(x0, x1 + 1):
+                    kept = kept or _covers(p0, q1, q2, col * ONE + HALF, row * ONE + HALF)
     return kept, record
 
 
