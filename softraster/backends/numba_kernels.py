@@ -394,7 +394,7 @@ def _box_empty(k0, k1, k2):
 TESTED_CENTRES = 4
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _kept(t, p0, p1, p2, cull_back_faces, width, height):
     """``setup.setup_triangles``' facing and culling of triangle ``t`` (its corners' ``xy``
     words, all ok): ``(kept, record)``, the record ``~t`` for a front face (y points down: a
@@ -404,7 +404,8 @@ def _kept(t, p0, p1, p2, cull_back_faces, width, height):
     centres and that covers none of them (the rasterizer's test of each, :func:`_covers`): it
     makes no fragment. Most triangles of a dense mesh that pass the box test are such (the
     roll's, one centre each: 70 %; figure 3's: a fifth more), and here the test costs a few
-    operations where the rasterizer would gather the corners again."""
+    operations where the rasterizer would gather the corners again. (A call, not inlined:
+    it runs for the few triangles the box test keeps, and compiles once, not three times.)"""
     area2 = _doubled_area((p0 << 32) >> 32, p0 >> 32, (p1 << 32) >> 32, p1 >> 32, (p2 << 32) >> 32, p2 >> 32)
     if area2 < 0:
         kept, record, q1, q2 = True, ~t, p2, p1  # (the corners in the rasterizer's order)
