@@ -9,13 +9,14 @@ import os
 from collections import deque
 from concurrent.futures import ThreadPoolExecutor
 from contextlib import nullcontext
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from time import perf_counter
 from typing import Callable, Iterable, Iterator
 
 import numpy as np
 
 from ..frame import Deferred, Frame
+from ..mesh import SimpleMeshData
 from ..scene import Draw, Scene
 from ..variants import REFERENCE, Variant
 from . import clip, depth, output, raster, setup, shade, vertex
@@ -462,6 +463,38 @@ def write_rows(dest: np.ndarray, idx: np.ndarray, rows: np.ndarray) -> None:
         dest[:, k][idx] = rows[:, k]
 
 
+#: In a scene of fewer draws than set-up threads, a draw of a triangle soup of more triangles
+#: than this is set up in pieces of at most this many consecutive triangles
+#: (:func:`draw_pieces`), so that the worker threads set up the pieces of one large draw at
+#: once (with more draws they are busy with the next draws, and a piece costs a call more).
+SOUP_PIECE = 1 << 16
+
+
+def draw_pieces(scene: Scene, offsets: np.ndarray) -> list[tuple[int, Draw, int]]:
+    """``(d, draw, first_seq)`` of each piece of the scene's draws to set up, in submission
+    order (``offsets``: :func:`draw_offsets`; ``d``: the index of the draw the piece is of).
+
+    In a scene of fewer draws than :data:`SET_UP_THREADS`, a draw of a soup of more than
+    :data:`SOUP_PIECE` triangles comes in pieces of consecutive triangles, each a draw of the
+    part of the soup its triangles use: a soup's triangles share no vertex and the vertex
+    shader is a function of its vertex, so a piece has the same triangles, vertices, uniforms
+    and submission indices as in the whole draw. Any other draw comes whole.
+    """
+    pieces_of = {}  # id(mesh) -> the meshes of its pieces, made once
+    out = []
+    for d, draw in enumerate(scene.draws):
+        mesh = draw.mesh
+        if mesh.is_indexed or mesh.triangle_count <= SOUP_PIECE or len(scene.draws) >= SET_UP_THREADS:
+            out.append((d, draw, int(offsets[d])))
+            continue
+        if id(mesh) not in pieces_of:
+            corners = [slice(3 * lo, 3 * (lo + SOUP_PIECE)) for lo in range(0, mesh.triangle_count, SOUP_PIECE)]
+            pieces_of[id(mesh)] = [SimpleMeshData(mesh.positions[c], mesh.colors[c], mesh.normals[c]) for c in corners]
+        for k, piece in enumerate(pieces_of[id(mesh)]):
+            out.append((d, replace(draw, mesh=piece), int(offsets[d]) + k * SOUP_PIECE))
+    return out
+
+
 #: Threads that set up draws ahead of the one being rasterized (:func:`render_numpy`).
 SET_UP_THREADS = max(1, min(len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1, 4))
 
@@ -507,36 +540,39 @@ def render_numpy(scene: Scene, progress=None, timer=None, variant: Variant | Non
         corners = CornerValues.of(scene, geom, tris, variant, block_timer) if len(tris) else None
         return tris, corners, block_timer
 
-    def set_up(i: int):  # on a worker thread: stages 1-3 of draw i, its blocks handed on to the pool
-        draw, draw_timer = scene.draws[i], own_timer()
+    pieces = draw_pieces(scene, offsets)
+
+    def set_up(i: int):  # on a worker thread: stages 1-3 of piece i, its blocks handed on to the pool
+        (_, draw, first_seq), draw_timer = pieces[i], own_timer()
         once, _ = meshes[id(draw.mesh)].result()
-        geom_blocks = set_up_draw(scene, draw, int(offsets[i]), variant, draw_timer, once)
+        geom_blocks = set_up_draw(scene, draw, first_seq, variant, draw_timer, once)
         if geom_blocks is None:
             return None, draw_timer
         geom, blocks = geom_blocks
         return (geom, [pool.submit(set_up_block, geom, block) for block in blocks]), draw_timer
 
-    # Worker threads set up the next draws, and the next blocks of one draw's triangles, while
-    # this thread draws the fragments of the current block (NumPy lets go of the GIL inside
-    # its loops, so they run at once). The image cannot depend on it: each set-up is a
-    # function of its draw or block alone, and fragments reach the frame buffers here, block
-    # after block and draw after draw, in submission order.
+    # Worker threads set up the next draws (or pieces of a draw), and the next blocks of one
+    # draw's triangles, while this thread draws the fragments of the current block (NumPy
+    # lets go of the GIL inside its loops, so they run at once). The image cannot depend on
+    # it: each set-up is a function of its piece or block alone, and fragments reach the frame
+    # buffers here, block after block and piece after piece, in submission order.
     with ThreadPoolExecutor(SET_UP_THREADS) as pool:
         meshes = {}  # id(mesh) -> MeshOnce(mesh), made once: the roll draws one mesh 400 times
-        for draw in scene.draws:
+        for _, draw, _ in pieces:
             if id(draw.mesh) not in meshes:  # (submitted before any set-up that waits for it)
                 meshes[id(draw.mesh)] = pool.submit(mesh_once, draw.mesh)
-        set_ups = _in_order(pool, set_up, len(scene.draws), 2 * SET_UP_THREADS)
+        set_ups = _in_order(pool, set_up, len(pieces), 2 * SET_UP_THREADS)
         fb = FrameBuffers(scene, variant)  # (cleared while the first draws are set up)
         for i, (geom_blocks, draw_timer) in enumerate(set_ups):
             timer.add(draw_timer)
+            d, draw, _ = pieces[i]
             for block in [] if geom_blocks is None else geom_blocks[1]:
                 tris, corners, block_timer = block.result()
                 timer.add(block_timer)
                 if len(tris):
-                    draw_fragments(scene, scene.draws[i], geom_blocks[0], tris, fb, timer, corners)
-            if progress is not None:
-                progress(i + 1, len(scene.draws))
+                    draw_fragments(scene, draw, geom_blocks[0], tris, fb, timer, corners)
+            if progress is not None and (i + 1 == len(pieces) or pieces[i + 1][0] != d):  # (draw d's last piece)
+                progress(d + 1, len(scene.draws))
     for once in meshes.values():
         timer.add(once.result()[1])
     with timer("output"):
