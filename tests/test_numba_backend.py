@@ -675,6 +675,26 @@ def test_wide_triangles_with_edges_through_pixel_centres():
                     projection=ortho, camera=OrbitCamera(0.0, 0.0, 1.0), cull_back_faces=cull))
 
 
+def test_shading_blocks_of_both_shaders_in_one_batch():
+    """Runs of one triangle's pixels longer than a shading block (``SHADE_BLOCK``), across
+    rows, in a batch whose draws (one mesh) alternate the two shaders and overlap, so that the
+    pixels each draw wins interleave with the other's: the reference's frame."""
+    from softraster.backends import numba_kernels as K
+
+    rng = np.random.default_rng(11)
+    n = 12
+    pos = np.concatenate([rng.uniform(-1.2, 1.2, (3 * n, 2)), rng.uniform(-0.5, 0.5, (3 * n, 1))], axis=1)
+    mesh = SimpleMeshData(pos.astype(F32), rng.uniform(0, 1.2, (3 * n, 3)).astype(F32),
+                          rng.uniform(-1, 1, (3 * n, 3)).astype(F32))
+    ortho = np.diag([1.0, 1.0, -0.5, 1.0]).astype(F32)
+    draws = [Draw(mesh, vmlib.make_translation((0.1 * k, -0.05 * k, 0.02 * k)), shading=("lit", "normals")[k % 2])
+             for k in range(4)]
+    # (widths 49 and 103: pix * (1 / width) rounds below the row at some rows' first pixels)
+    for width, height in ((160, 90), (49, 40), (103, 61)):
+        frame = check(Scene(draws, width=width, height=height, projection=ortho, camera=OrbitCamera(0.0, 0.0, 1.0),
+                            cull_back_faces=False))
+        assert frame.covered.sum() > 4 * K.SHADE_BLOCK and len(np.unique(frame.draw_index())) == 5
+
 def test_uniforms_of_all_draws_are_each_draws_own():
     """The backend's uniforms of every draw at once (one stack of inverses) are
     ``scene.uniforms`` of each draw, bit for bit; a singular or non-finite model matrix
