@@ -857,22 +857,22 @@ def _run_fragment(pix, width, inv_width, a0, b0, c0, a1, b1, c1, a2, b2, c2, are
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _shade_run(pixels, width, a0, b0, c0, a1, b1, c1, a2, b2, c2, area2, iw0, iw1, iw2, v0, v1, v2, lit, light_dir,
+def _shade_run(won, j, n, width, a0, b0, c0, a1, b1, c1, a2, b2, c2, area2, iw0, iw1, iw2, v0, v1, v2, lit, light_dir,
                diffuse, ambient, out):
-    """The clamped colours of ``pixels`` ((n,) int32, ``n <= SHADE_BLOCK``), all held by one
-    triangle (see :func:`_run_fragment`), into ``out[:, :n]`` ((3, SHADE_BLOCK) float32):
-    one loop per shader, without branches, which the compiler vectorises (the divisions and
-    the square root dominate)."""
+    """The clamped colours of pixels ``won[j:j + n]`` (int32, ``n <= SHADE_BLOCK``), all held
+    by one triangle (see :func:`_run_fragment`), into ``out[:, :n]`` ((3, SHADE_BLOCK)
+    float32): one loop per shader, without branches, which the compiler vectorises (the
+    divisions and the square root dominate). (Unsigned indices: no test for negative ones.)"""
     inv_width = 1.0 / width
     if lit:
-        for k in range(pixels.shape[0]):
+        for k in range(n):
             out[0, k], out[1, k], out[2, k] = _run_fragment(
-                np.int64(pixels[k]), width, inv_width, a0, b0, c0, a1, b1, c1, a2, b2, c2, area2, iw0, iw1, iw2, v0,
+                np.int64(won[np.uint64(j + k)]), width, inv_width, a0, b0, c0, a1, b1, c1, a2, b2, c2, area2, iw0, iw1, iw2, v0,
                 v1, v2, True, light_dir, diffuse, ambient)
     else:
-        for k in range(pixels.shape[0]):
+        for k in range(n):
             out[0, k], out[1, k], out[2, k] = _run_fragment(
-                np.int64(pixels[k]), width, inv_width, a0, b0, c0, a1, b1, c1, a2, b2, c2, area2, iw0, iw1, iw2, v0,
+                np.int64(won[np.uint64(j + k)]), width, inv_width, a0, b0, c0, a1, b1, c1, a2, b2, c2, area2, iw0, iw1, iw2, v0,
                 v1, v2, False, light_dir, diffuse, ambient)
 
 
@@ -933,11 +933,10 @@ def shade_pixels(lo_group, hi_group, indices, n_tri, xy, rec, pieces, winner, wo
             n_max = min(SHADE_BLOCK, end - j)
             while n < n_max and winner[won[j + n]] == s:
                 n += 1
-            run = won[j:j + n]
-            _shade_run(run, width, a0, b0, c0, a1, b1, c1, a2, b2, c2, area2, iw0, iw1, iw2, v0, v1, v2, lit[b],
+            _shade_run(won, j, n, width, a0, b0, c0, a1, b1, c1, a2, b2, c2, area2, iw0, iw1, iw2, v0, v1, v2, lit[b],
                        light_dir, diffuse, ambient, out)
             for k in range(n):
-                pix = run[k]
+                pix = won[j + k]
                 linear[pix, 0], linear[pix, 1], linear[pix, 2] = out[0, k], out[1, k], out[2, k]
                 primitive[pix] = seq
             j += n
