@@ -299,7 +299,8 @@ class _View:
         planes = clip.clip_planes(width, height)
         side = max(width, height)
         if side > K.MAX_KEY_SIDE or (side + clip.GUARD_BAND_PX + 2) * setup.ONE > K.MAX_FIXED:
-            raise ValueError(f"numba backend: a {width} x {height} frame is too large for the kernels' int32 window positions and 16-bit keys")
+            raise ValueError(f"numba backend: a {width} x {height} frame is too large for the kernels' int32 window "
+                             "positions and 16-bit keys")
         lim_x = width / 2 + clip.GUARD_BAND_PX + 1
         lim_y = height / 2 + clip.GUARD_BAND_PX + 1
         if float(F32(lim_x)) != lim_x or float(F32(lim_y)) != lim_y:  # to_window compares in float32
