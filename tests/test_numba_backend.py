@@ -294,6 +294,18 @@ def test_triangles_smaller_than_a_pixel_around_its_centre(cull):
     assert 0 < frame.covered.sum() < width * height
 
 
+def test_the_kernels_refuse_frames_beyond_their_integer_widths():
+    """The vertex stage's int32 positions and 16-bit key fields hold for the sides a Scene
+    accepts (``scene.MAX_SIDE``); a larger frame is refused by name, not drawn wrongly."""
+    from softraster.backends import numba_backend, numba_kernels as K
+    from softraster.scene import MAX_SIDE
+
+    numba_backend._View(MAX_SIDE, MAX_SIDE)
+    numba_backend._View(K.MAX_KEY_SIDE, 1)
+    with pytest.raises(ValueError, match="too large for the kernels"):
+        numba_backend._View(K.MAX_KEY_SIDE + 1, 1)
+
+
 def test_edge_rule_is_the_references():
     """The kernels' edge function and tie rule against ``setup.edge_coefficients``."""
     from softraster.backends import numba_kernels as K
