@@ -4,7 +4,9 @@ One fresh process with an empty Numba cache directory renders a scene with the N
 (the frame kernels), then its bounds (``render(..., tolerance=True)``: the bounds kernels), and
 records Numba's own compile events (``numba.core.event``, ``"numba:compile"``): the time each
 dispatcher spent compiling, with (``incl``) and without (``self``) the other dispatchers its
-compile called (helpers that are not inlined compile inside their caller's). ``--passes`` adds
+compile called (helpers that are not inlined compile inside their caller's). Times are the
+compiling thread's CPU time (``time.thread_time``: a compile runs on one thread), which the
+other processes of a loaded machine move much less than the wall time (printed too). ``--passes`` adds
 the compiler passes that took longest (``"numba:run_pass"``, summed over every kernel; LLVM's
 optimisation and code generation are not passes and show as the rest).
 
@@ -34,19 +36,19 @@ compiles, passes, stack = [], defaultdict(float), []
 
 class Compiles(event.Listener):
     def on_start(self, ev):
-        stack.append([ev.data["dispatcher"].py_func.__qualname__, time.perf_counter(), 0.0])
+        stack.append([ev.data["dispatcher"].py_func.__qualname__, time.thread_time(), 0.0])
     def on_end(self, ev):
         name, t0, inner = stack.pop()
-        took = time.perf_counter() - t0
+        took = time.thread_time() - t0
         if stack:
             stack[-1][2] += took
         compiles.append({"kernel": name, "phase": phase, "incl": took, "self": took - inner})
 
 class Passes(event.Listener):
     def on_start(self, ev):
-        self.t0 = time.perf_counter()
+        self.t0 = time.thread_time()
     def on_end(self, ev):
-        passes[ev.data["name"]] += time.perf_counter() - self.t0
+        passes[ev.data["name"]] += time.thread_time() - self.t0
 
 event.register("numba:compile", Compiles())
 event.register("numba:run_pass", Passes())
@@ -78,7 +80,7 @@ def main() -> None:
     for phase in ("frame", "bounds"):
         rows = [c for c in r["compiles"] if c["phase"] == phase]
         total = sum(c["self"] for c in rows)
-        print(f"\n{phase} kernels: {total:.1f} s compiling")
+        print(f"\n{phase} kernels: {total:.1f} s compiling (CPU)")
         for c in sorted(rows, key=lambda c: -c["self"]):
             print(f"  {c['kernel']:<28} self {c['self']:6.2f} s   incl {c['incl']:6.2f} s")
     if args.passes:
