@@ -1,4 +1,5 @@
-"""The whole reference pipeline for one ``Scene``: every stage, draw by draw, in order.
+"""The whole reference pipeline for one ``Scene``: every stage, draw by draw (a large draw
+block by block), in order.
 
 Reading this module top to bottom follows a pixel from the scene to the PNG.
 """
@@ -113,7 +114,8 @@ class FrameBuffers:
         h, w = scene.height, scene.width
         rounding, depth_format = self.variant.encoder_rounding, self.variant.depth_format
         # the pixels no fragment wrote hold the clear values: encode (and convert) the others
-        written = np.flatnonzero(self.key != self.cleared_key)  # (np.take and indices: a boolean mask's slow path avoided)
+        # (np.take and indices: a boolean mask's slow path avoided)
+        written = np.flatnonzero(self.key != self.cleared_key)
         clear_linear = output.clamp01(scene.clear_color)
         color = filled_rows(output.encode(clear_linear, scene.srgb, rounding), h * w)
         write_rows(color, written, output.encode(np.take(self.linear, written, axis=0), scene.srgb, rounding))

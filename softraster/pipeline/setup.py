@@ -361,10 +361,10 @@ def edge_coefficients(t: Triangles, tie_x: str = "left", tie_y: str = "bottom"):
     """Edge functions ``E_i(P) = a_i Px + b_i Py + c_i`` (int64), edge ``i`` opposite corner ``i``.
 
     ``E_i / area2`` is corner ``i``'s barycentric weight. Returns ``(a, b, c, owns_ties)``,
-    each ``(T, 3)`` (a transposed view of ``(3, T)`` edge-major rows); ``owns_ties`` marks the edges that own pixel centres lying exactly on
-    them. The rule is llvmpipe's (shown against it by ``tests/test_gl_backend.py``):
-    Direct3D's top-left rule applied with GL's window ``y`` counted as growing *downwards*,
-    as Mesa's rasterizer counts framebuffer rows. In the picture (row 0 at the top) that
+    each ``(T, 3)`` (a transposed view of ``(3, T)`` edge-major rows); ``owns_ties`` marks
+    the edges that own pixel centres lying exactly on them. The rule is llvmpipe's (shown
+    against it by ``tests/test_gl_backend.py``): Direct3D's top-left rule applied with GL's
+    window ``y`` counted as growing *downwards*, as Mesa's rasterizer counts framebuffer rows. In the picture (row 0 at the top) that
     means: a centre on a vertical or sloped shared edge belongs to the triangle on its
     right (the edge is that triangle's *left* edge), a centre on a horizontal shared edge
     to the triangle *above* it (the edge is that triangle's *bottom* edge).
