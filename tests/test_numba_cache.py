@@ -43,7 +43,17 @@ def kernel(x):
 """
 
 
-def _kernel(scale=2, table="[0.5]", inline="always", unrelated=1, blank_lines=0):
+KERNEL_THROUGH_MODULE = """
+from numba import njit
+import helpers as H
+
+@njit
+def kernel(x):
+    return H.helper(x) + H.SCALE
+"""
+
+
+def _kernel(scale=2, table="[0.5]", inline="always", unrelated=1, blank_lines=0, source=KERNEL):
     """``kernel`` of a module that calls ``helper`` of another (both built from source, never compiled)."""
     helpers = types.ModuleType("helpers")
     exec(compile("\n" * blank_lines + HELPERS.format(scale=scale, table=table, inline=inline, unrelated=unrelated),
@@ -51,7 +61,7 @@ def _kernel(scale=2, table="[0.5]", inline="always", unrelated=1, blank_lines=0)
     sys.modules["helpers"] = helpers
     try:
         namespace = {"__name__": "kernels"}
-        exec(compile(KERNEL, "kernels.py", "exec"), namespace)
+        exec(compile(source, "kernels.py", "exec"), namespace)
     finally:
         del sys.modules["helpers"]
     return namespace["kernel"]
@@ -63,6 +73,14 @@ def test_the_digest_follows_a_callee_in_another_module_its_globals_and_options()
     assert dependency_digest(_kernel(scale=3)) != base  # a constant the callee reads
     assert dependency_digest(_kernel(table="[0.25]")) != base  # an array it reads
     assert dependency_digest(_kernel(inline="never")) != base  # its compile options
+
+
+def test_the_digest_follows_what_the_kernel_reads_through_a_module():
+    base = dependency_digest(_kernel(source=KERNEL_THROUGH_MODULE))
+    assert dependency_digest(_kernel(source=KERNEL_THROUGH_MODULE)) == base
+    assert dependency_digest(_kernel(scale=3, source=KERNEL_THROUGH_MODULE)) != base  # H.SCALE, and helper's SCALE
+    assert dependency_digest(_kernel(table="[0.25]", source=KERNEL_THROUGH_MODULE)) != base  # H.helper's array
+    assert dependency_digest(_kernel(unrelated=5, source=KERNEL_THROUGH_MODULE)) == base  # H.unrelated: not read
 
 
 def test_the_digest_ignores_what_the_kernel_does_not_reach():

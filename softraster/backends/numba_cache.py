@@ -61,6 +61,19 @@ def _feed_function(fn, h, seen: set) -> None:
         if name in fn.__globals__:
             h.update(f"{name}=".encode())
             _feed_value(fn.__globals__[name], h, seen)
+            if isinstance(fn.__globals__[name], types.ModuleType):
+                _feed_module_attributes(fn.__globals__[name], names, h, seen)
+
+
+def _feed_module_attributes(module: types.ModuleType, names: set, h, seen: set) -> None:
+    """Feed the attributes of ``module`` that the code may read as ``module.name`` (``names``
+    holds attribute names too): the jitted functions and the values Numba freezes (a kernel
+    that calls ``K.helper`` through a module global is compiled from ``helper``'s code)."""
+    for name in sorted(names):
+        value = getattr(module, name, None)
+        if isinstance(value, (Dispatcher, np.ndarray, tuple) + _PLAIN) and value is not None:
+            h.update(f"{module.__name__}.{name}=".encode())
+            _feed_value(value, h, seen)
 
 
 def _feed_code(code: types.CodeType, h) -> set:
