@@ -318,6 +318,15 @@ def test_meshes_are_valid_simple_mesh_data(mesh):
         assert mesh.indices.max() < mesh.vertex_count
 
 
+# Hypothesis's own health checks on (filter_too_much among them): a scene draws dozens of unit
+# vectors, so a strategy that rejects even a few per cent of them (zero vectors, which Hypothesis
+# favours) makes whole scenes rare; 200 of them at once fail the check unless none is rejected
+@settings(max_examples=20, deadline=None, suppress_health_check=[HealthCheck.too_slow, HealthCheck.large_base_example])
+@given(st.lists(sst.unit_vectors(), min_size=200, max_size=200))
+def test_unit_vectors_are_drawn_without_rejections(vectors):
+    np.testing.assert_allclose(np.linalg.norm(vectors, axis=1), 1, atol=1e-6)
+
+
 # ---- reprs: short enough to read in a test failure -------------------------------------------
 
 

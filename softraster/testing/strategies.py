@@ -82,7 +82,8 @@ def affine_transforms(draw, max_condition: float = 100.0, shear: bool = True, mi
 def unit_vectors(draw) -> np.ndarray:
     """A unit 3-vector, ``(3,) float32``."""
     v = np.array([draw(st.floats(-1.0, 1.0)) for _ in range(3)])
-    assume(np.linalg.norm(v) > 0.1)
+    if np.linalg.norm(v) <= 0.1:  # (nearly) zero: an axis instead of a rejection (a scene draws
+        v[draw(st.integers(0, 2))] = draw(st.sampled_from([1.0, -1.0]))  # dozens; they compound)
     return (v / np.linalg.norm(v)).astype(F32)
 
 
