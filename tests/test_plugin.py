@@ -24,6 +24,23 @@ SIZE = dict(width=160, height=90)
 VIEW = "fig2-top"
 
 
+@pytest.fixture(autouse=True)
+def _numba_stays_imported(monkeypatch):
+    """Pytester takes out of ``sys.modules`` what an inline run imported; Numba imports some of
+    its modules when it first compiles something, and imported a second time they register
+    their typing templates again, so that every later compile in this process failed ("cannot
+    augment Function(<built-in function eq>)": the next test module's crosscheck exited 2).
+    Numba's and llvmlite's modules stay."""
+    import _pytest.pytester
+
+    snapshot = _pytest.pytester.SysModulesSnapshot
+
+    def keeping_numba(preserve=None):
+        return snapshot(lambda name: name.startswith(("numba", "llvmlite")) or bool(preserve and preserve(name)))
+
+    monkeypatch.setattr(_pytest.pytester, "SysModulesSnapshot", keeping_numba)
+
+
 @pytest.fixture(scope="module")
 def images():
     """The reference's picture of VIEW at 160 x 90, and a wrong one (sRGB encode missing)."""
