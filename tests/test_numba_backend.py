@@ -632,7 +632,7 @@ def test_encode_matches_the_reference_around_every_threshold():
         color, stamp = np.zeros((n, 3), np.uint8), np.full(n, 7, np.int32)
         out = np.empty((n - 1, 3), F32), np.empty(n - 1, np.int64), np.empty(n - 1, np.uint64)
         K.finish_pixels(0, n - 1, listed, linear, linear.view(np.uint32), primitive, key, stamp, srgb,
-                        *K.srgb_buckets(output.SRGB_THRESHOLDS), color, *out)
+                        *output.srgb_buckets(output.SRGB_THRESHOLDS), color, *out)
         np.testing.assert_array_equal(color[:-1], output.encode(linear[:-1], srgb))
         assert not color[-1].any() and stamp[-1] == 7 and (stamp[:-1] == -1).all()
         assert np.array_equal(out[0].view(np.uint32), linear[:-1].view(np.uint32))  # (-0.0 stays -0.0)

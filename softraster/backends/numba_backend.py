@@ -82,7 +82,7 @@ SMALL_RASTER = 1 << 15
 SMALL_OUTPUT = 1 << 14
 SORTED_OUTPUT = 1 << 12
 RENDERER = "softraster numba"
-_SRGB_BUCKETS = K.srgb_buckets(output.SRGB_THRESHOLDS)
+_SRGB_BUCKETS = output.srgb_buckets(output.SRGB_THRESHOLDS)
 
 _EMPTY_VAR = np.zeros((0, 6), F32)
 _EMPTY_DEPTH = np.zeros((0, 2), F32)

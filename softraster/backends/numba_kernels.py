@@ -69,6 +69,7 @@ from numba.core.errors import NumbaPerformanceWarning
 
 from ..pipeline.depth import SEQ_BITS, SEQ_LIMIT
 from ..pipeline.raster import DEPTH_MAX
+from ..pipeline import output
 from ..pipeline.setup import HALF, ONE, SUBPIXEL_BITS
 from . import NUMBA_LOOP_PASSES_NOTE
 from .numba_cache import key_on_dependencies
@@ -945,27 +946,10 @@ def shade_pixels(lo_group, hi_group, indices, n_tri, xy, rec, pieces, winner, wo
 
 # ---- output --------------------------------------------------------------------------------
 
-#: float32 bit patterns per bucket of :func:`srgb_buckets` (the sign, exponent and 7 bits of
-#: the mantissa pick the bucket).
-_BUCKET_SHIFT = np.uint32(16)
+#: float32 bit patterns per bucket of ``output.srgb_buckets`` (the sign, exponent and 7 bits
+#: of the mantissa pick the bucket).
+_BUCKET_SHIFT = np.uint32(output.BUCKET_SHIFT)
 _ABS_MASK = np.uint32(0x7FFFFFFF)
-
-
-def srgb_buckets(thresholds: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """A lookup with the answers of ``np.searchsorted(thresholds, c, side="right")`` for every
-    float32 ``c`` in [0, 1]: ``(first, bounds)``.
-
-    ``first`` ``(B,) uint8``: the answer for the smallest float32 of each bucket of
-    ``2**16`` consecutive bit patterns; ``bounds`` ``(T + 1,) float64``: the thresholds, then
-    +inf. No bucket holds more than one threshold (checked here), so the answer for ``c`` in
-    bucket ``b`` is ``first[b] + (bounds[first[b]] <= c)``: the reference's comparison.
-    """
-    bits = np.arange((int(np.float32(1.0).view(np.uint32)) >> 16) + 1, dtype=np.uint32) << 16
-    first = np.searchsorted(thresholds, bits.view(np.float32).astype(np.float64), side="right")
-    last = np.searchsorted(thresholds, (bits | 0xFFFF).view(np.float32).astype(np.float64), side="right")
-    if (last - first).max() > 1 or thresholds.shape[0] > 255:
-        raise ValueError("srgb_buckets: a bucket of float32 values holds two thresholds")
-    return first.astype(np.uint8), np.append(thresholds.astype(np.float64), np.inf)
 
 
 @njit(cache=True, nogil=True, parallel=_LOOP_PASSES)
@@ -974,7 +958,7 @@ def finish_pixels(lo, hi, pixels, linear, linear_bits, primitive, key, stamp, sr
     """The output stage on the pixels a frame's triangles wrote (``pixels``, ``(N,) int32``).
 
     Twin of ``output.encode`` (``color[p] = encode(linear[p])``): sRGB by
-    :func:`srgb_buckets` (``first``, ``bounds``; ``linear_bits`` is ``linear`` viewed as
+    ``output.srgb_buckets`` (``first``, ``bounds``; ``linear_bits`` is ``linear`` viewed as
     ``uint32``), else ``floor(c * 255 + 0.5)`` in float64. Also copies each pixel's
     ``linear``, ``primitive`` and ``key`` to entry ``i`` of the ``*_out`` arrays, and sets
     its ``stamp`` back to -1 (the buffers' state between renders).
