@@ -72,10 +72,10 @@ MIN_CHUNK = 4096
 BATCH_VERTICES = 1 << 22
 #: Frames with less work than this (vertices + triangles + pixels / 4) run on one thread:
 #: a parallel region costs more than it saves there (and much more when the cores are busy).
-SMALL_WORK = 1 << 18
-#: Batches that keep fewer triangles than this are rasterized and shaded on one thread.
-#: (Also those that cover much of a frame: the pixel loops run as fast on one thread as on
-#: two on this project's 2-CPU machine, and slower when other processes hold a CPU.)
+SMALL_WORK = 1 << 16
+#: Batches that keep fewer triangles than this are rasterized and shaded on one thread, beside
+#: the next batch's set-up on the others (the roll's batches); the last batch of a frame, with
+#: nothing to run beside it, on every thread.
 SMALL_RASTER = 1 << 15
 #: The output stage runs on one thread where triangles wrote fewer pixels than this, and
 #: visits the pixels in image order where they wrote at least ``SORTED_OUTPUT``.
@@ -487,7 +487,8 @@ def _render_with(scene, progress, timer, offsets, n_groups, fb, scratch):
         pending = _next_batch(scene, batch, batch_id, pending, view, fb, scratch, n_groups, timer)
         if done is not None:
             reported = _report(progress, reported, done.draw_ids[-1] + 1, n_draws)
-    if pending is not None:
+    if pending is not None:  # the last batch: no set-up left to run beside its raster, so on every thread
+        pending.raster_groups = n_groups
         _raster_and_shade(scene, pending, fb, timer)
     _report(progress, reported, n_draws, n_draws)
     with timer("output"):
