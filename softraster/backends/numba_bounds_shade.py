@@ -294,12 +294,6 @@ def _corner3(per_vertex, tri, t):
     return per_vertex[tri[t, 0]], per_vertex[tri[t, 1]], per_vertex[tri[t, 2]]
 
 
-@njit(cache=True, inline="always")
-def _row6(v, i):
-    """Row ``i`` of an ``(L, 6)`` array as a tuple."""
-    return v[i, 0], v[i, 1], v[i, 2], v[i, 3], v[i, 4], v[i, 5]
-
-
 def light_rows(scene) -> np.ndarray:
     """``(3, 3) float32``: the scene light's direction, diffuse and ambient colours."""
     light = scene.light
