@@ -132,8 +132,8 @@ def tolerance(scene: Scene, subpixel_bits: int = 8) -> T.Tolerance:
     numba_backend._in_threads(n_threads, len(items), shade)
     slot = np.full(n, -1, np.int32)  # the pixel's row in the spans, once a candidate reached it
     n_slots = np.zeros(1, np.int64)
-    n_candidates = sum(c.size for c in chosen)  # (an upper bound on the pixels they reach)
-    span_lo, span_hi = np.empty((n_candidates, 3)), np.empty((n_candidates, 3))
+    n_spans = min(n, sum(c.size for c in chosen))  # (a row per pixel the candidates reach, at most)
+    span_lo, span_hi = np.empty((n_spans, 3)), np.empty((n_spans, 3))
     reason, n_sure = np.zeros(n, np.uint8), np.zeros(n, np.int32)
     for item in shaded:
         K.pass2_accumulate(*item, np.uint8(T.INTERP), np.uint8(T.EDGE), slot, n_slots, span_lo, span_hi, reason,
