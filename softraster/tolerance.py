@@ -414,7 +414,7 @@ def compute_tolerance(scene: Scene, subpixel_bits: int = 8, *, window=None) -> T
     depend on its own fragments only), at a fraction of the cost for a small window.
     """
     _margin_px(subpixel_bits)  # validates
-    x0, y0, w, h = _window_box(scene, window)
+    _, _, w, h = _window_box(scene, window)  # (validates the window)
     n, local = w * h, _window_index(scene, window)
     reaching = None if window is None else _draws_reaching(scene, window, subpixel_bits)  # (once for both passes)
     blocker = _blockers(scene, subpixel_bits, window, reaching)
