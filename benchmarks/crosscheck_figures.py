@@ -20,6 +20,7 @@ import time
 import numpy as np
 
 import softraster as sr
+from softraster.compare import max_channel_diff
 from softraster.crosscheck import crosscheck
 from softraster.figures import FIGURES, figure_scene
 
@@ -66,7 +67,7 @@ def main() -> None:
                    and np.array_equal(r.tolerance.upper, result.tolerance.upper) for r in results.values())
         ref = result.reference
         both = ref.covered & gl.covered
-        diff = np.abs(ref.color.astype(int) - gl.color.astype(int)).max(axis=2)
+        diff = max_channel_diff(ref.color, gl.color)
         c = result.counts
         rows.append(
             f"| {name} | {int(ref.covered.sum()):,} | {int((ref.covered & ~gl.covered).sum())} / "
