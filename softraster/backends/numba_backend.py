@@ -82,7 +82,6 @@ SMALL_RASTER = 1 << 15
 SMALL_OUTPUT = 1 << 14
 SORTED_OUTPUT = 1 << 12
 RENDERER = "softraster numba"
-_SRGB_BUCKETS = output.srgb_buckets(output.SRGB_THRESHOLDS)
 
 _EMPTY_VAR = np.zeros((0, 6), F32)
 _EMPTY_DEPTH = np.zeros((0, 2), F32)
@@ -174,7 +173,7 @@ class _Frame:
         n = touched.shape[0]
         linear, primitive, key = np.empty((n, 3), F32), np.empty(n, np.int64), np.empty(n, np.uint64)
         _in_threads(self.n_groups if n >= SMALL_OUTPUT else 1, n, K.finish_pixels, touched, pb.linear, pb.linear.view(np.uint32), pb.primitive, pb.key, pb.stamp,
-                        bool(scene.srgb), *_SRGB_BUCKETS, color, linear, primitive, key)
+                        bool(scene.srgb), *output.SRGB_BUCKETS, color, linear, primitive, key)
         _give_back(pb)
         self.pixels = None
 

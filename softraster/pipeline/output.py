@@ -53,7 +53,8 @@ def srgb_buckets(thresholds: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return first.astype(np.uint8), np.append(thresholds.astype(np.float64), np.inf)
 
 
-_SRGB_FIRST, _SRGB_BOUNDS = srgb_buckets(SRGB_THRESHOLDS)
+#: :func:`srgb_buckets` of :data:`SRGB_THRESHOLDS` ``(first, bounds)``: the encoder's lookup
+SRGB_BUCKETS = srgb_buckets(SRGB_THRESHOLDS)
 
 
 def clamp01(linear: np.ndarray) -> np.ndarray:
@@ -93,8 +94,8 @@ def encode(linear: np.ndarray, srgb: bool, rounding: str = "nearest") -> np.ndar
         # the code is the number of thresholds at or below the value: found by its bucket
         # (srgb_buckets), then one comparison (as fast as a table, and as exact as the search)
         bucket = (linear.view(np.uint32) & np.uint32(0x7FFFFFFF)) >> np.uint32(BUCKET_SHIFT)  # (-0.0: bucket 0)
-        first = np.take(_SRGB_FIRST, bucket)
-        return first + (np.take(_SRGB_BOUNDS, first) <= linear)
+        first = np.take(SRGB_BUCKETS[0], bucket)
+        return first + (np.take(SRGB_BUCKETS[1], first) <= linear)
     if srgb:
         return np.searchsorted(SRGB_THRESHOLDS, linear, side="right").astype(np.uint8)
     return np.floor(linear.astype(np.float64) * 255.0 + 0.5).astype(np.uint8)
