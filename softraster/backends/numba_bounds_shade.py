@@ -321,18 +321,20 @@ def draw_code_range(scene, draw, cand, ftri, pix, edge, tri, a, b, reach, area2,
 def code_range(scene, batch, cand: np.ndarray, subpixel_bits: int, n_threads: int = 1) -> tuple[np.ndarray, np.ndarray]:
     """Twin of :func:`softraster.tolerance._code_range` (same arguments; ``batch`` a
     ``tolerance._Batch``): unrounded codes ``(umin, umax)``, each ``(C, 3) float64``, bit for bit."""
-    geom, frags = batch.geom, batch.frags
+    from .numba_tolerance import _Corners
+
+    frags = batch.frags
     rows = np.flatnonzero(cand)
+    tri = frags.tri[rows]
     # the batch's jitter is per fragment: give each candidate a triangle row of its own, and
     # the corners' attributes of the vertices it uses only
-    corners = batch.tris.tri[frags.tri[rows]]
-    used, local = np.unique(corners, return_inverse=True)
-    win = geom.win
+    used, local = np.unique(batch.tris.tri[tri], return_inverse=True)
+    corners = _Corners(batch.geom, used)
     a, b, reach = (v[rows] for v in batch.jitter)
     every = np.arange(rows.size, dtype=np.int64)
     return draw_code_range(scene, batch.draw, every, every, frags.pix[rows], frags.edge[rows], local.reshape(-1, 3), a,
-                           b, reach, batch.tris.area2[frags.tri[rows]], win.x_win[used], win.y_win[used],
-                           win.inv_w[used], geom.varyings_at(used), subpixel_bits, n_threads)
+                           b, reach, batch.tris.area2[tri], corners.win.x_win, corners.win.y_win, corners.win.inv_w,
+                           corners.varyings, subpixel_bits, n_threads)
 
 # each kernel's disk cache follows the helpers and constants it is compiled from, in any module
 key_on_dependencies(globals())
