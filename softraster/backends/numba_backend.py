@@ -213,11 +213,14 @@ class _Scratch:
         self._spare = {}  # V -> free (3, V) float32 arrays for meshes' coordinates
 
     def forget(self):
-        """Forget this render's meshes; their coordinate arrays become free for the next."""
+        """Forget this render's meshes; their coordinate arrays become free for the next (and
+        only theirs: spares the last render did not take are let go, so that a run over many
+        meshes of many sizes does not keep an array of each)."""
+        spare = {}
         for entry in self._meshes.values():
             columns = entry[1]
-            self._spare.setdefault(columns[0].shape[0], []).append(columns[3])
-        self._meshes = {}
+            spare.setdefault(columns[0].shape[0], []).append(columns[3])
+        self._meshes, self._spare = {}, spare
 
     def flip(self):
         self.side ^= 1
