@@ -56,7 +56,7 @@ from .. import vmlib
 from ..errors import SingularMatrixError
 from ..frame import Deferred, Frame
 from ..pipeline import clip, depth, output, setup, vertex
-from ..pipeline.render import NO_TIMER, draw_offsets
+from ..pipeline.render import NO_TIMER, draw_offsets, filled_rows
 from ..scene import Scene
 from . import numba_kernels as K
 
@@ -135,17 +135,6 @@ def _group_starts(width: int, height: int, n_groups: int) -> np.ndarray:
     return np.concatenate([[0], np.cumsum(rows_per_group * width)[:-1]]).astype(np.int64)
 
 
-def _filled(shape: tuple, dtype, value) -> np.ndarray:
-    """``shape + value.shape`` array of ``value`` (a scalar or a pixel, e.g. a colour),
-    written a row at a time (a broadcast of 3 bytes per pixel costs 40 times more)."""
-    value = np.asarray(value, dtype)
-    row = np.empty((shape[-1],) + value.shape, dtype)
-    row[:] = value
-    out = np.empty(shape + value.shape, dtype)
-    out.reshape(-1, row.size)[:] = row.reshape(-1)
-    return out
-
-
 class _Frame:
     """The frame's buffers (the reference's ``FrameBuffers``, flat ``(H*W, ...)``, from the
     pool) and the backend's per-pixel bookkeeping."""
@@ -169,7 +158,7 @@ class _Frame:
         if touched.shape[0] >= SORTED_OUTPUT:  # (in raster order, tall thin triangles touch a new row each pixel)
             touched.sort()  # row by row: the output stage reads and writes the frame's buffers in order
         clear_linear = output.clamp01(scene.clear_color)
-        color = _filled((h, w), np.uint8, output.encode(clear_linear, scene.srgb)).reshape(h * w, 3)
+        color = filled_rows(output.encode(clear_linear, scene.srgb), h * w)
         n = touched.shape[0]
         linear, primitive, key = np.empty((n, 3), F32), np.empty(n, np.int64), np.empty(n, np.uint64)
         _in_threads(self.n_groups if n >= SMALL_OUTPUT else 1, n, K.finish_pixels, touched, pb.linear, pb.linear.view(np.uint32), pb.primitive, pb.key, pb.stamp,
@@ -178,9 +167,10 @@ class _Frame:
         self.pixels = None
 
         def full(dtype, clear, values):
-            out = _filled((h, w), dtype, clear)
-            out.reshape((h * w,) + out.shape[2:])[touched] = values
-            return out
+            clear = np.asarray(clear, dtype)  # (a scalar, or a pixel's channels)
+            out = filled_rows(clear.reshape(-1), h * w)
+            out[touched] = values.reshape(-1, out.shape[1])
+            return out.reshape((h, w) + clear.shape)
 
         if scene.depth_test:
             depth_win = Deferred(lambda: full(F32, 1.0, depth.depth_from_keys(key)))
