@@ -165,9 +165,9 @@ class DrawGeometry:
     tri : (T, 3) int64 -- triangles to set up, indices into ``win``
     seq : (T,) int64 -- their submission indices (pieces of a clipped triangle share one)
     clipped : (T,) bool -- the triangle is a piece that clipping made
-    varyings_per_vertex : whether :meth:`corner_varyings` evaluates the vertex shader once per
-        vertex (and keeps the result for the draw's next blocks) or once per corner; ``None``:
-        whichever is fewer for the triangles asked about
+    vertex_varying_rows : (6, N) float32 -- :meth:`varying_rows_at` of every vertex, or ``None``:
+        where given, :meth:`corner_varyings` gathers from it (the vertex shader once per vertex),
+        else it evaluates the shader once per corner (:func:`set_up_draw` decides which is fewer)
     """
 
     win: setup.WindowVertices
@@ -176,8 +176,7 @@ class DrawGeometry:
     clipped: np.ndarray
     vs: vertex.VertexOut
     clip_varyings: np.ndarray  # (N - V, 6) float32, varyings of the vertices clipping made
-    varyings_per_vertex: bool | None = None
-    _vertex_varying_rows: np.ndarray | None = field(default=None, repr=False)
+    vertex_varying_rows: np.ndarray | None = field(default=None, repr=False)
 
     @property
     def n_vertices(self) -> int:
@@ -208,15 +207,12 @@ class DrawGeometry:
         The vertex shader is a pure function of its vertex, so these are the same bits however
         they are evaluated: once per corner, or once per vertex and then gathered, whichever
         is fewer (a distant mesh keeps few of its triangles, a near one shares its vertices;
-        :attr:`varyings_per_vertex`).
+        :attr:`vertex_varying_rows`).
         """
         corner = tri.T  # (3, T)
-        per_vertex = self.n_vertices < tri.size if self.varyings_per_vertex is None else self.varyings_per_vertex
-        if not per_vertex:
+        if self.vertex_varying_rows is None:
             return self.varying_rows_at(corner.ravel()).reshape(6, 3, -1)
-        if self._vertex_varying_rows is None:
-            self._vertex_varying_rows = self.varying_rows_at(np.arange(self.n_vertices))
-        return np.take(self._vertex_varying_rows, corner, axis=1)
+        return np.take(self.vertex_varying_rows, corner, axis=1)
 
 
 @dataclass
@@ -352,7 +348,17 @@ def set_up_draw(scene: Scene, draw: Draw, first_seq: int, variant: Variant = REF
     with timer("clip and setup"):
         blocks, n_triangles = setup.triangle_blocks(geom.win, geom.tri, geom.seq, scene.cull_back_faces, scene.width,
                                                     scene.height)
-    geom.varyings_per_vertex = geom.n_vertices < 3 * n_triangles  # (for all the draw's blocks at once)
+    # The per-vertex values the blocks' corners read, made here once where the blocks have more
+    # corners than the draw has vertices (not by whichever block comes first: the blocks are
+    # set up on several threads at once)
+    if 3 * n_triangles >= geom.win.valid.size:
+        with timer("raster"):
+            geom.win.z_win  # (WindowVertices' deferred fields: computed when read)
+        with timer("shade"):
+            geom.win.inv_w
+    if geom.n_vertices < 3 * n_triangles:
+        with timer("shade"):
+            geom.vertex_varying_rows = geom.varying_rows_at(np.arange(geom.n_vertices))
     return geom, blocks
 
 
@@ -387,10 +393,10 @@ class CornerValues:
             return cls(z, win.at("inv_w", corner), geom.corner_varyings(tris.tri), x, y)
 
 
-def draw_fragments(scene: Scene, draw: Draw, geom: DrawGeometry, tris: setup.Triangles, fb: FrameBuffers,
-                   timer=NO_TIMER, corners: CornerValues | None = None) -> None:
-    """Stages 4-6 of one draw's set-up triangles (a block of :func:`set_up_draw`'s) into ``fb``
-    (``corners``: their :class:`CornerValues`, if the caller has them)."""
+def draw_fragments(scene: Scene, draw: Draw, geom: DrawGeometry, tris: setup.Triangles, c: CornerValues,
+                   fb: FrameBuffers, timer=NO_TIMER) -> None:
+    """Stages 4-6 of one draw's set-up triangles (a block of :func:`set_up_draw`'s, with their
+    :class:`CornerValues` ``c``) into ``fb``."""
     variant = fb.variant
     shader = fragment_shader(scene, draw)
     # A fragment's depth is finite and in [0, 1] but for two variants: a homogeneous rasterizer
@@ -400,7 +406,6 @@ def draw_fragments(scene: Scene, draw: Draw, geom: DrawGeometry, tris: setup.Tri
 
     # 4.-6. coverage and depth, depth test, fragment shading of the survivors, reading the
     # triangles' corner values at each fragment
-    c = CornerValues.of(scene, geom, tris, variant, timer) if corners is None else corners
     dtype = np.float64 if variant.shader_precision == "float64" else F32
     for frags in timer.iterate("raster", raster.rasterize(tris, scene.width, tie_x=variant.tie_x, tie_y=variant.tie_y)):
         with timer("raster"):
@@ -572,7 +577,7 @@ def render_numpy(scene: Scene, progress=None, timer=None, variant: Variant | Non
                 tris, corners, block_timer = block.result()
                 timer.add(block_timer)
                 if len(tris):
-                    draw_fragments(scene, draw, geom_blocks[0], tris, fb, timer, corners)
+                    draw_fragments(scene, draw, geom_blocks[0], tris, corners, fb, timer)
             if progress is not None and (i + 1 == len(pieces) or pieces[i + 1][0] != d):  # (draw d's last piece)
                 progress(d + 1, len(scene.draws))
     for once in meshes.values():
