@@ -658,19 +658,72 @@ def test_bench_command_prints_a_table(capsys):
 
 
 def test_row_spans_are_the_centres_the_edge_tests_cover():
-    """``_span`` (a wide box's covered columns of a row, by integer division) against testing
-    every column ``e + k step >= 0`` of the box, on random, tie and boundary cases."""
+    """``_span`` (a wide box's covered columns of a row, by float64 division) against testing
+    every column ``e + k step >= 0`` of the box, on random, tie and boundary cases, small and
+    as large as the guard band lets edge functions grow (``|e|`` up to ``2**50``, where a
+    rounded quotient of two integers comes closest to an integer it is not)."""
     from softraster.backends import numba_kernels as K
 
     rng = np.random.default_rng(11)
-    for _ in range(4000):
-        step = int(rng.choice([0, 1, -1, 256, -256, int(rng.integers(-5000, 5000))]))
+    for i in range(8000):
+        if i % 2:
+            step = int(rng.choice([0, 1, -1, 256, -256, int(rng.integers(-5000, 5000))]))
+            m = int(rng.integers(-40, 40))
+        else:  # large: a crossing m columns away, the edge function there within a step of 0
+            step = int(rng.choice([-1, 1])) * int(rng.integers(1, 1 << 26))
+            m = int(rng.integers(-(1 << 24), 1 << 24))
+        delta = int(rng.choice([int(rng.integers(-2, 3)), int(rng.integers(-abs(step), abs(step) + 1))]))
+        e = -m * step + delta
         x0 = int(rng.integers(-3, 50))
-        lo, hi = x0 + int(rng.integers(0, 4)), x0 + int(rng.integers(-1, 40))
-        e = int(rng.integers(-40, 40)) * max(abs(step), 1) + int(rng.integers(-2, 3))
+        lo = x0 + max(0, m + int(rng.integers(-3, 4)))
+        hi = lo + int(rng.integers(-1, 40))
         cols = [x for x in range(lo, hi + 1) if e + (x - x0) * step >= 0]
-        got_lo, got_hi = K._span.py_func(e, step, x0, lo, hi)
+        got_lo, got_hi = K._span.py_func(np.int64(e), np.int64(step), x0, lo, hi)
         assert list(range(got_lo, got_hi + 1)) == cols, (e, step, x0, lo, hi)
+
+
+@pytest.mark.parametrize("threads", [1, 2])
+@pytest.mark.parametrize("depth_test", [True, False])
+def test_strips_of_thin_triangles_taller_than_many_bands(monkeypatch, threads, depth_test):
+    """A strip of triangles many bands of rows tall, more of them side by side than the
+    rasterizer takes at once (``RASTER_CHUNK``: it goes band by band through those), each
+    drawn twice in a row at one depth (the tie: the first stays with the depth test on, the
+    last wins with it off) and crossed by a strip that leans in depth; boxes narrow (each
+    centre tested) and wide (row spans, starting and ending at odd columns), corners on pixel
+    centres (edges through centres: the tie rule decides them), half pixels and odd sub-pixel
+    steps, both windings, on one thread and on two (bands dealt to them): the reference's
+    frame."""
+    from softraster.backends import numba_backend
+    from softraster.backends import numba_kernels as K
+    from softraster.testing import fixed_to_ndc, flat_scene
+
+    monkeypatch.setattr(numba_backend, "thread_count", lambda: threads)
+    monkeypatch.setattr(numba_backend, "SMALL_RASTER", 0)
+    width, height = 96, 70
+    rng = np.random.default_rng(3)
+    n_quads = K.RASTER_CHUNK + 9
+    steps = rng.choice([1, 1, 2, 3, 5, 9, 11], n_quads) * 256 + rng.choice([0, 0, 0, 128, 77, -3], n_quads)
+    x = -2 * 256 + 128 + np.concatenate([[0], np.cumsum(steps)])  # fixed point, from past the left edge
+    top = rng.integers(-2, 12, n_quads + 1) * 256 + rng.choice([128, 128, 0, 5], n_quads + 1)
+    bottom = rng.integers(40, 80, n_quads + 1) * 256 + 128
+    corners = []
+    for k in range(n_quads):  # quad k: two triangles sharing a diagonal
+        a, b, c, d = (x[k], top[k]), (x[k + 1], top[k + 1]), (x[k + 1], bottom[k + 1]), (x[k], bottom[k])
+        corners += [a, b, c, a, c, d] if k % 2 else [a, c, b, a, d, c]
+    xy = np.array(corners, np.float64)
+    ndc = fixed_to_ndc(xy[:, 0], xy[:, 1], width, height)
+    n = ndc.shape[0]
+    flat = np.concatenate([ndc, np.full((n, 1), 0.25, F32)], axis=1)
+    lean = np.concatenate([ndc[:, ::-1] * F32(0.9), ndc[:, :1] * F32(0.7)], axis=1)  # rows become columns
+    tied = np.stack([flat.reshape(-1, 3, 3)] * 2, axis=1).reshape(-1, 3)  # each triangle, then its copy
+    pos = np.concatenate([tied, lean]).astype(F32)
+    mesh = SimpleMeshData(pos, rng.uniform(0, 1, (3 * n, 3)).astype(F32), np.tile(F32([0, 0, 1]), (3 * n, 1)))
+    for draw in (mesh, to_indexed(mesh)):
+        frame = check(flat_scene([draw], width, height, cull_back_faces=False, depth_test=depth_test))
+        # (of the tied copies the first stays with the depth test on, the last wins without)
+        tri = frame.triangle_index()
+        copies = tri[(tri >= 0) & (tri < 4 * n_quads)]
+        assert copies.size and set(copies % 2) == {0 if depth_test else 1} and (tri >= 4 * n_quads).any()
 
 
 def test_wide_triangles_with_edges_through_pixel_centres():

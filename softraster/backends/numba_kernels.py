@@ -612,25 +612,28 @@ def _edge(xs, ys, xe, ye):
 
 
 #: Boxes at least this many pixels wide (less one) find each row's covered centres from the
-#: edge functions (:func:`_span`) rather than test every centre of the box: three integer
-#: divisions a row cost more than a few tests.
+#: edge functions (:func:`_span`) rather than test every centre of the box: three divisions
+#: and roundings a row cost more than a few tests.
 SPAN_MIN_WIDTH = 8
 
 
 @njit(cache=True, inline="always")
 def _span(e, step, x0, lo, hi):
     """``[lo, hi]`` narrowed to the columns ``x0 + k`` where ``e + k step >= 0`` (one edge's
-    ``E + bias`` at column ``x0`` and its change per column), exactly: the same centres as
-    testing each. Empty where ``lo > hi``."""
-    if step > 0:
-        if e < 0:
-            lo = max(lo, x0 + (-e + step - 1) // step)
-    elif step < 0:
-        if e < 0:
-            return lo, lo - 1
-        hi = min(hi, x0 + e // -step)
+    ``E + bias`` at column ``x0`` and its change per column, int64), exactly: the same
+    centres as testing each. Empty where ``lo > hi``; ``lo`` only grows.
+
+    By float64 division, cheaper than an integer one, and exact: ``|e| < 2**53`` (the guard
+    band bounds the edge functions far below that), so ``e`` and ``step`` convert exactly,
+    and the rounded quotient of two integers lies on the same side of every integer as the
+    exact one (it moves by at most ``|e / step| 2**-53 < 1 / |step|``, the least distance
+    from a quotient that is not an integer to one): its ``ceil`` and ``floor`` are exact."""
+    if step > 0:  # k >= -e / step
+        lo = max(lo, x0 + np.int64(np.ceil(np.float64(-e) / np.float64(step))))
+    elif step < 0:  # k <= e / -step (none where e < 0)
+        hi = min(hi, x0 + np.int64(np.floor(np.float64(e) / np.float64(-step))))
     elif e < 0:
-        return lo, lo - 1
+        hi = lo - 1
     return lo, hi
 
 
@@ -665,18 +668,119 @@ def _record_of_draw(s, b, n_mesh_rec, n_tri, rec, indices, n_vert, pieces):
             np.int64(pieces[j, REC_DRAW]), np.int64(pieces[j, REC_TRI]))
 
 
+@njit(cache=True, inline="always", error_model="numpy")
+def _corner_depths(i0, i1, i2, b, n_vert, px, py, pz, mats, extra_depth):
+    """The window depths of a triangle's corners (batch vertices of draw ``b``), float64."""
+    return (np.float64(window_depth(i0, b, n_vert, px, py, pz, mats, extra_depth)[0]),
+            np.float64(window_depth(i1, b, n_vert, px, py, pz, mats, extra_depth)[0]),
+            np.float64(window_depth(i2, b, n_vert, px, py, pz, mats, extra_depth)[0]))
+
+
+#: Triangles :func:`rasterize` takes together, at most: it rasterizes their rows band by band,
+#: each band's triangles in order (each pixel still sees its fragments in submission order).
+#: One whole triangle after the other, the pixels a tall thin triangle writes in each row
+#: (three arrays' cache lines a row) leave the first-level cache before its neighbour's
+#: fragments reach the same lines, and the stores wait on the cache.
+RASTER_CHUNK = 16
+#: Columns of a chunk's triangle in ``rasterize``'s ``tri`` (int64): record, corners, box,
+#: the edges' ``a, b, c, bias`` (``_edge``), sequence number; and in ``tri_z`` (float64):
+#: doubled area, the corners' depths (-1 until a fragment needs them).
+_T_S, _T_I0, _T_I1, _T_I2, _T_X0, _T_X1, _T_Y0, _T_Y1, _T_EDGES, _T_SEQ = 0, 1, 2, 3, 4, 5, 6, 7, 8, 20
+_T_COLUMNS = 21
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _fragment_keys(cols, rows, n, a0, b0, c0, a1, b1, c1, a2, b2, c2, area2, za, zb, zc, seq, keys):
+    """The depth-tested keys of one triangle's fragments at ``cols[:n]``, ``rows[:n]``
+    (int32) into ``keys[:n]`` (uint64): twin of ``raster.barycentrics`` (``E / area2``,
+    float64), ``raster.depth24`` (``((b0 z0 + b1 z1) + b2 z2)``, clip, ``rint``) and
+    ``depth.fragment_keys``. One loop without branches, which the compiler vectorises (the
+    three divisions a fragment dominate). (Unsigned indices: no test for negative ones.)"""
+    for i in range(n):
+        cx = np.int64(cols[np.uint64(i)]) * ONE + HALF
+        cy = np.int64(rows[np.uint64(i)]) * ONE + HALF
+        q0 = np.float64(a0 * cx + b0 * cy + c0) / area2
+        q1 = np.float64(a1 * cx + b1 * cy + c1) / area2
+        q2 = np.float64(a2 * cx + b2 * cy + c2) / area2
+        z = (q0 * za + q1 * zb) + q2 * zc
+        keys[np.uint64(i)] = (np.uint64(np.int64(np.rint(np_clip(z, 0.0, 1.0) * _DEPTH_MAX_F))) << _SEQ_SHIFT) | seq
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _raster_rows(r0, r1, tri, tri_z, j, b, depth_test, width, n_vert, px, py, pz, mats, extra_depth, batch_id,
+                 clear_key, key, winner, stamp, won, won_at, touched, touched_at, cols, rows, keys):
+    """Rows ``r0 .. r1`` of chunk triangle ``j`` (of draw ``b``): twin of ``raster.rasterize``
+    (pixel centres, exact int64 edge functions, the tie rule of :func:`_edge`), then
+    :func:`_fragment_keys` and ``depth.depth_test``. The fragments are listed first
+    (``cols``, ``rows``: a narrow box's centres each tested without a branch, a wide box's
+    rows by :func:`_span`), then keyed in one loop, then tested in order. Pixels won are
+    listed from ``won_at`` (this batch's first win) and ``touched_at`` (the frame's); returns
+    where the lists end."""
+    x0, x1 = tri[j, _T_X0], tri[j, _T_X1]
+    a0, b0, c0, t0 = tri[j, _T_EDGES], tri[j, _T_EDGES + 1], tri[j, _T_EDGES + 2], tri[j, _T_EDGES + 3]
+    a1, b1, c1, t1 = tri[j, _T_EDGES + 4], tri[j, _T_EDGES + 5], tri[j, _T_EDGES + 6], tri[j, _T_EDGES + 7]
+    a2, b2, c2, t2 = tri[j, _T_EDGES + 8], tri[j, _T_EDGES + 9], tri[j, _T_EDGES + 10], tri[j, _T_EDGES + 11]
+    cx0 = x0 * ONE + HALF
+    n = 0
+    for row in range(r0, r1 + 1):
+        cy = row * ONE + HALF
+        e0 = a0 * cx0 + b0 * cy + c0 + t0
+        e1 = a1 * cx0 + b1 * cy + c1 + t1
+        e2 = a2 * cx0 + b2 * cy + c2 + t2
+        if x1 - x0 >= SPAN_MIN_WIDTH:  # the row's covered centres, from the edge functions
+            col_lo, col_hi = _span(e0, a0 * ONE, x0, x0, x1)
+            col_lo, col_hi = _span(e1, a1 * ONE, x0, col_lo, col_hi)
+            col_lo, col_hi = _span(e2, a2 * ONE, x0, col_lo, col_hi)
+            for col in range(col_lo, col_hi + 1):
+                cols[np.uint64(n)], rows[np.uint64(n)] = col, row
+                n += 1
+        else:
+            for col in range(x0, x1 + 1):  # (each centre listed, kept if covered: no branch)
+                cols[np.uint64(n)], rows[np.uint64(n)] = col, row
+                n += (e0 >= 0) & (e1 >= 0) & (e2 >= 0)
+                e0 += a0 * ONE
+                e1 += a1 * ONE
+                e2 += a2 * ONE
+    if n == 0:
+        return won_at, touched_at
+    s, seq = tri[j, _T_S], np.uint64(tri[j, _T_SEQ])
+    if depth_test:
+        area2, za, zb, zc = tri_z[j, 0], tri_z[j, 1], tri_z[j, 2], tri_z[j, 3]
+        if za < 0.0:  # (the corners' depths: once a triangle has a fragment)
+            za, zb, zc = _corner_depths(tri[j, _T_I0], tri[j, _T_I1], tri[j, _T_I2], b, n_vert, px, py, pz, mats,
+                                        extra_depth)
+            tri_z[j, 1], tri_z[j, 2], tri_z[j, 3] = za, zb, zc
+        _fragment_keys(cols, rows, n, a0, b0, c0, a1, b1, c1, a2, b2, c2, area2, za, zb, zc, seq, keys)
+    for i in range(n):
+        pix = np.int64(rows[np.uint64(i)]) * width + cols[np.uint64(i)]
+        k = keys[np.uint64(i)] if depth_test else _SEQ_TOP - seq
+        last = stamp[pix]
+        held = key[pix] if last >= 0 else clear_key
+        if k < held:  # depth.depth_test (equal keys: the first piece of a clipped triangle stays)
+            key[pix] = k
+            winner[pix] = s
+            if last != batch_id:
+                stamp[pix] = batch_id
+                won[won_at] = pix
+                won_at += 1
+                if last < 0:
+                    touched[touched_at] = pix
+                    touched_at += 1
+    return won_at, touched_at
+
+
 @njit(cache=True, nogil=True, parallel=_LOOP_PASSES, error_model="numpy")
 def rasterize(lo_group, hi_group, indices, n_tri, xy, rec, rec_count, pieces, piece_start, px, py, pz, mats, extra_depth,
               first_seq, depth_test, width, height, band_shift, batch_id, clear_key, key, winner, stamp, won, won_start,
               won_count, touched, touched_start, touched_count):
-    """Coverage, depth and the depth test of a batch's set-up triangles, draw by draw.
+    """Coverage, depth and the depth test of a batch's set-up triangles, draw by draw
+    (:func:`_raster_rows`).
 
-    Twin of ``raster.rasterize`` (pixel centres, exact int64 edge functions, the tie rule of
-    :func:`_edge`), ``raster.barycentrics`` and ``raster.depth24`` (float64), ``depth.fragment_keys``
-    and ``depth.depth_test``. The pixels are ``len(won_start)`` groups of interleaved bands of
-    ``2**band_shift`` rows (this call does groups ``lo_group .. hi_group - 1``, which other
-    threads' calls do not touch); each group visits the draws in order, and each draw's
-    triangles in order (its pieces of clipped triangles last, as in the reference).
+    The pixels are ``len(won_start)`` groups of interleaved bands of ``2**band_shift`` rows
+    (this call does groups ``lo_group .. hi_group - 1``, which other threads' calls do not
+    touch); each group visits the draws in order, and each draw's triangles in order (its
+    pieces of clipped triangles last, as in the reference), :data:`RASTER_CHUNK` at a time,
+    band by band.
 
     ``rec``, ``rec_count`` (B, C): :func:`setup_triangles` output; ``pieces`` (P, 8) int32 and
     ``piece_start`` (B + 1,): draw ``b``'s pieces are rows ``piece_start[b] ..
@@ -698,89 +802,72 @@ def rasterize(lo_group, hi_group, indices, n_tri, xy, rec, rec_count, pieces, pi
     n_batch, n_chunks = rec_count.shape
     n_vert = px.shape[0]
     n_mesh_rec = n_batch * n_tri
-    frame_groups = touched_start.shape[0]
+    # per band of rows: its frame group, and the first band at or below it that group g does
+    # (tables: an integer division per triangle or pixel costs a dense mesh dearly)
+    n_bands = ((height - 1) >> band_shift) + 1
+    frame_group = np.empty(max(n_bands, 1), np.int64)
+    next_band = np.empty(max(n_bands, 1), np.int64)
+    for band in range(n_bands):
+        frame_group[band] = band % touched_start.shape[0]
+    band_rows = (1 << band_shift) - 1
+    tri = np.empty((RASTER_CHUNK, _T_COLUMNS), np.int64)
+    tri_z = np.empty((RASTER_CHUNK, 4), np.float64)
+    cols = np.empty((band_rows + 1) * width, np.int32)  # a band's fragments of one triangle
+    rows = np.empty_like(cols)
+    keys = np.empty(cols.shape[0], np.uint64)
     for g in range(lo_group, hi_group):
-        n_won = 0
+        for band in range(n_bands):
+            next_band[band] = band + (g - band) % n_groups
+        won_at = won_start[g]  # where the next pixel this group wins is listed
         for b in range(n_batch):
             n_items = n_chunks + 1
             for item in range(n_items):
                 if item < n_chunks:  # the draw's mesh triangles, chunk by chunk
-                    s_lo = b * n_tri + (item * n_tri) // n_chunks
-                    s_hi = s_lo + rec_count[b, item]
+                    s = b * n_tri + (item * n_tri) // n_chunks
+                    s_hi = s + rec_count[b, item]
                 else:  # then its pieces
-                    s_lo, s_hi = n_mesh_rec + piece_start[b], n_mesh_rec + piece_start[b + 1]
-                for s in range(s_lo, s_hi):
-                    i0, i1, i2, _, t = _record_of_draw(s, b, n_mesh_rec, n_tri, rec, indices, n_vert, pieces)
-                    p0, p1, p2 = xy[i0], xy[i1], xy[i2]
-                    x0, x1, y0, y1 = _box(p0, p1, p2, width, height)
-                    row0 = y0  # the first row of this group's bands at or below y0
-                    if n_groups > 1:  # (an integer division: on a dense mesh as dear as the triangle)
-                        band = row0 >> band_shift
-                        if band % n_groups != g:
-                            row0 = (band + (g - band) % n_groups) << band_shift
-                    if row0 > y1:
-                        continue
-                    xa, ya = (p0 << 32) >> 32, p0 >> 32
-                    xb, yb = (p1 << 32) >> 32, p1 >> 32
-                    xc, yc = (p2 << 32) >> 32, p2 >> 32
-                    a0, b0, c0, t0 = _edge(xb, yb, xc, yc)  # edge i runs from corner i+1 to i+2
-                    a1, b1, c1, t1 = _edge(xc, yc, xa, ya)
-                    a2, b2, c2, t2 = _edge(xa, ya, xb, yb)
-                    area2 = np.float64(_doubled_area(xa, ya, xb, yb, xc, yc))
-                    za = zb = zc = -1.0  # the corners' depths, computed at the first covered centre
-                    seq = np.uint64(first_seq[b] + t)
-                    cx0 = x0 * ONE + HALF
-                    wide = x1 - x0 >= SPAN_MIN_WIDTH
-                    while row0 <= y1:
-                        band_end = min(((row0 >> band_shift) + 1) << band_shift, y1 + 1)
-                        for row in range(row0, band_end):
-                            cy = row * ONE + HALF
-                            e0 = a0 * cx0 + b0 * cy + c0
-                            e1 = a1 * cx0 + b1 * cy + c1
-                            e2 = a2 * cx0 + b2 * cy + c2
-                            pix0 = row * width
-                            col_lo, col_hi = x0, x1
-                            if wide:  # the row's covered centres, from the edge functions (the tests below then hold)
-                                col_lo, col_hi = _span(e0 + t0, a0 * ONE, x0, col_lo, col_hi)
-                                col_lo, col_hi = _span(e1 + t1, a1 * ONE, x0, col_lo, col_hi)
-                                col_lo, col_hi = _span(e2 + t2, a2 * ONE, x0, col_lo, col_hi)
-                                skip = col_lo - x0
-                                e0 += a0 * ONE * skip
-                                e1 += a1 * ONE * skip
-                                e2 += a2 * ONE * skip
-                            for col in range(col_lo, col_hi + 1):
-                                if e0 + t0 >= 0 and e1 + t1 >= 0 and e2 + t2 >= 0:
-                                    if za < 0.0:  # (a tiny triangle's box may hold a centre it misses)
-                                        za = np.float64(window_depth(i0, b, n_vert, px, py, pz, mats, extra_depth)[0])
-                                        zb = np.float64(window_depth(i1, b, n_vert, px, py, pz, mats, extra_depth)[0])
-                                        zc = np.float64(window_depth(i2, b, n_vert, px, py, pz, mats, extra_depth)[0])
-                                    # raster.barycentrics, raster.depth24: ((b0 z0 + b1 z1) + b2 z2)
-                                    z = (np.float64(e0) / area2 * za + np.float64(e1) / area2 * zb) \
-                                        + np.float64(e2) / area2 * zc
-                                    d24 = np.int64(np.rint(np_clip(z, 0.0, 1.0) * _DEPTH_MAX_F))
-                                    if depth_test:  # depth.fragment_keys
-                                        k = (np.uint64(d24) << _SEQ_SHIFT) | seq
-                                    else:
-                                        k = _SEQ_TOP - seq
-                                    pix = pix0 + col
-                                    last = stamp[pix]
-                                    held = key[pix] if last >= 0 else clear_key
-                                    if k < held:  # depth.depth_test (equal keys: the first piece of a clipped triangle stays)
-                                        key[pix] = k
-                                        winner[pix] = s
-                                        if last != batch_id:
-                                            stamp[pix] = batch_id
-                                            won[won_start[g] + n_won] = pix
-                                            n_won += 1
-                                            if last < 0:
-                                                gf = (row >> band_shift) % frame_groups if frame_groups > 1 else 0
-                                                touched[touched_start[gf] + touched_count[gf]] = pix
-                                                touched_count[gf] += 1
-                                e0 += a0 * ONE
-                                e1 += a1 * ONE
-                                e2 += a2 * ONE
-                        row0 = band_end + ((n_groups - 1) << band_shift)  # this group's next band
-        won_count[g] = n_won
+                    s, s_hi = n_mesh_rec + piece_start[b], n_mesh_rec + piece_start[b + 1]
+                while s < s_hi:
+                    # the next chunk: triangles that reach this group's rows, set up
+                    m, band_lo, band_hi = 0, n_bands, -1
+                    while s < s_hi and m < RASTER_CHUNK:
+                        i0, i1, i2, _, t = _record_of_draw(s, b, n_mesh_rec, n_tri, rec, indices, n_vert, pieces)
+                        p0, p1, p2 = xy[i0], xy[i1], xy[i2]
+                        x0, x1, y0, y1 = _box(p0, p1, p2, width, height)
+                        s += 1
+                        if y0 > y1:
+                            continue
+                        row0 = max(y0, next_band[y0 >> band_shift] << band_shift)  # this group's first row
+                        if row0 > y1:
+                            continue
+                        xa, ya = (p0 << 32) >> 32, p0 >> 32
+                        xb, yb = (p1 << 32) >> 32, p1 >> 32
+                        xc, yc = (p2 << 32) >> 32, p2 >> 32
+                        tri[m, _T_S], tri[m, _T_I0], tri[m, _T_I1], tri[m, _T_I2] = s - 1, i0, i1, i2
+                        tri[m, _T_X0], tri[m, _T_X1], tri[m, _T_Y0], tri[m, _T_Y1] = x0, x1, row0, y1
+                        # edge i runs from corner i+1 to i+2
+                        e = _T_EDGES
+                        tri[m, e], tri[m, e + 1], tri[m, e + 2], tri[m, e + 3] = _edge(xb, yb, xc, yc)
+                        tri[m, e + 4], tri[m, e + 5], tri[m, e + 6], tri[m, e + 7] = _edge(xc, yc, xa, ya)
+                        tri[m, e + 8], tri[m, e + 9], tri[m, e + 10], tri[m, e + 11] = _edge(xa, ya, xb, yb)
+                        tri[m, _T_SEQ] = first_seq[b] + t
+                        tri_z[m, 0], tri_z[m, 1] = np.float64(_doubled_area(xa, ya, xb, yb, xc, yc)), -1.0
+                        band_lo, band_hi = min(band_lo, row0 >> band_shift), max(band_hi, y1 >> band_shift)
+                        m += 1
+                    # its rows, band by band (this group's: every n_groups-th from band_lo)
+                    for band in range(band_lo, band_hi + 1, n_groups):
+                        row_lo = band << band_shift
+                        gf = frame_group[band]
+                        touched_at = touched_start[gf] + touched_count[gf]
+                        for j in range(m):
+                            r0, r1 = max(tri[j, _T_Y0], row_lo), min(tri[j, _T_Y1], row_lo + band_rows)
+                            if r0 <= r1:
+                                won_at, touched_at = _raster_rows(
+                                    r0, r1, tri, tri_z, j, b, depth_test, width, n_vert, px, py, pz, mats, extra_depth,
+                                    batch_id, clear_key, key, winner, stamp, won, won_at, touched, touched_at, cols, rows,
+                                    keys)
+                        touched_count[gf] = touched_at - touched_start[gf]
+        won_count[g] = won_at - won_start[g]
 
 
 # ---- stage 6: fragment shading of the pixels a batch won -----------------------------------
