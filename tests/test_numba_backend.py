@@ -386,6 +386,27 @@ def test_batches_on_threads_give_the_same_frame(monkeypatch, threads, per_batch,
     assert len(np.unique(frame.draw_index())) == 39  # (the clear colour, every draw but the one tied behind draw 0 and the one outside)
 
 
+@pytest.mark.parametrize("threads", [1, 2])
+@pytest.mark.parametrize("srgb", [False, True])
+def test_pixels_won_again_by_later_batches_keep_the_last_code(monkeypatch, threads, srgb):
+    """Batches of one draw each (two meshes taking turns) that win the same pixels again, with
+    the depth test off (every later fragment wins) and on: each pixel's colour code is encoded
+    where it is shaded, so a pixel shaded by several batches keeps the last one's, in linear
+    and in sRGB; the clear colour image filled beside the first batch's set-up."""
+    from softraster.backends import numba_backend
+
+    monkeypatch.setattr(numba_backend, "thread_count", lambda: threads)
+    monkeypatch.setattr(numba_backend, "SMALL_WORK", 0)
+    cylinder = figure_scene("fig2-default").draws[0].mesh
+    soup = to_soup(cylinder)
+    draws = [Draw((cylinder, soup)[k % 2], vmlib.make_translation((1.1 * k - 2.8, 0.3 * k - 4.0, 0.5 * (-1) ** k)),
+                  shading=("lit", "normals")[k % 3 == 1]) for k in range(6)]  # (overlapping, nearer and farther in turn)
+    for depth_test in (False, True):
+        frame = check(Scene(draws, width=64, height=40, camera=OrbitCamera(0.3, 0.2, 20.0), depth_test=depth_test,
+                            srgb=srgb, clear_color=(0.25, 0.5, 0.125)))
+        assert len(np.unique(frame.draw_index())) == 7  # (every draw wins pixels, and the clear colour stays)
+
+
 def test_in_threads_does_every_range_once_and_alongside_once():
     """The backend's thread pool: every item in exactly one range, ``alongside`` called once
     (on whatever thread), for any number of threads, items and ranges; what a thread raises
@@ -608,8 +629,8 @@ def test_scalar_helpers_follow_numpy_on_special_values():
 
 
 def test_encode_matches_the_reference_around_every_threshold():
-    """The output stage's twin on every float32 within 3 ulps of each sRGB threshold, and on
-    the first and last float32 of every bucket of its lookup."""
+    """The shader's encoder (the output stage's twin) on every float32 within 3 ulps of each
+    sRGB threshold, and on the first and last float32 of every bucket of its lookup."""
     from softraster.backends import numba_kernels as K
     from softraster.pipeline import output
 
@@ -623,20 +644,34 @@ def test_encode_matches_the_reference_around_every_threshold():
     bucket_ends = (np.arange(0x3F81, dtype=np.uint32)[:, None] << 16 | np.array([0, 0xFFFF], np.uint32)).view(F32)
     values = np.clip(np.concatenate(near + lower + [np.linspace(0, 1, 4001, dtype=F32), np.array([0.0, -0.0, 1.0], F32),
                                                     bucket_ends.ravel()]), 0, 1).astype(F32)
-    linear = np.repeat(values[:, None], 3, axis=1)
-    linear[:, 1] = linear[::-1, 1]  # (each channel on its own)
-    n = linear.shape[0]
-    listed = np.arange(n - 1, dtype=np.int32)  # the last pixel is not listed
-    primitive, key = np.arange(n, dtype=np.int64), np.arange(n, dtype=np.uint64) << np.uint64(40)
+    first, bounds = output.srgb_buckets(output.SRGB_THRESHOLDS)
     for srgb in (True, False):
-        color, stamp = np.zeros((n, 3), np.uint8), np.full(n, 7, np.int32)
-        out = np.empty((n - 1, 3), F32), np.empty(n - 1, np.int64), np.empty(n - 1, np.uint64)
-        K.finish_pixels(0, n - 1, listed, linear, linear.view(np.uint32), primitive, key, stamp, srgb,
-                        *output.srgb_buckets(output.SRGB_THRESHOLDS), color, *out)
-        np.testing.assert_array_equal(color[:-1], output.encode(linear[:-1], srgb))
-        assert not color[-1].any() and stamp[-1] == 7 and (stamp[:-1] == -1).all()
-        assert np.array_equal(out[0].view(np.uint32), linear[:-1].view(np.uint32))  # (-0.0 stays -0.0)
-        assert np.array_equal(out[1], primitive[:-1]) and np.array_equal(out[2], key[:-1])
+        codes = [K.encode_channel(v, b, srgb, first, bounds) for v, b in zip(values, values.view(np.uint32))]
+        np.testing.assert_array_equal(np.array(codes, np.uint8), output.encode(values, srgb))
+
+
+def test_output_copies_the_listed_pixels_of_each_group():
+    """``finish_pixels``: each group's listed pixels, their linear colour (bit patterns: -0.0
+    stays -0.0) and key, one group after another; their stamps set back to -1, no other."""
+    from softraster.backends import numba_kernels as K
+
+    n = 50
+    rng = np.random.default_rng(2)
+    linear = rng.uniform(-1, 1, (n, 3)).astype(F32)
+    linear[3, 1] = -0.0
+    key = rng.integers(0, 1 << 60, n, dtype=np.uint64)
+    listed = rng.permutation(n).astype(np.int32)  # group g's pixels start at listed[10 g]
+    touched_start, touched_count = np.array([0, 10, 20], np.int64), np.array([4, 0, 9], np.int64)
+    out_start = np.array([0, 4, 4], np.int64)
+    stamp = np.full(n, 7, np.int32)
+    touched, linear_out, key_out = np.empty(13, np.int32), np.empty((13, 3), F32), np.empty(13, np.uint64)
+    K.finish_pixels(0, 3, listed, touched_start, touched_count, out_start, linear, key, stamp, touched, linear_out,
+                    key_out)
+    want = np.concatenate([listed[0:4], listed[20:29]])
+    np.testing.assert_array_equal(touched, want)
+    assert np.array_equal(linear_out.view(np.uint32), linear[want].view(np.uint32))
+    np.testing.assert_array_equal(key_out, key[want])
+    assert (stamp[want] == -1).all() and np.count_nonzero(stamp == 7) == n - 13
 
 
 def test_importing_softraster_does_not_import_numba():

@@ -22,13 +22,16 @@ region for many draws:
    interleaved bands of pixel rows (a wide box's rows narrowed to their covered columns
    first, exactly);
 5. ``shade_pixels``: the fragment shader, once per pixel the batch won (the shader is pure,
-   so shading the final winners equals the reference's shading of every winner).
+   so shading the final winners equals the reference's shading of every winner), and the
+   output stage's encoding (the twin of ``output.encode``) of the colour it writes, into
+   the colour image: a new array each frame, the encoded clear colour (filled on a pool
+   thread while the first batch is set up).
 
-Then the output stage, on the pixels triangles wrote only (``finish_pixels``, the twin of
-``output.encode``): the colour image is the encoded clear colour, row by row, with those
-pixels encoded into it; ``Frame.linear``, ``depth`` and ``primitive`` are made when first read
-(:class:`~softraster.frame.Deferred`) from those pixels' values. The per-pixel buffers (key,
-linear colour, primitive, bookkeeping: 44 bytes a pixel) are kept between renders of one
+Then the rest of the output stage, on the pixels triangles wrote only (``finish_pixels``):
+``Frame.linear``, ``depth`` and ``primitive`` are made when first read
+(:class:`~softraster.frame.Deferred`) from copies of those pixels' linear colour and key (its
+low bits are the primitive). The per-pixel buffers (key, linear colour, bookkeeping: 36
+bytes a pixel) are kept between renders of one
 frame size (:class:`_Pixels`): a frame neither clears nor faults in a 1280 x 720 buffer, it
 sets back what it touched. Per-vertex scratch buffers are made once per ``render`` call and
 reused by every batch: a few bytes per vertex, at most about 130 MiB per batch
@@ -77,10 +80,8 @@ SMALL_WORK = 1 << 16
 #: the next batch's set-up on the others (the roll's batches); the last batch of a frame, with
 #: nothing to run beside it, on every thread.
 SMALL_RASTER = 1 << 15
-#: The output stage runs on one thread where triangles wrote fewer pixels than this, and
-#: visits the pixels in image order where they wrote at least ``SORTED_OUTPUT``.
+#: The output stage runs on one thread where triangles wrote fewer pixels than this.
 SMALL_OUTPUT = 1 << 14
-SORTED_OUTPUT = 1 << 12
 RENDERER = "softraster numba"
 
 _EMPTY_VAR = np.zeros((0, 6), F32)
@@ -99,9 +100,8 @@ class _Pixels:
 
     def __init__(self, n_pixels: int):
         self.n = n_pixels
-        self.key = np.empty(n_pixels, np.uint64)
+        self.key = np.empty(n_pixels, np.uint64)  # (its seq bits are the pixel's primitive: _primitive_of)
         self.linear = np.empty((n_pixels, 3), F32)
-        self.primitive = np.empty(n_pixels, np.int64)
         self.stamp = np.full(n_pixels, -1, np.int32)  # last batch that won each pixel
         self.winner = np.empty(n_pixels, np.int32)  # record holding each pixel (where stamp = batch)
         self.won = np.empty(n_pixels, np.int32)  # pixels won by the current batch, per group
@@ -137,7 +137,12 @@ def _group_starts(width: int, height: int, n_groups: int) -> np.ndarray:
 
 class _Frame:
     """The frame's buffers (the reference's ``FrameBuffers``, flat ``(H*W, ...)``, from the
-    pool) and the backend's per-pixel bookkeeping."""
+    pool), the backend's per-pixel bookkeeping, and the colour image, a new array each frame:
+    the encoded clear colour, into which the shader encodes the pixels it colours.
+
+    A large frame's clear colour image is filled on a pool thread (some 0.2 ms for 1280 x
+    720) while this one sets the first batch up; :meth:`color` waits for it, or fills it
+    itself where no pool thread has begun."""
 
     def __init__(self, scene: Scene, n_groups: int):
         w, h = scene.width, scene.height
@@ -148,21 +153,23 @@ class _Frame:
         self.touched_count = np.zeros(n_groups, np.int64)
         self.n_groups = n_groups
         self.won_start_1, self.won_count_1 = np.zeros(1, np.int64), np.zeros(1, np.int64)  # one group: all rows
+        self.clear_linear = output.clamp01(scene.clear_color)
+        self.color = _Once(filled_rows, output.encode(self.clear_linear, scene.srgb), w * h)
+        if n_groups > 1:
+            _executor(2).submit(self.color)
 
     def to_frame(self, scene: Scene, offsets: np.ndarray) -> Frame:
         """Twin of ``FrameBuffers.to_frame``: the colour image now, the other arrays when first
-        read (from the touched pixels' values). The buffers go back to the pool."""
+        read (from copies of the touched pixels' values). The buffers go back to the pool."""
         h, w = scene.height, scene.width
         pb = self.pixels
-        touched = np.concatenate([pb.touched[s:s + c] for s, c in zip(self.won_start, self.touched_count)])
-        if touched.shape[0] >= SORTED_OUTPUT:  # (in raster order, tall thin triangles touch a new row each pixel)
-            touched.sort()  # row by row: the output stage reads and writes the frame's buffers in order
-        clear_linear = output.clamp01(scene.clear_color)
-        color = filled_rows(output.encode(clear_linear, scene.srgb), h * w)
-        n = touched.shape[0]
-        linear, primitive, key = np.empty((n, 3), F32), np.empty(n, np.int64), np.empty(n, np.uint64)
-        _in_threads(self.n_groups if n >= SMALL_OUTPUT else 1, n, K.finish_pixels, touched, pb.linear, pb.linear.view(np.uint32), pb.primitive, pb.key, pb.stamp,
-                        bool(scene.srgb), *output.SRGB_BUCKETS, color, linear, primitive, key)
+        color = self.color()
+        count = self.touched_count
+        n = int(count.sum())
+        out_start = np.concatenate([[0], np.cumsum(count)[:-1]]).astype(np.int64)
+        touched, linear, key = np.empty(n, np.int32), np.empty((n, 3), F32), np.empty(n, np.uint64)
+        _in_threads(self.n_groups if n >= SMALL_OUTPUT else 1, self.n_groups, K.finish_pixels, pb.touched,
+                    self.won_start, count, out_start, pb.linear, pb.key, pb.stamp, touched, linear, key)
         _give_back(pb)
         self.pixels = None
 
@@ -176,9 +183,31 @@ class _Frame:
             depth_win = Deferred(lambda: full(F32, 1.0, depth.depth_from_keys(key)))
         else:  # GL does not write depth while the test is off
             depth_win = Deferred(lambda: np.ones((h, w), F32))
-        return Frame(color=color.reshape(h, w, 3), linear=Deferred(lambda: full(F32, clear_linear, linear)),
-                     depth=depth_win, primitive=Deferred(lambda: full(np.int64, -1, primitive)),
+        return Frame(color=color.reshape(h, w, 3), linear=Deferred(lambda: full(F32, self.clear_linear, linear)),
+                     depth=depth_win, primitive=Deferred(lambda: full(np.int64, -1, _primitive_of(key, scene.depth_test))),
                      draw_offsets=offsets, renderer=RENDERER)
+
+
+def _primitive_of(key: np.ndarray, depth_test: bool) -> np.ndarray:
+    """``(N,) int64`` the submission index ``seq`` in keys of ``depth.fragment_keys`` (of
+    fragments that won, so ``d24 >= 0``): the low ``SEQ_BITS``, or ``SEQ_LIMIT - 1 - key``
+    with the depth test off."""
+    top = np.uint64(depth.SEQ_LIMIT - 1)
+    return ((key & top) if depth_test else (top - key)).astype(np.int64)
+
+
+class _Once:
+    """``fn(*args)``, computed once by whichever thread calls first (the others wait for it)."""
+
+    def __init__(self, fn, *args):
+        self._fn, self._args, self._lock, self._value = fn, args, threading.Lock(), None
+
+    def __call__(self):
+        with self._lock:
+            if self._value is None:
+                self._value = self._fn(*self._args)
+                self._fn = self._args = None
+        return self._value
 
 
 class _Scratch:
@@ -367,6 +396,16 @@ def thread_count() -> int:
     return max(1, int(numba.config.NUMBA_NUM_THREADS))
 
 
+def _executor(n_threads: int) -> ThreadPoolExecutor:
+    """The backend's thread pool, with at least ``n_threads - 1`` threads (the calling thread
+    is the other)."""
+    global _EXECUTOR
+    with _EXECUTOR_LOCK:
+        if _EXECUTOR is None or _EXECUTOR._max_workers < n_threads - 1:
+            _EXECUTOR = ThreadPoolExecutor(max_workers=n_threads - 1, thread_name_prefix="softraster-numba")
+        return _EXECUTOR
+
+
 def _in_threads(n_threads: int, n_items: int, kernel, *args, alongside=None, blocks=None) -> None:
     """``kernel(lo, hi, *args)`` on ranges of ``range(n_items)``, on up to ``n_threads``
     threads at once: the calling thread and a pool's threads take the next of (at most
@@ -387,11 +426,7 @@ def _in_threads(n_threads: int, n_items: int, kernel, *args, alongside=None, blo
             alongside()
         kernel(0, n_items, *args)
         return
-    global _EXECUTOR
-    with _EXECUTOR_LOCK:
-        if _EXECUTOR is None or _EXECUTOR._max_workers < n - 1:
-            _EXECUTOR = ThreadPoolExecutor(max_workers=n - 1, thread_name_prefix="softraster-numba")
-        executor = _EXECUTOR
+    executor = _executor(n)
     n_blocks = min(n_items, BLOCKS_PER_THREAD * n if blocks is None else blocks)
     cuts = [n_items * k // n_blocks for k in range(n_blocks + 1)]
     ranges = iter(range(n_blocks))  # (next() on it is atomic under the GIL)
@@ -653,9 +688,9 @@ def _raster_and_shade(scene, batch, fb, timer):
     with timer("shade"):
         light = scene.light
         _in_threads(n_raster, n_raster, K.shade_pixels, indices, n_tri, xy, rec, pieces, pb.winner, pb.won, won_start,
-                    won_count, px, py, pz, mats, extra_depth, first_seq, scene.width, mesh.colors, mesh.normals,
-                    normal_mats, extra_var, np.array(batch.lit), light.direction, light.diffuse, light.ambient,
-                    pb.linear, pb.primitive)
+                    won_count, px, py, pz, mats, extra_depth, scene.width, mesh.colors, mesh.normals, normal_mats,
+                    extra_var, np.array(batch.lit), light.direction, light.diffuse, light.ambient, pb.linear,
+                    bool(scene.srgb), *output.SRGB_BUCKETS, fb.color())
     batch.set_up = None  # (its scratch side is the next batch's but one)
 
 

@@ -880,22 +880,28 @@ def _shade_run(won, j, n, width, a0, b0, c0, a1, b1, c1, a2, b2, c2, area2, iw0,
 
 @njit(cache=True, nogil=True, parallel=_LOOP_PASSES, error_model="numpy")
 def shade_pixels(lo_group, hi_group, indices, n_tri, xy, rec, pieces, winner, won, won_start, won_count, px, py, pz, mats,
-                 extra_depth, first_seq, width, colors, normals, nms, extra_var, lit, light_dir, diffuse, ambient,
-                 linear, primitive):
+                 extra_depth, width, colors, normals, nms, extra_var, lit, light_dir, diffuse, ambient, linear, srgb,
+                 first, bounds, color):
     """Shade the pixels a batch won, each with the triangle that holds it: runs of pixels
     that follow each other in ``won`` held by one triangle (a triangle's pixels, in raster
     order) are shaded together, :data:`SHADE_BLOCK` at most (:func:`_shade_run`); the
     corners of the previous run's triangle are kept (a run ends at a block's end too).
 
     Twin of ``raster.barycentrics``, then :func:`fragment_colour`, followed by the
-    reference's writes ``fb.linear[pix] = ...`` and ``fb.primitive[pix] = seq``. The fragment
-    shader is a pure function of the winning fragment, so shading the final winners once
-    gives what the reference's per-chunk shading leaves behind.
+    reference's write ``fb.linear[pix] = ...`` and the output stage's ``output.encode`` of
+    that colour (:func:`encode_channel`) into ``color[pix]``: a pixel a later batch wins
+    again is shaded and encoded again, so the frame keeps its last winner's code, as it keeps
+    its linear colour. (The reference's ``fb.primitive[pix] = seq`` is not written: the
+    pixel's key holds ``seq``.) The fragment shader is a pure function of the winning
+    fragment, so shading the final winners once gives what the reference's per-chunk
+    shading leaves behind.
 
     ``colors``, ``normals`` (V, 3) float32 are the mesh's; ``nms`` (B, 3, 3) float32 the
     normal matrices; ``extra_var`` (E, 6) float32 the varyings of the vertices clipping made;
-    ``lit`` (B,) bool: ``default.frag``, else the normals shader. This call shades the pixels
-    of groups ``lo_group .. hi_group - 1`` (see :func:`rasterize`).
+    ``lit`` (B,) bool: ``default.frag``, else the normals shader. ``linear`` (H*W, 3) float32
+    and ``color`` (H*W, 3) uint8 are the frame's; ``srgb``, ``first``, ``bounds``: see
+    :func:`encode_channel`. This call shades the pixels of groups ``lo_group .. hi_group - 1``
+    (see :func:`rasterize`).
     """
     n_vert = px.shape[0]
     n_batch = mats.shape[0]
@@ -903,10 +909,11 @@ def shade_pixels(lo_group, hi_group, indices, n_tri, xy, rec, pieces, winner, wo
     n_mesh_rec = n_batch * n_tri
     zero = np.float32(0.0)
     out = np.empty((3, SHADE_BLOCK), np.float32)
+    out_bits = out.view(np.uint32)
     for g in range(lo_group, hi_group):
         # the winning record's corners and edges, as of the last run
         held = np.int64(-1)
-        b = seq = a0 = b0 = c0 = a1 = b1 = c1 = a2 = b2 = c2 = np.int64(0)
+        b = a0 = b0 = c0 = a1 = b1 = c1 = a2 = b2 = c2 = np.int64(0)
         area2 = 0.0
         iw0 = iw1 = iw2 = zero
         v0 = v1 = v2 = (zero, zero, zero, zero, zero, zero)
@@ -915,7 +922,7 @@ def shade_pixels(lo_group, hi_group, indices, n_tri, xy, rec, pieces, winner, wo
             s = np.int64(winner[won[j]])
             if s != held:
                 held = s
-                i0, i1, i2, b, t = _record(s, n_mesh_rec, n_tri, rec, indices, n_vert, pieces)
+                i0, i1, i2, b, _ = _record(s, n_mesh_rec, n_tri, rec, indices, n_vert, pieces)
                 p0, p1, p2 = xy[i0], xy[i1], xy[i2]
                 xa, ya = (p0 << 32) >> 32, p0 >> 32
                 xb, yb = (p1 << 32) >> 32, p1 >> 32
@@ -930,7 +937,6 @@ def shade_pixels(lo_group, hi_group, indices, n_tri, xy, rec, pieces, winner, wo
                 v0 = _varyings(i0, n_vert, n_batch_vert, b, colors, normals, nms, extra_var)
                 v1 = _varyings(i1, n_vert, n_batch_vert, b, colors, normals, nms, extra_var)
                 v2 = _varyings(i2, n_vert, n_batch_vert, b, colors, normals, nms, extra_var)
-                seq = first_seq[b] + t
             n = 1
             n_max = min(SHADE_BLOCK, end - j)
             while n < n_max and winner[won[j + n]] == s:
@@ -939,8 +945,9 @@ def shade_pixels(lo_group, hi_group, indices, n_tri, xy, rec, pieces, winner, wo
                        light_dir, diffuse, ambient, out)
             for k in range(n):
                 pix = won[j + k]
-                linear[pix, 0], linear[pix, 1], linear[pix, 2] = out[0, k], out[1, k], out[2, k]
-                primitive[pix] = seq
+                for c in range(3):
+                    linear[pix, c] = out[c, k]
+                    color[pix, c] = encode_channel(out[c, k], out_bits[c, k], srgb, first, bounds)
             j += n
 
 
@@ -952,35 +959,39 @@ _BUCKET_SHIFT = np.uint32(output.BUCKET_SHIFT)
 _ABS_MASK = np.uint32(0x7FFFFFFF)
 
 
+@njit(cache=True, inline="always")
+def encode_channel(c, c_bits, srgb, first, bounds):
+    """Twin of ``output.encode`` for one clamped float32 channel ``c`` (``c_bits``: its bit
+    pattern, ``uint32``): the 8-bit code, sRGB by ``output.srgb_buckets`` (``first``,
+    ``bounds``: ``output.SRGB_BUCKETS``), else ``floor(c * 255 + 0.5)`` in float64."""
+    if srgb:
+        code = first[(c_bits & _ABS_MASK) >> _BUCKET_SHIFT]  # (-0.0 is in bucket 0)
+        if bounds[code] <= np.float64(c):
+            code += 1
+        return np.uint8(code)
+    return np.uint8(np.floor(np.float64(c) * 255.0 + 0.5))
+
+
 @njit(cache=True, nogil=True, parallel=_LOOP_PASSES)
-def finish_pixels(lo, hi, pixels, linear, linear_bits, primitive, key, stamp, srgb, first, bounds, color, linear_out,
-                  primitive_out, key_out):
-    """The output stage on the pixels a frame's triangles wrote (``pixels``, ``(N,) int32``).
-
-    Twin of ``output.encode`` (``color[p] = encode(linear[p])``): sRGB by
-    ``output.srgb_buckets`` (``first``, ``bounds``; ``linear_bits`` is ``linear`` viewed as
-    ``uint32``), else ``floor(c * 255 + 0.5)`` in float64. Also copies each pixel's
-    ``linear``, ``primitive`` and ``key`` to entry ``i`` of the ``*_out`` arrays, and sets
-    its ``stamp`` back to -1 (the buffers' state between renders).
-
-    ``linear`` (H*W, 3) float32, clamped; ``color`` (H*W, 3) uint8; ``primitive``, ``key``,
-    ``stamp`` (H*W,).
+def finish_pixels(lo_group, hi_group, touched, touched_start, touched_count, out_start, linear, key, stamp,
+                  touched_out, linear_out, key_out):
+    """The output stage's copies of the pixels a frame's triangles wrote (their colour codes
+    are written where they are shaded, :func:`shade_pixels`): group ``g``'s pixels
+    ``touched[touched_start[g]:][:touched_count[g]]`` (int32, see :func:`rasterize`), and
+    each one's ``linear`` (H*W, 3) float32 and ``key`` (H*W,) uint64, go to entries
+    ``out_start[g] ...`` of ``touched_out`` (N,) int32, ``linear_out`` (N, 3) and ``key_out``
+    (N,); the pixel's ``stamp`` is set back to -1 (the buffers' state between renders). This
+    call does groups ``lo_group .. hi_group - 1``.
     """
-    for i in range(lo, hi):
-        p = pixels[i]
-        for k in range(3):
-            c = linear[p, k]
-            if srgb:
-                code = first[(linear_bits[p, k] & _ABS_MASK) >> _BUCKET_SHIFT]  # (-0.0 is in bucket 0)
-                if bounds[code] <= np.float64(c):
-                    code += 1
-                color[p, k] = code
-            else:
-                color[p, k] = np.uint8(np.floor(np.float64(c) * 255.0 + 0.5))
-            linear_out[i, k] = c
-        primitive_out[i] = primitive[p]
-        key_out[i] = key[p]
-        stamp[p] = -1
+    for g in range(lo_group, hi_group):
+        src, dst = touched_start[g], out_start[g]
+        for i in range(touched_count[g]):
+            p = touched[src + i]
+            touched_out[dst + i] = p
+            for k in range(3):
+                linear_out[dst + i, k] = linear[p, k]
+            key_out[dst + i] = key[p]
+            stamp[p] = -1
 
 
 #: The kernels the backend calls on every render (and :func:`setup_pieces`, when a triangle is
