@@ -520,9 +520,14 @@ def test_scratch_kept_between_renders_forgets_the_meshes():
 
 
 
-def test_draws_outside_the_frustum_are_skipped_without_changing_pixels():
+@pytest.mark.parametrize("tested", [0, 1 << 12])
+def test_draws_outside_the_frustum_are_skipped_without_changing_pixels(monkeypatch, tested):
     """A mesh behind the camera or beyond the far plane is skipped; a mesh that merely touches
-    a plane is not."""
+    a plane is not. The backend's frame is the reference's whether it tests the draws'
+    boxes or, for a small mesh, draws them (``BOUNDS_TESTED``)."""
+    from softraster.backends import numba_backend
+
+    monkeypatch.setattr(numba_backend, "BOUNDS_TESTED", tested)
     mesh = figure_scene("fig2-default").draws[0].mesh
     planes = clip.clip_planes(64, 48)
     scene = Scene([Draw(mesh)], width=64, height=48)
@@ -650,6 +655,19 @@ def test_encode_matches_the_reference_around_every_threshold():
         np.testing.assert_array_equal(np.array(codes, np.uint8), output.encode(values, srgb))
 
 
+def test_clear_colour_image_of_any_size_is_filled_rows():
+    """``fill_color`` on an image's bytes as words: ``filled_rows`` of the clear colour's code,
+    for every pixel count modulo 8 (the words' tail)."""
+    from softraster.backends import numba_kernels as K
+    from softraster.pipeline.render import filled_rows
+
+    code = np.array([7, 130, 255], np.uint8)
+    for n in list(range(1, 30)) + [1280 * 720 + 5]:
+        words = np.zeros(-(-3 * n // 8), np.uint64)
+        K.fill_color(words, *np.tile(code, 8).view(np.uint64))
+        np.testing.assert_array_equal(words.view(np.uint8)[:3 * n].reshape(n, 3), filled_rows(code, n))
+
+
 def test_output_copies_the_listed_pixels_of_each_group():
     """``finish_pixels``: each group's listed pixels, their linear colour (bit patterns: -0.0
     stays -0.0) and key, one group after another; their stamps set back to -1, no other."""
@@ -743,13 +761,15 @@ def test_shading_blocks_of_both_shaders_in_one_batch():
                             cull_back_faces=False))
         assert frame.covered.sum() > 4 * K.SHADE_BLOCK and len(np.unique(frame.draw_index())) == 5
 
-def test_uniforms_of_all_draws_are_each_draws_own():
+def test_uniforms_of_all_draws_are_each_draws_own(monkeypatch):
     """The backend's uniforms of every draw at once (one stack of inverses) are
-    ``scene.uniforms`` of each draw, bit for bit; a singular or non-finite model matrix
-    among them raises the error the draw's own ``normal_matrix`` raises."""
+    ``scene.uniforms`` of each draw, bit for bit, and so are they when the normal matrices
+    come from those kept from earlier calls; a singular or non-finite model matrix among
+    them raises the error the draw's own ``normal_matrix`` raises."""
     from softraster.backends import numba_backend as nb
     from softraster.errors import SingularMatrixError
 
+    monkeypatch.setattr(nb, "NORMALS_KEPT", 30)  # (kept matrices forgotten now and then)
     mesh = figure_scene("fig2-top", width=16, height=16).draws[0].mesh
     rng = np.random.default_rng(3)
     raised = 0
@@ -757,7 +777,7 @@ def test_uniforms_of_all_draws_are_each_draws_own():
         mats = [(rng.normal(size=(4, 4)) * 10.0 ** rng.integers(-4, 5, (4, 4))).astype(F32) for _ in range(12)]
         if trial % 5 == 0:
             mats[int(rng.integers(0, 12))][:, 1] = 0.0  # singular
-        draws = [Draw(mesh, m) for m in mats]
+        draws = [Draw(mesh, m) for m in mats + [mats[4]]]  # (a model matrix twice)
         draws.append(Draw(mesh, normal_matrix_override=np.eye(3, dtype=F32) * 2))
         scene = Scene(draws, width=16, height=16)
         try:
@@ -767,8 +787,9 @@ def test_uniforms_of_all_draws_are_each_draws_own():
             with pytest.raises(SingularMatrixError, match=re.escape(str(exc))):
                 nb._draw_uniforms(scene)
             continue
-        got = nb._draw_uniforms(scene)
-        for (a, b), (c, d) in zip(got, want):
-            assert a.dtype == c.dtype == b.dtype == d.dtype == F32
-            assert np.array_equal(a, c) and np.array_equal(b, d)
+        for _ in range(2):  # (the second time, the normal matrices kept from the first)
+            got = nb._draw_uniforms(scene)
+            for (a, b), (c, d) in zip(got, want):
+                assert a.dtype == c.dtype == b.dtype == d.dtype == F32
+                assert np.array_equal(a, c) and np.array_equal(b, d)
     assert 10 <= raised < 60  # both kinds of case were met

@@ -48,6 +48,7 @@ stage, then their setup in one pass over the shared index buffer).
 
 from __future__ import annotations
 
+import functools
 import sys
 import threading
 from concurrent.futures import ThreadPoolExecutor
@@ -128,9 +129,11 @@ def _give_back(pixels: _Pixels) -> None:
         del _POOL[POOL_SIZE:]
 
 
+@functools.lru_cache(maxsize=16)
 def _group_starts(width: int, height: int, n_groups: int) -> np.ndarray:
     """``(n_groups,) int64``: where each group's pixels start in a per-group list (``won``,
-    ``touched``): group ``g`` holds the rows of bands ``g, g + n_groups, ...``."""
+    ``touched``): group ``g`` holds the rows of bands ``g, g + n_groups, ...``. (Made once
+    per frame size: the kernels only read it.)"""
     rows_per_group = np.bincount((np.arange(height) >> BAND_SHIFT) % n_groups, minlength=n_groups)
     return np.concatenate([[0], np.cumsum(rows_per_group * width)[:-1]]).astype(np.int64)
 
@@ -140,9 +143,9 @@ class _Frame:
     pool), the backend's per-pixel bookkeeping, and the colour image, a new array each frame:
     the encoded clear colour, into which the shader encodes the pixels it colours.
 
-    A large frame's clear colour image is filled on a pool thread (some 0.2 ms for 1280 x
-    720) while this one sets the first batch up; :meth:`color` waits for it, or fills it
-    itself where no pool thread has begun."""
+    A large frame's clear colour image is filled on a pool thread (some 0.1-0.2 ms for 1280
+    x 720, :func:`~.numba_kernels.fill_color`) while this one sets the first batch up;
+    :meth:`color` waits for it, or fills it itself where no pool thread has begun."""
 
     def __init__(self, scene: Scene, n_groups: int):
         w, h = scene.width, scene.height
@@ -154,9 +157,17 @@ class _Frame:
         self.n_groups = n_groups
         self.won_start_1, self.won_count_1 = np.zeros(1, np.int64), np.zeros(1, np.int64)  # one group: all rows
         self.clear_linear = output.clamp01(scene.clear_color)
-        self.color = _Once(filled_rows, output.encode(self.clear_linear, scene.srgb), w * h)
+        # the image as uint64 words (8 pixels are 3 words), filled with the clear code's
+        words = np.empty(-(-3 * w * h // 8), np.uint64)
+        self._color = words.view(np.uint8)[:3 * w * h].reshape(w * h, 3)
+        self._fill = _Once(K.fill_color, words, *np.tile(output.encode(self.clear_linear, scene.srgb), 8).view(np.uint64))
         if n_groups > 1:
-            _executor(2).submit(self.color)
+            _executor(2).submit(self._fill)
+
+    def color(self) -> np.ndarray:
+        """``(H*W, 3) uint8``: the colour image, filled with the clear colour's code."""
+        self._fill()
+        return self._color
 
     def to_frame(self, scene: Scene, offsets: np.ndarray) -> Frame:
         """Twin of ``FrameBuffers.to_frame``: the colour image now, the other arrays when first
@@ -197,17 +208,16 @@ def _primitive_of(key: np.ndarray, depth_test: bool) -> np.ndarray:
 
 
 class _Once:
-    """``fn(*args)``, computed once by whichever thread calls first (the others wait for it)."""
+    """``fn(*args)``, run once by whichever thread calls first (the others wait for it)."""
 
     def __init__(self, fn, *args):
-        self._fn, self._args, self._lock, self._value = fn, args, threading.Lock(), None
+        self._fn, self._args, self._lock = fn, args, threading.Lock()
 
-    def __call__(self):
+    def __call__(self) -> None:
         with self._lock:
-            if self._value is None:
-                self._value = self._fn(*self._args)
+            if self._fn is not None:
+                self._fn(*self._args)
                 self._fn = self._args = None
-        return self._value
 
 
 class _Scratch:
@@ -333,6 +343,12 @@ class _View:
             raise ValueError("numba backend: clip.clip_planes is not the near/far/guard-band set the kernels test")
         self.planes = planes
         self.view = np.array([planes[2, 3], planes[4, 3], width / 2, height / 2, lim_x, lim_y], F32)
+
+
+@functools.lru_cache(maxsize=16)
+def _view(width: int, height: int) -> _View:
+    """:class:`_View` of one frame size, made once (the kernels only read it)."""
+    return _View(width, height)
 
 
 class _Batch:
@@ -503,7 +519,7 @@ def _render(scene, progress, timer, offsets, n_groups):
 
 
 def _render_with(scene, progress, timer, offsets, n_groups, fb, scratch):
-    view = _View(scene.width, scene.height)
+    view = _view(scene.width, scene.height)
     n_draws = len(scene.draws)
     with timer("clip and setup"):
         uniforms = _draw_uniforms(scene)
@@ -552,27 +568,61 @@ def _draw_uniforms(scene) -> list:
     return list(zip(proj_camera_world, _normal_matrices(scene.draws)))
 
 
+#: The normal matrices of model matrices drawn before, by the model matrix's bytes (a pure
+#: function of them: the same bits), read-only; at most ``NORMALS_KEPT``. (A frame's camera
+#: moves more often than its objects, and ``vmlib.invert``'s conditioning test costs a small
+#: frame some 50-100 us a draw.)
+_NORMALS: dict = {}
+NORMALS_KEPT = 4096
+
+
 def _normal_matrices(draws) -> list:
     """``draw.normal_matrix()`` of each draw (``vmlib.normal_matrix`` of ``model2world``, or
-    the override), the same bits: the matrices inverted as one stack (``vmlib.invert_stack``).
-    Where one is singular, the draws' own method raises the error it raises."""
+    the override), the same bits: those of model matrices not met before inverted as one
+    stack (``vmlib.invert_stack``), the others from :data:`_NORMALS`. Where one is singular,
+    the draws' own method raises the error it raises."""
     out = [draw.normal_matrix_override for draw in draws]
-    todo = [i for i, m in enumerate(out) if m is None]
-    if len(todo) <= 1:  # (a stack of one costs twice a single inversion: some 50 us a frame)
-        return [draw.normal_matrix() for draw in draws]
-    try:
-        inv = vmlib.invert_stack([draws[i].model2world for i in todo])
-    except SingularMatrixError:
-        return [draw.normal_matrix() for draw in draws]  # (raises for the first that fails)
-    normal = np.ascontiguousarray(inv.transpose(0, 2, 1)[:, :3, :3])
-    for k, i in enumerate(todo):
-        out[i] = normal[k]
+    todo = {}  # model matrix bytes -> the draws that have it
+    for i, m in enumerate(out):
+        if m is None:
+            key = draws[i].model2world.tobytes()
+            out[i] = _NORMALS.get(key)
+            if out[i] is None:
+                todo.setdefault(key, []).append(i)
+    if not todo:
+        return out
+    first = [ids[0] for ids in todo.values()]
+    if len(first) == 1:  # (a stack of one costs twice a single inversion)
+        normal = [draws[first[0]].normal_matrix()]
+    else:
+        try:
+            inv = vmlib.invert_stack([draws[i].model2world for i in first])
+        except SingularMatrixError:
+            for i in sorted(first):
+                draws[i].normal_matrix()  # (raises for the first that fails)
+            raise
+        normal = np.ascontiguousarray(inv.transpose(0, 2, 1)[:, :3, :3])
+    if len(_NORMALS) + len(todo) > NORMALS_KEPT:
+        _NORMALS.clear()
+    for (key, ids), m in zip(todo.items(), normal):
+        m = np.array(m, F32)
+        m.flags.writeable = False
+        _NORMALS[key] = m
+        for i in ids:
+            out[i] = m
     return out
+
+
+#: Meshes drawn with fewer vertices and triangles than this, all their draws together, are
+#: drawn without the bounds test (a draw it would skip draws nothing): the test costs some
+#: 30-70 us of NumPy calls a mesh, more than the stages take for such draws.
+BOUNDS_TESTED = 1 << 12
 
 
 def _outside_frustum(scene, uniforms, scratch, view) -> np.ndarray:
     """``(D,) bool``: the draws to skip (empty meshes, and those whose mesh's box lies outside
-    one frustum plane: one vectorised test per distinct mesh)."""
+    one frustum plane: one vectorised test per distinct mesh, of :data:`BOUNDS_TESTED` work
+    or more)."""
     skip = np.zeros(len(scene.draws), bool)
     by_mesh = {}
     for i, draw in enumerate(scene.draws):
@@ -581,7 +631,7 @@ def _outside_frustum(scene, uniforms, scratch, view) -> np.ndarray:
         _, _, bounds = scratch.mesh_data(mesh)
         if mesh.triangle_count == 0 or bounds is None:
             skip[ids] = True
-        else:
+        elif (mesh.vertex_count + mesh.triangle_count) * len(ids) >= BOUNDS_TESTED:
             mats = np.array([uniforms[i][0] for i in ids])
             skip[ids] = clip.bounds_outside_frustum(*bounds, mats, view.planes)
     return skip

@@ -972,6 +972,23 @@ def encode_channel(c, c_bits, srgb, first, bounds):
     return np.uint8(np.floor(np.float64(c) * 255.0 + 0.5))
 
 
+@njit(cache=True, nogil=True)
+def fill_color(words, p0, p1, p2):
+    """The clear colour image: twin of ``render.filled_rows`` for ``(N, 3) uint8`` rows, on
+    the image's bytes as ``uint64`` ``words`` (8 pixels are the 3 words ``p0, p1, p2``; the
+    last word's bytes past the image are written too). Word stores: several times faster
+    than byte stores, and one call without the GIL (the backend runs it beside Python)."""
+    m = words.shape[0]
+    i = 0
+    while i + 3 <= m:
+        words[i], words[i + 1], words[i + 2] = p0, p1, p2
+        i += 3
+    if i < m:
+        words[i] = p0
+    if i + 1 < m:
+        words[i + 1] = p1
+
+
 @njit(cache=True, nogil=True, parallel=_LOOP_PASSES)
 def finish_pixels(lo_group, hi_group, touched, touched_start, touched_count, out_start, linear, key, stamp,
                   touched_out, linear_out, key_out):
@@ -997,7 +1014,7 @@ def finish_pixels(lo_group, hi_group, touched, touched_start, touched_count, out
 #: The kernels the backend calls on every render (and :func:`setup_pieces`, when a triangle is
 #: clipped, :data:`SPLIT_KERNELS` for batches of few draws on several threads); the others are
 #: compiled into them.
-KERNELS = (position_columns, draw_stages, rasterize, shade_pixels, finish_pixels)
+KERNELS = (position_columns, draw_stages, rasterize, shade_pixels, fill_color, finish_pixels)
 SPLIT_KERNELS = (vertex_stage, setup_triangles)
 
 # each kernel's disk cache follows the helpers and constants it is compiled from, in any module
