@@ -30,8 +30,10 @@ region for many draws:
 Then the rest of the output stage, on the pixels triangles wrote only (``finish_pixels``):
 ``Frame.linear``, ``depth`` and ``primitive`` are made when first read
 (:class:`~softraster.frame.Deferred`) from copies of those pixels' linear colour and key (its
-low bits are the primitive). The per-pixel buffers (key, linear colour, bookkeeping: 36
-bytes a pixel) are kept between renders of one
+low bits are the primitive). Stages 4-6 (and for the last batch, that copy) of a group of
+bands run one after another on one thread, without waiting for the other groups between
+them: a batch is one parallel region. The per-pixel buffers (key, linear colour,
+bookkeeping: 36 bytes a pixel) are kept between renders of one
 frame size (:class:`_Pixels`): a frame neither clears nor faults in a 1280 x 720 buffer, it
 sets back what it touched. Per-vertex scratch buffers are made once per ``render`` call and
 reused by every batch: a few bytes per vertex, at most about 130 MiB per batch
@@ -52,6 +54,7 @@ import functools
 import sys
 import threading
 from concurrent.futures import ThreadPoolExecutor
+from time import perf_counter
 
 import numba
 import numpy as np
@@ -60,7 +63,7 @@ from .. import vmlib
 from ..errors import SingularMatrixError
 from ..frame import Deferred, Frame
 from ..pipeline import clip, depth, output, setup, vertex
-from ..pipeline.render import NO_TIMER, draw_offsets, filled_rows
+from ..pipeline.render import NO_TIMER, StageTimer, draw_offsets, filled_rows
 from ..scene import Scene
 from . import numba_kernels as K
 
@@ -81,8 +84,6 @@ SMALL_WORK = 1 << 16
 #: the next batch's set-up on the others (the roll's batches); the last batch of a frame, with
 #: nothing to run beside it, on every thread.
 SMALL_RASTER = 1 << 15
-#: The output stage runs on one thread where triangles wrote fewer pixels than this.
-SMALL_OUTPUT = 1 << 14
 RENDERER = "softraster numba"
 
 _EMPTY_VAR = np.zeros((0, 6), F32)
@@ -156,6 +157,8 @@ class _Frame:
         self.touched_count = np.zeros(n_groups, np.int64)
         self.n_groups = n_groups
         self.won_start_1, self.won_count_1 = np.zeros(1, np.int64), np.zeros(1, np.int64)  # one group: all rows
+        self.zeros = np.zeros(n_groups, np.int64)
+        self.pieces = [None] * n_groups  # (touched, linear, key) of each group's pixels (finish)
         self.clear_linear = output.clamp01(scene.clear_color)
         # the image as uint64 words (8 pixels are 3 words), filled with the clear code's
         words = np.empty(-(-3 * w * h // 8), np.uint64)
@@ -169,33 +172,44 @@ class _Frame:
         self._fill()
         return self._color
 
+    def finish(self, lo_group: int, hi_group: int) -> None:
+        """The output stage of groups ``lo_group .. hi_group - 1`` of the frame's rows, once
+        their last batch is shaded: copies of their touched pixels' linear colour and key
+        (:func:`~.numba_kernels.finish_pixels`), kept for :meth:`to_frame` (per group: a
+        group's count is known once its rows are rasterized, whatever the others')."""
+        pb, count = self.pixels, self.touched_count
+        for g in range(lo_group, hi_group):
+            n = int(count[g])
+            piece = np.empty(n, np.int32), np.empty((n, 3), F32), np.empty(n, np.uint64)
+            K.finish_pixels(g, g + 1, pb.touched, self.won_start, count, self.zeros, pb.linear, pb.key, pb.stamp,
+                            *piece)
+            self.pieces[g] = piece
+
     def to_frame(self, scene: Scene, offsets: np.ndarray) -> Frame:
         """Twin of ``FrameBuffers.to_frame``: the colour image now, the other arrays when first
-        read (from copies of the touched pixels' values). The buffers go back to the pool."""
+        read (from :meth:`finish`'s copies). The buffers go back to the pool."""
         h, w = scene.height, scene.width
-        pb = self.pixels
         color = self.color()
-        count = self.touched_count
-        n = int(count.sum())
-        out_start = np.concatenate([[0], np.cumsum(count)[:-1]]).astype(np.int64)
-        touched, linear, key = np.empty(n, np.int32), np.empty((n, 3), F32), np.empty(n, np.uint64)
-        _in_threads(self.n_groups if n >= SMALL_OUTPUT else 1, self.n_groups, K.finish_pixels, pb.touched,
-                    self.won_start, count, out_start, pb.linear, pb.key, pb.stamp, touched, linear, key)
-        _give_back(pb)
+        pieces = [piece for piece in self.pieces if piece is not None]
+        _give_back(self.pixels)
         self.pixels = None
+        clear_linear, depth_test = self.clear_linear, scene.depth_test
 
-        def full(dtype, clear, values):
+        def full(dtype, clear, values_of):
+            """``(H, W, ...)`` the clear value, and ``values_of(linear, key)`` at each piece's pixels."""
             clear = np.asarray(clear, dtype)  # (a scalar, or a pixel's channels)
             out = filled_rows(clear.reshape(-1), h * w)
-            out[touched] = values.reshape(-1, out.shape[1])
+            for touched, linear, key in pieces:
+                out[touched] = values_of(linear, key).reshape(-1, out.shape[1])
             return out.reshape((h, w) + clear.shape)
 
-        if scene.depth_test:
-            depth_win = Deferred(lambda: full(F32, 1.0, depth.depth_from_keys(key)))
+        if depth_test:
+            depth_win = Deferred(lambda: full(F32, 1.0, lambda linear, key: depth.depth_from_keys(key)))
         else:  # GL does not write depth while the test is off
             depth_win = Deferred(lambda: np.ones((h, w), F32))
-        return Frame(color=color.reshape(h, w, 3), linear=Deferred(lambda: full(F32, self.clear_linear, linear)),
-                     depth=depth_win, primitive=Deferred(lambda: full(np.int64, -1, _primitive_of(key, scene.depth_test))),
+        return Frame(color=color.reshape(h, w, 3), linear=Deferred(lambda: full(F32, clear_linear, lambda lin, key: lin)),
+                     depth=depth_win,
+                     primitive=Deferred(lambda: full(np.int64, -1, lambda lin, key: _primitive_of(key, depth_test))),
                      draw_offsets=offsets, renderer=RENDERER)
 
 
@@ -532,7 +546,7 @@ def _render_with(scene, progress, timer, offsets, n_groups, fb, scratch):
             reported = _report(progress, reported, done.draw_ids[-1] + 1, n_draws)
     if pending is not None:  # the last batch: no set-up left to run beside its raster, so on every thread
         pending.raster_groups = n_groups
-        _raster_and_shade(scene, pending, fb, timer)
+        _raster_and_shade(scene, pending, fb, timer, last=True)
     _report(progress, reported, n_draws, n_draws)
     with timer("output"):
         return fb.to_frame(scene, offsets)
@@ -680,7 +694,8 @@ def _set_up(scene, batch, batch_id, view, scratch, n_groups, timer, alongside=No
     cull = scene.cull_back_faces
 
     n_pairs = (n_draws + 1) // 2
-    if n_groups == 1 or n_pairs >= BLOCKS_PER_THREAD * n_groups:  # a work item per two draws: both stages at once
+    uncut = n_draws == 1 and max(n_vert, n_tri) < 2 * MIN_CHUNK  # (one range of each stage: one thread either way)
+    if n_groups == 1 or n_pairs >= BLOCKS_PER_THREAD * n_groups or uncut:  # a work item per two draws: both stages at once
         rec_count, cross_count = np.zeros((n_draws, 1), np.int64), np.zeros((n_draws, 1), np.int64)
         with timer("vertex"):  # (the setup's time too: one loop per pair does both)
             _in_threads(n_groups, n_pairs, K.draw_stages, indices, n_tri, px, py, pz, mats, view.view, width, height,
@@ -717,9 +732,12 @@ def _set_up(scene, batch, batch_id, view, scratch, n_groups, timer, alongside=No
     batch.raster_groups = 1 if n_records < SMALL_RASTER else n_groups
 
 
-def _raster_and_shade(scene, batch, fb, timer):
+def _raster_and_shade(scene, batch, fb, timer, last=False):
     """Stages 4-6 of ``batch`` (set up by :func:`_set_up`), on ``batch.raster_groups`` threads:
-    coverage, depth and the depth test, then the fragment shader on the pixels it won."""
+    coverage, depth and the depth test, then the fragment shader on the pixels it won, and
+    for the ``last`` batch of the frame the output stage (:meth:`_Frame.finish`). Each thread
+    does all of them for a group of rows after another (a group's stages touch its rows
+    only): one parallel region, no thread waiting for the others between the stages."""
     batch_id, mats, normal_mats, xy, rec, rec_count, pieces, piece_start, extra_var, extra_depth = batch.set_up
     mesh, indices, n_tri = batch.mesh, batch.indices, batch.mesh.triangle_count
     px, py, pz = batch.columns
@@ -727,20 +745,34 @@ def _raster_and_shade(scene, batch, fb, timer):
     won_start, won_count = (fb.won_start_1, fb.won_count_1) if batch.raster_groups == 1 else (fb.won_start, fb.won_count)
     pb = fb.pixels
     n_raster = won_start.shape[0]
-    # 4.-5. coverage, depth, depth test
-    with timer("raster"):
-        _in_threads(n_raster, n_raster, K.rasterize, indices, n_tri, xy, rec, rec_count, pieces, piece_start, px, py,
-                    pz, mats, extra_depth, first_seq, scene.depth_test, scene.width, scene.height, BAND_SHIFT,
-                    batch_id, fb.clear_key, pb.key, pb.winner, pb.stamp, pb.won, won_start, won_count, pb.touched,
-                    fb.won_start, fb.touched_count)
+    light = scene.light
+    lit = np.array(batch.lit)
+    caller = threading.get_ident()
+    share = NO_TIMER if timer is NO_TIMER else StageTimer()  # the calling thread's time in each stage
 
-    # 6. fragment shader on the pixels this batch won
-    with timer("shade"):
-        light = scene.light
-        _in_threads(n_raster, n_raster, K.shade_pixels, indices, n_tri, xy, rec, pieces, pb.winner, pb.won, won_start,
-                    won_count, px, py, pz, mats, extra_depth, scene.width, mesh.colors, mesh.normals, normal_mats,
-                    extra_var, np.array(batch.lit), light.direction, light.diffuse, light.ambient, pb.linear,
-                    bool(scene.srgb), *output.SRGB_BUCKETS, fb.color())
+    def groups(lo, hi):
+        timed = share if threading.get_ident() == caller else NO_TIMER
+        # 4.-5. coverage, depth, depth test
+        with timed("raster"):
+            K.rasterize(lo, hi, indices, n_tri, xy, rec, rec_count, pieces, piece_start, px, py, pz, mats, extra_depth,
+                        first_seq, scene.depth_test, scene.width, scene.height, BAND_SHIFT, batch_id, fb.clear_key,
+                        pb.key, pb.winner, pb.stamp, pb.won, won_start, won_count, pb.touched, fb.won_start,
+                        fb.touched_count)
+        # 6. fragment shader on the pixels this batch won
+        with timed("shade"):
+            K.shade_pixels(lo, hi, indices, n_tri, xy, rec, pieces, pb.winner, pb.won, won_start, won_count, px, py, pz,
+                           mats, extra_depth, scene.width, mesh.colors, mesh.normals, normal_mats, extra_var, lit,
+                           light.direction, light.diffuse, light.ambient, pb.linear, bool(scene.srgb),
+                           *output.SRGB_BUCKETS, fb.color())
+        if last:  # 7. (the encoding is done) the pixels' copies
+            with timed("output"):
+                fb.finish(lo, hi)
+
+    t0 = perf_counter()
+    _in_threads(n_raster, n_raster, groups)
+    if share is not NO_TIMER:  # (the wait for the other threads: the last stage's)
+        share.seconds["output" if last else "shade"] += perf_counter() - t0 - sum(share.seconds.values())
+        timer.add(share)
     batch.set_up = None  # (its scratch side is the next batch's but one)
 
 
