@@ -656,16 +656,20 @@ def test_encode_matches_the_reference_around_every_threshold():
 
 
 def test_clear_colour_image_of_any_size_is_filled_rows():
-    """``fill_color`` on an image's bytes as words: ``filled_rows`` of the clear colour's code,
-    for every pixel count modulo 8 (the words' tail)."""
+    """``fill_color``, group by group of bands of rows, on an image's bytes as words: together
+    ``filled_rows`` of the clear colour's code, for any number of groups and of rows, and
+    every row length modulo 8 (the words' tail)."""
     from softraster.backends import numba_kernels as K
     from softraster.pipeline.render import filled_rows
 
     code = np.array([7, 130, 255], np.uint8)
-    for n in list(range(1, 30)) + [1280 * 720 + 5]:
-        words = np.zeros(-(-3 * n // 8), np.uint64)
-        K.fill_color(words, *np.tile(code, 8).view(np.uint64))
-        np.testing.assert_array_equal(words.view(np.uint8)[:3 * n].reshape(n, 3), filled_rows(code, n))
+    for width, height in [(w, h) for w in range(1, 10) for h in (1, 7, 8, 9, 17, 40)] + [(1280, 720)]:
+        for n_groups in (1, 2, 3):
+            words = np.zeros(-(-3 * width * height // 8), np.uint64)
+            for g in range(n_groups):  # (one group at a time, as the threads do)
+                K.fill_color(g, g + 1, n_groups, words, *np.tile(code, 8).view(np.uint64), width, height, 3)
+            np.testing.assert_array_equal(words.view(np.uint8)[:3 * width * height].reshape(-1, 3),
+                                          filled_rows(code, width * height))
 
 
 def test_output_copies_the_listed_pixels_of_each_group():

@@ -68,7 +68,8 @@ from ..scene import Scene
 from . import numba_kernels as K
 
 F32 = np.float32
-#: Pixel rows per band, as a power of two; bands are dealt to the threads in turn.
+#: Pixel rows per band, as a power of two (at least 2**3: a band of the colour image then starts
+#: on a word of 8 pixels, numba_kernels.fill_color); bands are dealt to the threads in turn.
 BAND_SHIFT = 3
 #: Ranges per thread a parallel region is cut into (:func:`_in_threads`), at most.
 BLOCKS_PER_THREAD = 4
@@ -144,9 +145,9 @@ class _Frame:
     pool), the backend's per-pixel bookkeeping, and the colour image, a new array each frame:
     the encoded clear colour, into which the shader encodes the pixels it colours.
 
-    A large frame's clear colour image is filled on a pool thread (some 0.1-0.2 ms for 1280
-    x 720, :func:`~.numba_kernels.fill_color`) while this one sets the first batch up;
-    :meth:`color` waits for it, or fills it itself where no pool thread has begun."""
+    The colour image is filled with the clear colour's code by the first batch's threads,
+    each its own rows, before they shade them (:meth:`fill_rows`; some 0.1-0.2 ms for 1280
+    x 720 on one thread), or by :meth:`to_frame` where no batch was drawn."""
 
     def __init__(self, scene: Scene, n_groups: int):
         w, h = scene.width, scene.height
@@ -160,17 +161,16 @@ class _Frame:
         self.zeros = np.zeros(n_groups, np.int64)
         self.pieces = [None] * n_groups  # (touched, linear, key) of each group's pixels (finish)
         self.clear_linear = output.clamp01(scene.clear_color)
-        # the image as uint64 words (8 pixels are 3 words), filled with the clear code's
-        words = np.empty(-(-3 * w * h // 8), np.uint64)
-        self._color = words.view(np.uint8)[:3 * w * h].reshape(w * h, 3)
-        self._fill = _Once(K.fill_color, words, *np.tile(output.encode(self.clear_linear, scene.srgb), 8).view(np.uint64))
-        if n_groups > 1:
-            _executor(2).submit(self._fill)
+        # the image as uint64 words (8 pixels are 3 words, filled with the clear code's)
+        self.words = np.empty(-(-3 * w * h // 8), np.uint64)
+        self.color = self.words.view(np.uint8)[:3 * w * h].reshape(w * h, 3)
+        self.clear_words = tuple(np.tile(output.encode(self.clear_linear, scene.srgb), 8).view(np.uint64))
+        self.filled = False
 
-    def color(self) -> np.ndarray:
-        """``(H*W, 3) uint8``: the colour image, filled with the clear colour's code."""
-        self._fill()
-        return self._color
+    def fill_rows(self, lo_group: int, hi_group: int, n_groups: int, scene: Scene) -> None:
+        """Fill the colour image's rows of groups ``lo_group .. hi_group - 1`` of ``n_groups``
+        (bands of rows as the raster's) with the clear colour's code."""
+        K.fill_color(lo_group, hi_group, n_groups, self.words, *self.clear_words, scene.width, scene.height, BAND_SHIFT)
 
     def finish(self, lo_group: int, hi_group: int) -> None:
         """The output stage of groups ``lo_group .. hi_group - 1`` of the frame's rows, once
@@ -189,7 +189,9 @@ class _Frame:
         """Twin of ``FrameBuffers.to_frame``: the colour image now, the other arrays when first
         read (from :meth:`finish`'s copies). The buffers go back to the pool."""
         h, w = scene.height, scene.width
-        color = self.color()
+        if not self.filled:  # (no batch drawn)
+            self.fill_rows(0, 1, 1, scene)
+        color = self.color
         pieces = [piece for piece in self.pieces if piece is not None]
         _give_back(self.pixels)
         self.pixels = None
@@ -219,19 +221,6 @@ def _primitive_of(key: np.ndarray, depth_test: bool) -> np.ndarray:
     with the depth test off."""
     top = np.uint64(depth.SEQ_LIMIT - 1)
     return ((key & top) if depth_test else (top - key)).astype(np.int64)
-
-
-class _Once:
-    """``fn(*args)``, run once by whichever thread calls first (the others wait for it)."""
-
-    def __init__(self, fn, *args):
-        self._fn, self._args, self._lock = fn, args, threading.Lock()
-
-    def __call__(self) -> None:
-        with self._lock:
-            if self._fn is not None:
-                self._fn(*self._args)
-                self._fn = self._args = None
 
 
 class _Scratch:
@@ -749,6 +738,7 @@ def _raster_and_shade(scene, batch, fb, timer, last=False):
     lit = np.array(batch.lit)
     caller = threading.get_ident()
     share = NO_TIMER if timer is NO_TIMER else StageTimer()  # the calling thread's time in each stage
+    fill, fb.filled = not fb.filled, True  # (the first batch fills the colour image, each group its rows)
 
     def groups(lo, hi):
         timed = share if threading.get_ident() == caller else NO_TIMER
@@ -758,12 +748,15 @@ def _raster_and_shade(scene, batch, fb, timer, last=False):
                         first_seq, scene.depth_test, scene.width, scene.height, BAND_SHIFT, batch_id, fb.clear_key,
                         pb.key, pb.winner, pb.stamp, pb.won, won_start, won_count, pb.touched, fb.won_start,
                         fb.touched_count)
+        if fill:  # (7., the clear colour image: before the shader encodes its pixels into it)
+            with timed("output"):
+                fb.fill_rows(lo, hi, n_raster, scene)
         # 6. fragment shader on the pixels this batch won
         with timed("shade"):
             K.shade_pixels(lo, hi, indices, n_tri, xy, rec, pieces, pb.winner, pb.won, won_start, won_count, px, py, pz,
                            mats, extra_depth, scene.width, mesh.colors, mesh.normals, normal_mats, extra_var, lit,
                            light.direction, light.diffuse, light.ambient, pb.linear, bool(scene.srgb),
-                           *output.SRGB_BUCKETS, fb.color())
+                           *output.SRGB_BUCKETS, fb.color)
         if last:  # 7. (the encoding is done) the pixels' copies
             with timed("output"):
                 fb.finish(lo, hi)

@@ -973,20 +973,27 @@ def encode_channel(c, c_bits, srgb, first, bounds):
 
 
 @njit(cache=True, nogil=True)
-def fill_color(words, p0, p1, p2):
-    """The clear colour image: twin of ``render.filled_rows`` for ``(N, 3) uint8`` rows, on
-    the image's bytes as ``uint64`` ``words`` (8 pixels are the 3 words ``p0, p1, p2``; the
-    last word's bytes past the image are written too). Word stores: several times faster
-    than byte stores, and one call without the GIL (the backend runs it beside Python)."""
+def fill_color(lo_group, hi_group, n_groups, words, p0, p1, p2, width, height, band_shift):
+    """The clear colour image's rows of groups ``lo_group .. hi_group - 1`` of ``n_groups``
+    (group ``g``: the bands of ``2**band_shift`` rows ``g, g + n_groups, ...``, as in
+    :func:`rasterize`): twin of ``render.filled_rows`` for ``(H*W, 3) uint8`` rows, on the
+    image's bytes as ``uint64`` ``words`` (8 pixels are the 3 words ``p0, p1, p2``; the last
+    word's bytes past the image are written too). ``band_shift >= 3``: each band starts on a
+    word and on a pixel whose index is a multiple of 8. Word stores: several times faster than
+    byte stores."""
+    n_bands = ((height - 1) >> band_shift) + 1
     m = words.shape[0]
-    i = 0
-    while i + 3 <= m:
-        words[i], words[i + 1], words[i + 2] = p0, p1, p2
-        i += 3
-    if i < m:
-        words[i] = p0
-    if i + 1 < m:
-        words[i + 1] = p1
+    for g in range(lo_group, hi_group):
+        for band in range(g, n_bands, n_groups):
+            i = 3 * width * (band << band_shift) // 8
+            end = min(3 * width * ((band + 1) << band_shift) // 8, m)
+            while i + 3 <= end:
+                words[i], words[i + 1], words[i + 2] = p0, p1, p2
+                i += 3
+            if i < end:
+                words[i] = p0
+            if i + 1 < end:
+                words[i + 1] = p1
 
 
 @njit(cache=True, nogil=True, parallel=_LOOP_PASSES)
