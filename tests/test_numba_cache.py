@@ -99,6 +99,44 @@ def test_the_digest_follows_the_helpers_code():
     assert dependency_digest(edited) != base
 
 
+COMPILER = """
+from numba.core.compiler import CompilerBase, DefaultPassBuilder
+from numba.core.compiler_machinery import FunctionPass, register_pass
+from numba.core.typed_passes import NopythonRewrites
+
+@register_pass(mutates_CFG=False, analysis_only=True)
+class Noted(FunctionPass):
+    _name = "noted_{name}"
+    def __init__(self):
+        FunctionPass.__init__(self)
+    def run_pass(self, state):
+        return {result}
+
+class Compiler(CompilerBase):
+    def define_pipelines(self):
+        pm = DefaultPassBuilder.define_nopython_pipeline(self.state)
+        pm.add_pass_after(Noted, NopythonRewrites)
+        pm.finalize()
+        return [pm]
+"""
+
+
+def _kernel_compiled_by(name="a", result=False):
+    """A kernel with ``pipeline_class=Compiler``, ``Compiler`` built from source (never compiled)."""
+    compiler = {"__name__": "compiler"}
+    exec(compile(COMPILER.format(name=name, result=result), "compiler.py", "exec"), compiler)
+    namespace = {"__name__": "kernels", "Compiler": compiler["Compiler"]}
+    exec(compile("from numba import njit\n@njit(pipeline_class=Compiler)\ndef kernel(x):\n    return x + 1\n",
+                 "kernels.py", "exec"), namespace)
+    return namespace["kernel"]
+
+
+def test_the_digest_follows_the_code_of_the_compiler_a_kernel_is_compiled_by():
+    base = dependency_digest(_kernel_compiled_by())
+    assert dependency_digest(_kernel_compiled_by(name="b")) == base  # (a pass's name is no code)
+    assert dependency_digest(_kernel_compiled_by(result=True)) != base  # an edit of a pass it runs
+
+
 CHILD = """
 import json, sys
 import numpy as np

@@ -18,13 +18,6 @@ BACKENDS = {
 }
 
 
-#: The start of Numba's note that ``parallel=True`` found nothing to parallelise (a regular
-#: expression): the kernels ask for Numba's loop passes only (numba_kernels), so the note says
-#: nothing the user can act on. The package silences it; the pytest plugin does too, since
-#: pytest resets warning filters for every test.
-NUMBA_LOOP_PASSES_NOTE = r"\s*The keyword argument 'parallel=True' was specified"
-
-
 def get_backend(name: str):
     """The module implementing backend ``name`` (it defines ``render(scene, progress=None)``)."""
     if name not in BACKENDS:

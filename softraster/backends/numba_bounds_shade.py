@@ -36,8 +36,9 @@ from numba import njit
 
 from ..pipeline import output
 from ..tolerance import VIEWPORT_ROUNDING
-from .numba_kernels import _LOOP_PASSES, fragment_colour
+from .numba_kernels import fragment_colour
 from .numba_cache import key_on_dependencies
+from .numba_passes import NoArrayCopies
 
 F32 = np.float32
 #: The sRGB formula's branch point (``output.linear_to_srgb``).
@@ -215,7 +216,7 @@ def _snapped_weights(px, py, xw, yw, width, height, subpixel_bits, k, bary, owne
     return r
 
 
-@njit(cache=True, nogil=True, parallel=_LOOP_PASSES, error_model="numpy")
+@njit(cache=True, nogil=True, error_model="numpy", pipeline_class=NoArrayCopies)
 def colour_range_kernel(lo_item, hi_item, cand, ftri, pix, edge, tri, a, b, reach, area2, x_win, y_win, inv_w,
                         varyings, width, height, subpixel_bits, lit, light, knee, lo, hi):
     """The colours of candidates ``lo_item .. hi_item - 1`` of one draw whose exact codes are

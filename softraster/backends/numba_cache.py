@@ -34,13 +34,17 @@ from numba.core.dispatcher import Dispatcher
 #: global values whose ``repr`` is exact and the same in every process (no memory addresses,
 #: no set order)
 _PLAIN = (bool, int, float, complex, str, bytes, type(None), np.generic, np.dtype)
+#: packages whose code is followed no further than its names (Numba's cache index is stamped
+#: with Numba's version already)
+_LIBRARIES = ("numba", "llvmlite", "numpy", "builtins")
 
 
 def dependency_digest(kernel) -> str:
     """Hex digest of what ``kernel`` (a Numba dispatcher, or a plain function) is compiled
     from: the code (bytecode, constants, names; not line numbers) and compile options of every
     jitted function it reaches through its globals, and the values of the globals they read
-    (plain values, tuples of them and arrays exactly; other objects by type)."""
+    (plain values, tuples of them and arrays exactly; other objects by type); and the code of
+    a compiler given as an option (``pipeline_class``: its passes shape the machine code)."""
     h = hashlib.sha256()
     _feed_function(kernel, h, set())
     return h.hexdigest()
@@ -48,12 +52,17 @@ def dependency_digest(kernel) -> str:
 
 def _feed_function(fn, h, seen: set) -> None:
     options = {}
-    if isinstance(fn, Dispatcher):
-        options, fn = fn.targetoptions, fn.py_func
+    if isinstance(fn, Dispatcher):  # (Numba keeps the compiler given as pipeline_class apart)
+        options, fn = dict(fn.targetoptions, pipeline_class=fn._compiler.pipeline_class), fn.py_func
     if id(fn) in seen:
         return
     seen.add(id(fn))
     h.update(f"{fn.__module__}.{fn.__qualname__} {sorted(options.items())!r}\n".encode())
+    if (fn.__module__ or "").partition(".")[0] in _LIBRARIES:
+        return
+    for value in options.values():
+        if isinstance(value, type):
+            _feed_class(value, h, seen)
     names = _feed_code(fn.__code__, h)
     for value in (fn.__defaults__ or ()) + tuple(c.cell_contents for c in fn.__closure__ or ()):
         _feed_value(value, h, seen)
@@ -74,6 +83,19 @@ def _feed_module_attributes(module: types.ModuleType, names: set, h, seen: set) 
         if isinstance(value, (Dispatcher, np.ndarray, tuple) + _PLAIN) and value is not None:
             h.update(f"{module.__name__}.{name}=".encode())
             _feed_value(value, h, seen)
+
+
+def _feed_class(cls: type, h, seen: set) -> None:
+    """Feed ``cls`` by name and, unless it is a library's, the code of its methods (and what
+    they read)."""
+    h.update(f"class:{cls.__module__}.{cls.__qualname__}\n".encode())
+    if id(cls) in seen or cls.__module__.partition(".")[0] in _LIBRARIES:
+        return
+    seen.add(id(cls))
+    for _, attr in sorted(vars(cls).items()):
+        attr = attr.__func__ if isinstance(attr, (staticmethod, classmethod)) else attr
+        if isinstance(attr, types.FunctionType):
+            _feed_function(attr, h, seen)
 
 
 def _feed_code(code: types.CodeType, h) -> set:
@@ -105,7 +127,9 @@ def _feed_value(value, h, seen: set) -> None:
         h.update(np.ascontiguousarray(value).tobytes())
     elif isinstance(value, types.ModuleType):
         h.update(f"module:{value.__name__}\n".encode())
-    else:  # (a class, a Numba type...: its name; Numba cannot freeze its state as a constant)
+    elif isinstance(value, type):
+        _feed_class(value, h, seen)
+    else:  # (a Numba type, another object...: its type's name; Numba cannot freeze its state)
         h.update(f"{type(value).__module__}.{type(value).__qualname__}\n".encode())
 
 

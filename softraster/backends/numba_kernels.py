@@ -44,7 +44,9 @@ does one range of its work items (its first two arguments) and releases the GIL
 on disjoint ranges. (Numba's ``parallel=True`` would do the same with twice the compile
 time, and its threads spin while they wait, which costs a loaded machine dearly.) The small
 helpers are inlined by Numba (``inline="always"``): left to LLVM, the raster and shade loops
-run 3-5 times slower. The
+run 3-5 times slower. The kernels that inline helpers taking arrays are compiled by
+:class:`~softraster.backends.numba_passes.NoArrayCopies`, which keeps the inlined copies of
+array arguments from being reference-counted (twice as fast a shade loop). The
 results are deterministic: vertices and triangles are split into fixed ranges that write
 disjoint outputs, and pixels into interleaved horizontal bands, each band visiting the
 draws in order and each draw's triangles in submission order. The depth
@@ -60,19 +62,17 @@ kernel has one signature.
 from __future__ import annotations
 
 import sys
-import warnings
 
 import numpy as np
 from numba import njit, types
 from numba.extending import intrinsic
-from numba.core.errors import NumbaPerformanceWarning
 
 from ..pipeline.depth import SEQ_BITS, SEQ_LIMIT
 from ..pipeline.raster import DEPTH_MAX
 from ..pipeline import output
 from ..pipeline.setup import HALF, ONE, SUBPIXEL_BITS
-from . import NUMBA_LOOP_PASSES_NOTE
 from .numba_cache import key_on_dependencies
+from .numba_passes import NoArrayCopies
 
 #: Flags of one vertex (:func:`vertex_flags`): bits 0-5 outside clip plane ``p``
 #: (``clip.clip_planes`` order: near, far, left, right, bottom, top), as ``clip.outcodes``.
@@ -109,12 +109,6 @@ REC_COLUMNS = 5
 #: (``clip.clip_planes(...)[2, 3]`` and ``[4, 3]``), ``F32(width / 2)``, ``F32(height / 2)``,
 #: and ``to_window``'s validity limits ``width / 2 + guard_px + 1`` (exact in float32).
 VIEW_GX, VIEW_GY, VIEW_HALF_W, VIEW_HALF_H, VIEW_LIM_X, VIEW_LIM_Y = range(6)
-
-#: ``parallel=True`` on the raster, shade and output kernels, for Numba's loop passes only
-#: (their loops are serial ``range``s; the threads are the backend's): with them these loops
-#: run 1.7-3 times faster. Numba warns that nothing was parallelised; that is the intent.
-_LOOP_PASSES = True
-warnings.filterwarnings("ignore", message=NUMBA_LOOP_PASSES_NOTE, category=NumbaPerformanceWarning)
 
 _SEQ_SHIFT = np.uint64(SEQ_BITS)
 _SEQ_TOP = np.uint64(SEQ_LIMIT - 1)
@@ -665,7 +659,7 @@ def _record_of_draw(s, b, n_mesh_rec, n_tri, rec, indices, n_vert, pieces):
             np.int64(pieces[j, REC_DRAW]), np.int64(pieces[j, REC_TRI]))
 
 
-@njit(cache=True, nogil=True, parallel=_LOOP_PASSES, error_model="numpy")
+@njit(cache=True, nogil=True, error_model="numpy", pipeline_class=NoArrayCopies)
 def rasterize(lo_group, hi_group, indices, n_tri, xy, rec, rec_count, pieces, piece_start, px, py, pz, mats, extra_depth,
               first_seq, depth_test, width, height, band_shift, batch_id, clear_key, key, winner, stamp, won, won_start,
               won_count, touched, touched_start, touched_count):
@@ -878,7 +872,7 @@ def _shade_run(won, j, n, width, a0, b0, c0, a1, b1, c1, a2, b2, c2, area2, iw0,
                 v1, v2, False, light_dir, diffuse, ambient)
 
 
-@njit(cache=True, nogil=True, parallel=_LOOP_PASSES, error_model="numpy")
+@njit(cache=True, nogil=True, error_model="numpy", pipeline_class=NoArrayCopies)
 def shade_pixels(lo_group, hi_group, indices, n_tri, xy, rec, pieces, winner, won, won_start, won_count, px, py, pz, mats,
                  extra_depth, first_seq, width, colors, normals, nms, extra_var, lit, light_dir, diffuse, ambient,
                  linear, primitive):
@@ -952,7 +946,7 @@ _BUCKET_SHIFT = np.uint32(output.BUCKET_SHIFT)
 _ABS_MASK = np.uint32(0x7FFFFFFF)
 
 
-@njit(cache=True, nogil=True, parallel=_LOOP_PASSES)
+@njit(cache=True, nogil=True)
 def finish_pixels(lo, hi, pixels, linear, linear_bits, primitive, key, stamp, srgb, first, bounds, color, linear_out,
                   primitive_out, key_out):
     """The output stage on the pixels a frame's triangles wrote (``pixels``, ``(N,) int32``).

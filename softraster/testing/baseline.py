@@ -39,7 +39,7 @@ BASELINE_FORMAT = 1
 REFERENCE_CODE = ("pipeline", "tolerance.py", "variants.py", "render.py", "frame.py", "backends/__init__.py",
                   "backends/numpy_backend.py", "backends/numba_backend.py", "backends/numba_kernels.py",
                   "backends/numba_tolerance.py", "backends/numba_tolerance_kernels.py", "backends/numba_bounds_shade.py",
-                  "backends/numba_cache.py", "scene.py", "vmlib.py", "mesh.py")
+                  "backends/numba_cache.py", "backends/numba_passes.py", "scene.py", "vmlib.py", "mesh.py")
 #: The package's other modules that rendering a reference loads, none of which shapes it: the
 #: package's imports (``__init__.py``: the API; comparison, cross-check, explain, file and
 #: message helpers it imports but a render does not call), the figures and assets (the scene's

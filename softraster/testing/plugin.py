@@ -62,11 +62,8 @@ def pytest_addoption(parser):
 
 
 def pytest_configure(config):
-    from ..backends import NUMBA_LOOP_PASSES_NOTE
     from .summary import parse_formats
 
-    # (pytest resets the filter the package sets when the kernels load, in every test)
-    config.addinivalue_line("filterwarnings", f"ignore:{NUMBA_LOOP_PASSES_NOTE}")
     opt = config.option
     try:
         formats = parse_formats(opt.softraster_summary) if opt.softraster_summary else ()

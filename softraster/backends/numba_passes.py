@@ -1,0 +1,100 @@
+"""A Numba compiler for the kernels that inline helpers taking arrays: no reference counting of
+copies that can only ever hold one array.
+
+Why. Numba inlines a helper marked ``inline="always"`` by binding each of its parameters to
+the caller's argument, ``param = arg``, in Numba's IR. Lowered, the copy of an array costs an
+``NRT_incref`` of its memory (an atomic add, in a function LLVM cannot see into) and an
+``NRT_decref`` where the copy dies. Numba's reference-count pruning (an LLVM pass) removes
+such a pair only within one block, or one diamond of blocks; a helper with branches that
+return (``_varyings``, ``_record_of_draw``, ``window_depth``, ...) keeps its pairs, so
+``shade_pixels`` paid about 30 atomic operations and opaque calls per run of pixels of one
+triangle, and figure 3's small triangles ran at half speed (the lit loop of 64 pixels was
+vectorised all the same); ``numba_bounds_shade.colour_range_kernel`` ran 2.4 times slower.
+
+The kernels used to get rid of them with ``parallel=True`` on serial loops: nothing was
+parallelised, but Numba's parfor passes run ``ir_utils.simplify`` (copy propagation, dead
+code removal), which removed the copies, at a compile cost of about 2 s per kernel (array
+analysis, three rounds of copy propagation, parfor lowering). Every parallel sub-option
+turned off (``parallel={'prange': False, ...}``) was as fast and as slow to compile: the
+passes themselves, not any sub-option, did it. Measured on this project's machine (figure 3,
+lit, front; CPU seconds to compile; milliseconds per frame, best of 7):
+
+==========================  ==============  =============  =========================
+kernel                      plain njit      parallel=True  :class:`NoArrayCopies`
+==========================  ==============  =============  =========================
+shade_pixels                4.5 s, 6.4 ms   6.5 s, 2.9 ms  4.7 s, 2.9 ms
+colour_range_kernel         3.9 s, 46 ms    6.1 s, 20 ms   4.1 s, 19 ms
+rasterize                   2.7 s, 7.5 ms   4.9 s, 8.2 ms  3.0 s, 7.6 ms
+==========================  ==============  =============  =========================
+
+What. :class:`ShareInvariantArrays` removes only those copies, and only where that is exact:
+a variable of a reference-counted type (an array) whose one definition is ``a = b``, where
+``b`` is itself such a copy or is defined once outside every loop (a kernel's argument, an
+array made before the loops), holds ``b``'s one value whenever it holds one; its uses are
+given ``b`` and the copy is deleted. The machine code computes the same values: only the
+reference counting of arrays that stay alive anyway goes. The pass costs a few tenths of a
+second where the parfor passes cost seconds, and the lowering it leaves is smaller.
+"""
+
+from __future__ import annotations
+
+from numba.core import ir
+from numba.core.analysis import compute_cfg_from_blocks
+from numba.core.compiler import CompilerBase, DefaultPassBuilder
+from numba.core.compiler_machinery import FunctionPass, register_pass
+from numba.core.ir_utils import build_definitions, replace_vars_stmt
+from numba.core.typed_passes import NopythonRewrites
+
+
+@register_pass(mutates_CFG=False, analysis_only=False)
+class ShareInvariantArrays(FunctionPass):
+    """Replace each copy of a reference-counted value that can only hold one value by that
+    value's variable (see the module docstring); runs on typed IR, before lowering."""
+
+    _name = "softraster_share_invariant_arrays"
+
+    def __init__(self):
+        FunctionPass.__init__(self)
+
+    def run_pass(self, state):
+        blocks, typemap = state.func_ir.blocks, state.typemap
+        models = state.targetctx.data_model_manager
+        definitions = build_definitions(blocks)
+        cfg = compute_cfg_from_blocks(blocks)
+        in_loops = set().union(*(loop.body for loop in cfg.loops().values()))
+        once, copies = set(), {}  # variables assigned once outside loops; once-assigned copies
+        for label, block in blocks.items():
+            for stmt in block.body:
+                if isinstance(stmt, ir.Assign) and len(definitions[stmt.target.name]) == 1:
+                    name = stmt.target.name
+                    if label not in in_loops:
+                        once.add(name)
+                    if (isinstance(stmt.value, ir.Var) and typemap[name] == typemap[stmt.value.name]
+                            and models[typemap[name]].contains_nrt_meminfo()):
+                        copies[name] = stmt.value
+        shared = {}
+        for name, source in copies.items():
+            while source.name in copies:
+                source = copies[source.name]
+            if source.name in once:
+                shared[name] = source
+        if not shared:
+            return False
+        for block in blocks.values():
+            body = [stmt for stmt in block.body if not (isinstance(stmt, ir.Assign) and stmt.target.name in shared)]
+            for stmt in body:
+                replace_vars_stmt(stmt, shared)
+            block.body = body
+        state.func_ir._definitions = build_definitions(blocks)
+        return True
+
+
+class NoArrayCopies(CompilerBase):
+    """Numba's nopython pipeline with :class:`ShareInvariantArrays` after its typed rewrites:
+    ``@njit(..., pipeline_class=NoArrayCopies)``."""
+
+    def define_pipelines(self):
+        pipeline = DefaultPassBuilder.define_nopython_pipeline(self.state)
+        pipeline.add_pass_after(ShareInvariantArrays, NopythonRewrites)
+        pipeline.finalize()
+        return [pipeline]
