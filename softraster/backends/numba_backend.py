@@ -22,13 +22,18 @@ region for many draws:
    interleaved bands of pixel rows (a wide box's rows narrowed to their covered columns
    first, exactly);
 5. ``shade_pixels``: the fragment shader, once per pixel the batch won (the shader is pure,
-   so shading the final winners equals the reference's shading of every winner).
+   so shading the final winners equals the reference's shading of every winner), and the
+   output stage's encoding (the twin of ``output.encode``) of the colour it writes, into
+   the colour image: a new array each frame, the encoded clear colour (filled on a pool
+   thread while the first batch is set up).
 
-Then the output stage, on the pixels triangles wrote only (``finish_pixels``, the twin of
-``output.encode``): the colour image is the encoded clear colour, row by row, with those
-pixels encoded into it; ``Frame.linear``, ``depth`` and ``primitive`` are made when first read
-(:class:`~softraster.frame.Deferred`) from those pixels' values. The per-pixel buffers (key,
-linear colour, primitive, bookkeeping: 44 bytes a pixel) are kept between renders of one
+Then the rest of the output stage, on the pixels triangles wrote only (``finish_pixels``):
+``Frame.linear``, ``depth`` and ``primitive`` are made when first read
+(:class:`~softraster.frame.Deferred`) from copies of those pixels' linear colour and key (its
+low bits are the primitive). Stages 4-6 (and for the last batch, that copy) of a group of
+bands run one after another on one thread, without waiting for the other groups between
+them: a batch is one parallel region. The per-pixel buffers (key, linear colour,
+bookkeeping: 36 bytes a pixel) are kept between renders of one
 frame size (:class:`_Pixels`): a frame neither clears nor faults in a 1280 x 720 buffer, it
 sets back what it touched. Per-vertex scratch buffers are made once per ``render`` call and
 reused by every batch: a few bytes per vertex, at most about 130 MiB per batch
@@ -45,9 +50,11 @@ stage, then their setup in one pass over the shared index buffer).
 
 from __future__ import annotations
 
+import functools
 import sys
 import threading
 from concurrent.futures import ThreadPoolExecutor
+from time import perf_counter
 
 import numba
 import numpy as np
@@ -56,12 +63,13 @@ from .. import vmlib
 from ..errors import SingularMatrixError
 from ..frame import Deferred, Frame
 from ..pipeline import clip, depth, output, setup, vertex
-from ..pipeline.render import NO_TIMER, draw_offsets, filled_rows
+from ..pipeline.render import NO_TIMER, StageTimer, draw_offsets, filled_rows
 from ..scene import Scene
 from . import numba_kernels as K
 
 F32 = np.float32
-#: Pixel rows per band, as a power of two; bands are dealt to the threads in turn.
+#: Pixel rows per band, as a power of two (at least 2**3: a band of the colour image then starts
+#: on a word of 8 pixels, numba_kernels.fill_color); bands are dealt to the threads in turn.
 BAND_SHIFT = 3
 #: Ranges per thread a parallel region is cut into (:func:`_in_threads`), at most.
 BLOCKS_PER_THREAD = 4
@@ -77,10 +85,6 @@ SMALL_WORK = 1 << 16
 #: the next batch's set-up on the others (the roll's batches); the last batch of a frame, with
 #: nothing to run beside it, on every thread.
 SMALL_RASTER = 1 << 15
-#: The output stage runs on one thread where triangles wrote fewer pixels than this, and
-#: visits the pixels in image order where they wrote at least ``SORTED_OUTPUT``.
-SMALL_OUTPUT = 1 << 14
-SORTED_OUTPUT = 1 << 12
 RENDERER = "softraster numba"
 
 _EMPTY_VAR = np.zeros((0, 6), F32)
@@ -99,9 +103,8 @@ class _Pixels:
 
     def __init__(self, n_pixels: int):
         self.n = n_pixels
-        self.key = np.empty(n_pixels, np.uint64)
+        self.key = np.empty(n_pixels, np.uint64)  # (its seq bits are the pixel's primitive: _primitive_of)
         self.linear = np.empty((n_pixels, 3), F32)
-        self.primitive = np.empty(n_pixels, np.int64)
         self.stamp = np.full(n_pixels, -1, np.int32)  # last batch that won each pixel
         self.winner = np.empty(n_pixels, np.int32)  # record holding each pixel (where stamp = batch)
         self.won = np.empty(n_pixels, np.int32)  # pixels won by the current batch, per group
@@ -128,16 +131,23 @@ def _give_back(pixels: _Pixels) -> None:
         del _POOL[POOL_SIZE:]
 
 
+@functools.lru_cache(maxsize=16)
 def _group_starts(width: int, height: int, n_groups: int) -> np.ndarray:
     """``(n_groups,) int64``: where each group's pixels start in a per-group list (``won``,
-    ``touched``): group ``g`` holds the rows of bands ``g, g + n_groups, ...``."""
+    ``touched``): group ``g`` holds the rows of bands ``g, g + n_groups, ...``. (Made once
+    per frame size: the kernels only read it.)"""
     rows_per_group = np.bincount((np.arange(height) >> BAND_SHIFT) % n_groups, minlength=n_groups)
     return np.concatenate([[0], np.cumsum(rows_per_group * width)[:-1]]).astype(np.int64)
 
 
 class _Frame:
     """The frame's buffers (the reference's ``FrameBuffers``, flat ``(H*W, ...)``, from the
-    pool) and the backend's per-pixel bookkeeping."""
+    pool), the backend's per-pixel bookkeeping, and the colour image, a new array each frame:
+    the encoded clear colour, into which the shader encodes the pixels it colours.
+
+    The colour image is filled with the clear colour's code by the first batch's threads,
+    each its own rows, before they shade them (:meth:`fill_rows`; some 0.1-0.2 ms for 1280
+    x 720 on one thread), or by :meth:`to_frame` where no batch was drawn."""
 
     def __init__(self, scene: Scene, n_groups: int):
         w, h = scene.width, scene.height
@@ -148,37 +158,69 @@ class _Frame:
         self.touched_count = np.zeros(n_groups, np.int64)
         self.n_groups = n_groups
         self.won_start_1, self.won_count_1 = np.zeros(1, np.int64), np.zeros(1, np.int64)  # one group: all rows
+        self.zeros = np.zeros(n_groups, np.int64)
+        self.pieces = [None] * n_groups  # (touched, linear, key) of each group's pixels (finish)
+        self.clear_linear = output.clamp01(scene.clear_color)
+        # the image as uint64 words (8 pixels are 3 words, filled with the clear code's)
+        self.words = np.empty(-(-3 * w * h // 8), np.uint64)
+        self.color = self.words.view(np.uint8)[:3 * w * h].reshape(w * h, 3)
+        self.clear_words = tuple(np.tile(output.encode(self.clear_linear, scene.srgb), 8).view(np.uint64))
+        self.filled = False
+
+    def fill_rows(self, lo_group: int, hi_group: int, n_groups: int, scene: Scene) -> None:
+        """Fill the colour image's rows of groups ``lo_group .. hi_group - 1`` of ``n_groups``
+        (bands of rows as the raster's) with the clear colour's code."""
+        K.fill_color(lo_group, hi_group, n_groups, self.words, *self.clear_words, scene.width, scene.height, BAND_SHIFT)
+
+    def finish(self, lo_group: int, hi_group: int) -> None:
+        """The output stage of groups ``lo_group .. hi_group - 1`` of the frame's rows, once
+        their last batch is shaded: copies of their touched pixels' linear colour and key
+        (:func:`~.numba_kernels.finish_pixels`), kept for :meth:`to_frame` (per group: a
+        group's count is known once its rows are rasterized, whatever the others')."""
+        pb, count = self.pixels, self.touched_count
+        for g in range(lo_group, hi_group):
+            n = int(count[g])
+            piece = np.empty(n, np.int32), np.empty((n, 3), F32), np.empty(n, np.uint64)
+            K.finish_pixels(g, g + 1, pb.touched, self.won_start, count, self.zeros, pb.linear, pb.key, pb.stamp,
+                            *piece)
+            self.pieces[g] = piece
 
     def to_frame(self, scene: Scene, offsets: np.ndarray) -> Frame:
         """Twin of ``FrameBuffers.to_frame``: the colour image now, the other arrays when first
-        read (from the touched pixels' values). The buffers go back to the pool."""
+        read (from :meth:`finish`'s copies). The buffers go back to the pool."""
         h, w = scene.height, scene.width
-        pb = self.pixels
-        touched = np.concatenate([pb.touched[s:s + c] for s, c in zip(self.won_start, self.touched_count)])
-        if touched.shape[0] >= SORTED_OUTPUT:  # (in raster order, tall thin triangles touch a new row each pixel)
-            touched.sort()  # row by row: the output stage reads and writes the frame's buffers in order
-        clear_linear = output.clamp01(scene.clear_color)
-        color = filled_rows(output.encode(clear_linear, scene.srgb), h * w)
-        n = touched.shape[0]
-        linear, primitive, key = np.empty((n, 3), F32), np.empty(n, np.int64), np.empty(n, np.uint64)
-        _in_threads(self.n_groups if n >= SMALL_OUTPUT else 1, n, K.finish_pixels, touched, pb.linear, pb.linear.view(np.uint32), pb.primitive, pb.key, pb.stamp,
-                        bool(scene.srgb), *output.SRGB_BUCKETS, color, linear, primitive, key)
-        _give_back(pb)
+        if not self.filled:  # (no batch drawn)
+            self.fill_rows(0, 1, 1, scene)
+        color = self.color
+        pieces = [piece for piece in self.pieces if piece is not None]
+        _give_back(self.pixels)
         self.pixels = None
+        clear_linear, depth_test = self.clear_linear, scene.depth_test
 
-        def full(dtype, clear, values):
+        def full(dtype, clear, values_of):
+            """``(H, W, ...)`` the clear value, and ``values_of(linear, key)`` at each piece's pixels."""
             clear = np.asarray(clear, dtype)  # (a scalar, or a pixel's channels)
             out = filled_rows(clear.reshape(-1), h * w)
-            out[touched] = values.reshape(-1, out.shape[1])
+            for touched, linear, key in pieces:
+                out[touched] = values_of(linear, key).reshape(-1, out.shape[1])
             return out.reshape((h, w) + clear.shape)
 
-        if scene.depth_test:
-            depth_win = Deferred(lambda: full(F32, 1.0, depth.depth_from_keys(key)))
+        if depth_test:
+            depth_win = Deferred(lambda: full(F32, 1.0, lambda linear, key: depth.depth_from_keys(key)))
         else:  # GL does not write depth while the test is off
             depth_win = Deferred(lambda: np.ones((h, w), F32))
-        return Frame(color=color.reshape(h, w, 3), linear=Deferred(lambda: full(F32, clear_linear, linear)),
-                     depth=depth_win, primitive=Deferred(lambda: full(np.int64, -1, primitive)),
+        return Frame(color=color.reshape(h, w, 3), linear=Deferred(lambda: full(F32, clear_linear, lambda lin, key: lin)),
+                     depth=depth_win,
+                     primitive=Deferred(lambda: full(np.int64, -1, lambda lin, key: _primitive_of(key, depth_test))),
                      draw_offsets=offsets, renderer=RENDERER)
+
+
+def _primitive_of(key: np.ndarray, depth_test: bool) -> np.ndarray:
+    """``(N,) int64`` the submission index ``seq`` in keys of ``depth.fragment_keys`` (of
+    fragments that won, so ``d24 >= 0``): the low ``SEQ_BITS``, or ``SEQ_LIMIT - 1 - key``
+    with the depth test off."""
+    top = np.uint64(depth.SEQ_LIMIT - 1)
+    return ((key & top) if depth_test else (top - key)).astype(np.int64)
 
 
 class _Scratch:
@@ -306,6 +348,12 @@ class _View:
         self.view = np.array([planes[2, 3], planes[4, 3], width / 2, height / 2, lim_x, lim_y], F32)
 
 
+@functools.lru_cache(maxsize=16)
+def _view(width: int, height: int) -> _View:
+    """:class:`_View` of one frame size, made once (the kernels only read it)."""
+    return _View(width, height)
+
+
 class _Batch:
     """Consecutive draws of one mesh, run through the stages together (fewer parallel regions
     and kernel calls: the roll is 400 draws of one mesh)."""
@@ -367,6 +415,16 @@ def thread_count() -> int:
     return max(1, int(numba.config.NUMBA_NUM_THREADS))
 
 
+def _executor(n_threads: int) -> ThreadPoolExecutor:
+    """The backend's thread pool, with at least ``n_threads - 1`` threads (the calling thread
+    is the other)."""
+    global _EXECUTOR
+    with _EXECUTOR_LOCK:
+        if _EXECUTOR is None or _EXECUTOR._max_workers < n_threads - 1:
+            _EXECUTOR = ThreadPoolExecutor(max_workers=n_threads - 1, thread_name_prefix="softraster-numba")
+        return _EXECUTOR
+
+
 def _in_threads(n_threads: int, n_items: int, kernel, *args, alongside=None, blocks=None) -> None:
     """``kernel(lo, hi, *args)`` on ranges of ``range(n_items)``, on up to ``n_threads``
     threads at once: the calling thread and a pool's threads take the next of (at most
@@ -387,11 +445,7 @@ def _in_threads(n_threads: int, n_items: int, kernel, *args, alongside=None, blo
             alongside()
         kernel(0, n_items, *args)
         return
-    global _EXECUTOR
-    with _EXECUTOR_LOCK:
-        if _EXECUTOR is None or _EXECUTOR._max_workers < n - 1:
-            _EXECUTOR = ThreadPoolExecutor(max_workers=n - 1, thread_name_prefix="softraster-numba")
-        executor = _EXECUTOR
+    executor = _executor(n)
     n_blocks = min(n_items, BLOCKS_PER_THREAD * n if blocks is None else blocks)
     cuts = [n_items * k // n_blocks for k in range(n_blocks + 1)]
     ranges = iter(range(n_blocks))  # (next() on it is atomic under the GIL)
@@ -468,7 +522,7 @@ def _render(scene, progress, timer, offsets, n_groups):
 
 
 def _render_with(scene, progress, timer, offsets, n_groups, fb, scratch):
-    view = _View(scene.width, scene.height)
+    view = _view(scene.width, scene.height)
     n_draws = len(scene.draws)
     with timer("clip and setup"):
         uniforms = _draw_uniforms(scene)
@@ -481,7 +535,7 @@ def _render_with(scene, progress, timer, offsets, n_groups, fb, scratch):
             reported = _report(progress, reported, done.draw_ids[-1] + 1, n_draws)
     if pending is not None:  # the last batch: no set-up left to run beside its raster, so on every thread
         pending.raster_groups = n_groups
-        _raster_and_shade(scene, pending, fb, timer)
+        _raster_and_shade(scene, pending, fb, timer, last=True)
     _report(progress, reported, n_draws, n_draws)
     with timer("output"):
         return fb.to_frame(scene, offsets)
@@ -517,27 +571,61 @@ def _draw_uniforms(scene) -> list:
     return list(zip(proj_camera_world, _normal_matrices(scene.draws)))
 
 
+#: The normal matrices of model matrices drawn before, by the model matrix's bytes (a pure
+#: function of them: the same bits), read-only; at most ``NORMALS_KEPT``. (A frame's camera
+#: moves more often than its objects, and ``vmlib.invert``'s conditioning test costs a small
+#: frame some 50-100 us a draw.)
+_NORMALS: dict = {}
+NORMALS_KEPT = 4096
+
+
 def _normal_matrices(draws) -> list:
     """``draw.normal_matrix()`` of each draw (``vmlib.normal_matrix`` of ``model2world``, or
-    the override), the same bits: the matrices inverted as one stack (``vmlib.invert_stack``).
-    Where one is singular, the draws' own method raises the error it raises."""
+    the override), the same bits: those of model matrices not met before inverted as one
+    stack (``vmlib.invert_stack``), the others from :data:`_NORMALS`. Where one is singular,
+    the draws' own method raises the error it raises."""
     out = [draw.normal_matrix_override for draw in draws]
-    todo = [i for i, m in enumerate(out) if m is None]
-    if len(todo) <= 1:  # (a stack of one costs twice a single inversion: some 50 us a frame)
-        return [draw.normal_matrix() for draw in draws]
-    try:
-        inv = vmlib.invert_stack([draws[i].model2world for i in todo])
-    except SingularMatrixError:
-        return [draw.normal_matrix() for draw in draws]  # (raises for the first that fails)
-    normal = np.ascontiguousarray(inv.transpose(0, 2, 1)[:, :3, :3])
-    for k, i in enumerate(todo):
-        out[i] = normal[k]
+    todo = {}  # model matrix bytes -> the draws that have it
+    for i, m in enumerate(out):
+        if m is None:
+            key = draws[i].model2world.tobytes()
+            out[i] = _NORMALS.get(key)
+            if out[i] is None:
+                todo.setdefault(key, []).append(i)
+    if not todo:
+        return out
+    first = [ids[0] for ids in todo.values()]
+    if len(first) == 1:  # (a stack of one costs twice a single inversion)
+        normal = [draws[first[0]].normal_matrix()]
+    else:
+        try:
+            inv = vmlib.invert_stack([draws[i].model2world for i in first])
+        except SingularMatrixError:
+            for i in sorted(first):
+                draws[i].normal_matrix()  # (raises for the first that fails)
+            raise
+        normal = np.ascontiguousarray(inv.transpose(0, 2, 1)[:, :3, :3])
+    if len(_NORMALS) + len(todo) > NORMALS_KEPT:
+        _NORMALS.clear()
+    for (key, ids), m in zip(todo.items(), normal):
+        m = np.array(m, F32)
+        m.flags.writeable = False
+        _NORMALS[key] = m
+        for i in ids:
+            out[i] = m
     return out
+
+
+#: Meshes drawn with fewer vertices and triangles than this, all their draws together, are
+#: drawn without the bounds test (a draw it would skip draws nothing): the test costs some
+#: 30-70 us of NumPy calls a mesh, more than the stages take for such draws.
+BOUNDS_TESTED = 1 << 12
 
 
 def _outside_frustum(scene, uniforms, scratch, view) -> np.ndarray:
     """``(D,) bool``: the draws to skip (empty meshes, and those whose mesh's box lies outside
-    one frustum plane: one vectorised test per distinct mesh)."""
+    one frustum plane: one vectorised test per distinct mesh, of :data:`BOUNDS_TESTED` work
+    or more)."""
     skip = np.zeros(len(scene.draws), bool)
     by_mesh = {}
     for i, draw in enumerate(scene.draws):
@@ -546,7 +634,7 @@ def _outside_frustum(scene, uniforms, scratch, view) -> np.ndarray:
         _, _, bounds = scratch.mesh_data(mesh)
         if mesh.triangle_count == 0 or bounds is None:
             skip[ids] = True
-        else:
+        elif (mesh.vertex_count + mesh.triangle_count) * len(ids) >= BOUNDS_TESTED:
             mats = np.array([uniforms[i][0] for i in ids])
             skip[ids] = clip.bounds_outside_frustum(*bounds, mats, view.planes)
     return skip
@@ -595,7 +683,8 @@ def _set_up(scene, batch, batch_id, view, scratch, n_groups, timer, alongside=No
     cull = scene.cull_back_faces
 
     n_pairs = (n_draws + 1) // 2
-    if n_groups == 1 or n_pairs >= BLOCKS_PER_THREAD * n_groups:  # a work item per two draws: both stages at once
+    uncut = n_draws == 1 and max(n_vert, n_tri) < 2 * MIN_CHUNK  # (one range of each stage: one thread either way)
+    if n_groups == 1 or n_pairs >= BLOCKS_PER_THREAD * n_groups or uncut:  # a work item per two draws: both stages at once
         rec_count, cross_count = np.zeros((n_draws, 1), np.int64), np.zeros((n_draws, 1), np.int64)
         with timer("vertex"):  # (the setup's time too: one loop per pair does both)
             _in_threads(n_groups, n_pairs, K.draw_stages, indices, n_tri, px, py, pz, mats, view.view, width, height,
@@ -632,9 +721,12 @@ def _set_up(scene, batch, batch_id, view, scratch, n_groups, timer, alongside=No
     batch.raster_groups = 1 if n_records < SMALL_RASTER else n_groups
 
 
-def _raster_and_shade(scene, batch, fb, timer):
+def _raster_and_shade(scene, batch, fb, timer, last=False):
     """Stages 4-6 of ``batch`` (set up by :func:`_set_up`), on ``batch.raster_groups`` threads:
-    coverage, depth and the depth test, then the fragment shader on the pixels it won."""
+    coverage, depth and the depth test, then the fragment shader on the pixels it won, and
+    for the ``last`` batch of the frame the output stage (:meth:`_Frame.finish`). Each thread
+    does all of them for a group of rows after another (a group's stages touch its rows
+    only): one parallel region, no thread waiting for the others between the stages."""
     batch_id, mats, normal_mats, xy, rec, rec_count, pieces, piece_start, extra_var, extra_depth = batch.set_up
     mesh, indices, n_tri = batch.mesh, batch.indices, batch.mesh.triangle_count
     px, py, pz = batch.columns
@@ -642,20 +734,38 @@ def _raster_and_shade(scene, batch, fb, timer):
     won_start, won_count = (fb.won_start_1, fb.won_count_1) if batch.raster_groups == 1 else (fb.won_start, fb.won_count)
     pb = fb.pixels
     n_raster = won_start.shape[0]
-    # 4.-5. coverage, depth, depth test
-    with timer("raster"):
-        _in_threads(n_raster, n_raster, K.rasterize, indices, n_tri, xy, rec, rec_count, pieces, piece_start, px, py,
-                    pz, mats, extra_depth, first_seq, scene.depth_test, scene.width, scene.height, BAND_SHIFT,
-                    batch_id, fb.clear_key, pb.key, pb.winner, pb.stamp, pb.won, won_start, won_count, pb.touched,
-                    fb.won_start, fb.touched_count)
+    light = scene.light
+    lit = np.array(batch.lit)
+    caller = threading.get_ident()
+    share = NO_TIMER if timer is NO_TIMER else StageTimer()  # the calling thread's time in each stage
+    fill, fb.filled = not fb.filled, True  # (the first batch fills the colour image, each group its rows)
 
-    # 6. fragment shader on the pixels this batch won
-    with timer("shade"):
-        light = scene.light
-        _in_threads(n_raster, n_raster, K.shade_pixels, indices, n_tri, xy, rec, pieces, pb.winner, pb.won, won_start,
-                    won_count, px, py, pz, mats, extra_depth, first_seq, scene.width, mesh.colors, mesh.normals,
-                    normal_mats, extra_var, np.array(batch.lit), light.direction, light.diffuse, light.ambient,
-                    pb.linear, pb.primitive)
+    def groups(lo, hi):
+        timed = share if threading.get_ident() == caller else NO_TIMER
+        # 4.-5. coverage, depth, depth test
+        with timed("raster"):
+            K.rasterize(lo, hi, indices, n_tri, xy, rec, rec_count, pieces, piece_start, px, py, pz, mats, extra_depth,
+                        first_seq, scene.depth_test, scene.width, scene.height, BAND_SHIFT, batch_id, fb.clear_key,
+                        pb.key, pb.winner, pb.stamp, pb.won, won_start, won_count, pb.touched, fb.won_start,
+                        fb.touched_count)
+        if fill:  # (7., the clear colour image: before the shader encodes its pixels into it)
+            with timed("output"):
+                fb.fill_rows(lo, hi, n_raster, scene)
+        # 6. fragment shader on the pixels this batch won
+        with timed("shade"):
+            K.shade_pixels(lo, hi, indices, n_tri, xy, rec, pieces, pb.winner, pb.won, won_start, won_count, px, py, pz,
+                           mats, extra_depth, scene.width, mesh.colors, mesh.normals, normal_mats, extra_var, lit,
+                           light.direction, light.diffuse, light.ambient, pb.linear, bool(scene.srgb),
+                           *output.SRGB_BUCKETS, fb.color)
+        if last:  # 7. (the encoding is done) the pixels' copies
+            with timed("output"):
+                fb.finish(lo, hi)
+
+    t0 = perf_counter()
+    _in_threads(n_raster, n_raster, groups)
+    if share is not NO_TIMER:  # (the wait for the other threads: the last stage's)
+        share.seconds["output" if last else "shade"] += perf_counter() - t0 - sum(share.seconds.values())
+        timer.add(share)
     batch.set_up = None  # (its scratch side is the next batch's but one)
 
 
