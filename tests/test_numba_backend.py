@@ -756,9 +756,9 @@ def test_strips_of_thin_triangles_taller_than_many_bands(monkeypatch, threads, d
 
     monkeypatch.setattr(numba_backend, "thread_count", lambda: threads)
     monkeypatch.setattr(numba_backend, "SMALL_RASTER", 0)
-    width, height = 96, 70
+    width, height = 160, 70
     rng = np.random.default_rng(3)
-    n_quads = K.RASTER_CHUNK + 9
+    n_quads = 48
     steps = rng.choice([1, 1, 2, 3, 5, 9, 11], n_quads) * 256 + rng.choice([0, 0, 0, 128, 77, -3], n_quads)
     x = -2 * 256 + 128 + np.concatenate([[0], np.cumsum(steps)])  # fixed point, from past the left edge
     top = rng.integers(-2, 12, n_quads + 1) * 256 + rng.choice([128, 128, 0, 5], n_quads + 1)
@@ -781,6 +781,7 @@ def test_strips_of_thin_triangles_taller_than_many_bands(monkeypatch, threads, d
         tri = frame.triangle_index()
         copies = tri[(tri >= 0) & (tri < 4 * n_quads)]
         assert copies.size and set(copies % 2) == {0 if depth_test else 1} and (tri >= 4 * n_quads).any()
+        assert 2 * np.unique(copies).size > K.RASTER_CHUNK  # (each copy seen is two records: more than a chunk)
 
 
 def test_wide_triangles_with_edges_through_pixel_centres():

@@ -675,45 +675,35 @@ def _corner_depths(i0, i1, i2, b, n_vert, px, py, pz, mats, extra_depth):
 #: One whole triangle after the other, the pixels a tall thin triangle writes in each row
 #: (three arrays' cache lines a row) leave the first-level cache before its neighbour's
 #: fragments reach the same lines, and the stores wait on the cache.
-RASTER_CHUNK = 16
-#: Columns of a chunk's triangle in ``rasterize``'s ``tri`` (int64): record, corners, box,
-#: the edges' ``a, b, c, bias`` (``_edge``), sequence number; and in ``tri_z`` (float64):
-#: doubled area, the corners' depths (-1 until a fragment needs them).
-_T_S, _T_I0, _T_I1, _T_I2, _T_X0, _T_X1, _T_Y0, _T_Y1, _T_EDGES, _T_SEQ = 0, 1, 2, 3, 4, 5, 6, 7, 8, 20
-_T_COLUMNS = 21
+RASTER_CHUNK = 128
+#: A chunk ends before a triangle that would make it visit more than this many times as many
+#: (triangle, band) pairs as hold rows of its triangles (each band tests each triangle):
+#: small triangles far apart in one chunk cost more than the cache saves.
+CHUNK_WASTE = 2
+#: A chunk's triangle in ``rasterize``'s scratch (int64 words): record, corners, box (its
+#: first row this group's), the edges' ``a, b, c, bias`` (:func:`_edge`), doubled area,
+#: sequence number.
+_T_S, _T_I0, _T_I1, _T_I2, _T_X0, _T_X1, _T_Y0, _T_Y1, _T_EDGES, _T_AREA, _T_SEQ = 0, 1, 2, 3, 4, 5, 6, 7, 8, 20, 21
+_T_WORDS = 22
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _fragment_keys(cols, rows, n, a0, b0, c0, a1, b1, c1, a2, b2, c2, area2, za, zb, zc, seq, keys):
-    """The depth-tested keys of one triangle's fragments at ``cols[:n]``, ``rows[:n]``
-    (int32) into ``keys[:n]`` (uint64): twin of ``raster.barycentrics`` (``E / area2``,
-    float64), ``raster.depth24`` (``((b0 z0 + b1 z1) + b2 z2)``, clip, ``rint``) and
-    ``depth.fragment_keys``. One loop without branches, which the compiler vectorises (the
-    three divisions a fragment dominate). (Unsigned indices: no test for negative ones.)"""
-    for i in range(n):
-        cx = np.int64(cols[np.uint64(i)]) * ONE + HALF
-        cy = np.int64(rows[np.uint64(i)]) * ONE + HALF
-        q0 = np.float64(a0 * cx + b0 * cy + c0) / area2
-        q1 = np.float64(a1 * cx + b1 * cy + c1) / area2
-        q2 = np.float64(a2 * cx + b2 * cy + c2) / area2
-        z = (q0 * za + q1 * zb) + q2 * zc
-        keys[np.uint64(i)] = (np.uint64(np.int64(np.rint(np_clip(z, 0.0, 1.0) * _DEPTH_MAX_F))) << _SEQ_SHIFT) | seq
-
-
-@njit(cache=True, inline="always", error_model="numpy")
-def _raster_rows(r0, r1, tri, tri_z, j, b, depth_test, width, n_vert, px, py, pz, mats, extra_depth, batch_id,
-                 clear_key, key, winner, stamp, won, won_at, touched, touched_at, cols, rows, keys):
-    """Rows ``r0 .. r1`` of chunk triangle ``j`` (of draw ``b``): twin of ``raster.rasterize``
-    (pixel centres, exact int64 edge functions, the tie rule of :func:`_edge`), then
-    :func:`_fragment_keys` and ``depth.depth_test``. The fragments are listed first
-    (``cols``, ``rows``: a narrow box's centres each tested without a branch, a wide box's
-    rows by :func:`_span`), then keyed in one loop, then tested in order. Pixels won are
-    listed from ``won_at`` (this batch's first win) and ``touched_at`` (the frame's); returns
-    where the lists end."""
-    x0, x1 = tri[j, _T_X0], tri[j, _T_X1]
-    a0, b0, c0, t0 = tri[j, _T_EDGES], tri[j, _T_EDGES + 1], tri[j, _T_EDGES + 2], tri[j, _T_EDGES + 3]
-    a1, b1, c1, t1 = tri[j, _T_EDGES + 4], tri[j, _T_EDGES + 5], tri[j, _T_EDGES + 6], tri[j, _T_EDGES + 7]
-    a2, b2, c2, t2 = tri[j, _T_EDGES + 8], tri[j, _T_EDGES + 9], tri[j, _T_EDGES + 10], tri[j, _T_EDGES + 11]
+def _raster_rows(r0, r1, chunk, w, b, depth_test, width, n_vert, px, py, pz, mats, extra_depth, batch_id, clear_key, key,
+                 winner, stamp, won, won_at, touched, touched_at, cols, rows):
+    """Rows ``r0 .. r1`` of the chunk's triangle at word ``w`` (of draw ``b``): twin of
+    ``raster.rasterize`` (pixel centres, exact int64 edge functions, the tie rule of
+    :func:`_edge`), ``raster.barycentrics`` and ``raster.depth24`` (float64: ``E / area2``,
+    ``((b0 z0 + b1 z1) + b2 z2)``, clip, ``rint``), ``depth.fragment_keys`` and
+    ``depth.depth_test``. The fragments are listed first (``cols``, ``rows``: each centre of
+    the box, or of a wide box's row span (:func:`_span`), listed and kept if covered, without
+    a branch: a thin triangle's coverage moves from row to row too irregularly to predict),
+    then keyed and tested in order. Pixels won are listed from ``won_at`` (this batch's first
+    win) and ``touched_at`` (the frame's); returns where the lists end. (Unsigned indices
+    into the lists: no test for negative ones.)"""
+    x0, x1 = chunk[w + _T_X0], chunk[w + _T_X1]
+    a0, b0, c0, t0 = chunk[w + _T_EDGES], chunk[w + _T_EDGES + 1], chunk[w + _T_EDGES + 2], chunk[w + _T_EDGES + 3]
+    a1, b1, c1, t1 = chunk[w + _T_EDGES + 4], chunk[w + _T_EDGES + 5], chunk[w + _T_EDGES + 6], chunk[w + _T_EDGES + 7]
+    a2, b2, c2, t2 = chunk[w + _T_EDGES + 8], chunk[w + _T_EDGES + 9], chunk[w + _T_EDGES + 10], chunk[w + _T_EDGES + 11]
     cx0 = x0 * ONE + HALF
     n = 0
     for row in range(r0, r1 + 1):
@@ -721,33 +711,39 @@ def _raster_rows(r0, r1, tri, tri_z, j, b, depth_test, width, n_vert, px, py, pz
         e0 = a0 * cx0 + b0 * cy + c0 + t0
         e1 = a1 * cx0 + b1 * cy + c1 + t1
         e2 = a2 * cx0 + b2 * cy + c2 + t2
+        col_lo, col_hi = x0, x1
         if x1 - x0 >= SPAN_MIN_WIDTH:  # the row's covered centres, from the edge functions
-            col_lo, col_hi = _span(e0, a0 * ONE, x0, x0, x1)
+            col_lo, col_hi = _span(e0, a0 * ONE, x0, col_lo, col_hi)
             col_lo, col_hi = _span(e1, a1 * ONE, x0, col_lo, col_hi)
             col_lo, col_hi = _span(e2, a2 * ONE, x0, col_lo, col_hi)
-            for col in range(col_lo, col_hi + 1):
-                cols[np.uint64(n)], rows[np.uint64(n)] = col, row
-                n += 1
-        else:
-            for col in range(x0, x1 + 1):  # (each centre listed, kept if covered: no branch)
-                cols[np.uint64(n)], rows[np.uint64(n)] = col, row
-                n += (e0 >= 0) & (e1 >= 0) & (e2 >= 0)
-                e0 += a0 * ONE
-                e1 += a1 * ONE
-                e2 += a2 * ONE
+            skip = col_lo - x0
+            e0 += a0 * ONE * skip
+            e1 += a1 * ONE * skip
+            e2 += a2 * ONE * skip
+        for col in range(col_lo, col_hi + 1):
+            cols[np.uint64(n)], rows[np.uint64(n)] = col, row
+            n += (e0 >= 0) & (e1 >= 0) & (e2 >= 0)
+            e0 += a0 * ONE
+            e1 += a1 * ONE
+            e2 += a2 * ONE
     if n == 0:
         return won_at, touched_at
-    s, seq = tri[j, _T_S], np.uint64(tri[j, _T_SEQ])
-    if depth_test:
-        area2, za, zb, zc = tri_z[j, 0], tri_z[j, 1], tri_z[j, 2], tri_z[j, 3]
-        if za < 0.0:  # (the corners' depths: once a triangle has a fragment)
-            za, zb, zc = _corner_depths(tri[j, _T_I0], tri[j, _T_I1], tri[j, _T_I2], b, n_vert, px, py, pz, mats,
-                                        extra_depth)
-            tri_z[j, 1], tri_z[j, 2], tri_z[j, 3] = za, zb, zc
-        _fragment_keys(cols, rows, n, a0, b0, c0, a1, b1, c1, a2, b2, c2, area2, za, zb, zc, seq, keys)
+    s, seq, area2 = chunk[w + _T_S], np.uint64(chunk[w + _T_SEQ]), np.float64(chunk[w + _T_AREA])
+    za = zb = zc = 0.0
+    if depth_test:  # (the corners' depths: once a triangle's band has a fragment)
+        za, zb, zc = _corner_depths(chunk[w + _T_I0], chunk[w + _T_I1], chunk[w + _T_I2], b, n_vert, px, py, pz, mats, extra_depth)
     for i in range(n):
-        pix = np.int64(rows[np.uint64(i)]) * width + cols[np.uint64(i)]
-        k = keys[np.uint64(i)] if depth_test else _SEQ_TOP - seq
+        col, row = cols[np.uint64(i)], rows[np.uint64(i)]
+        pix = row * width + col
+        if depth_test:
+            cx, cy = col * ONE + HALF, row * ONE + HALF
+            q0 = np.float64(a0 * cx + b0 * cy + c0) / area2
+            q1 = np.float64(a1 * cx + b1 * cy + c1) / area2
+            q2 = np.float64(a2 * cx + b2 * cy + c2) / area2
+            z = (q0 * za + q1 * zb) + q2 * zc
+            k = (np.uint64(np.int64(np.rint(np_clip(z, 0.0, 1.0) * _DEPTH_MAX_F))) << _SEQ_SHIFT) | seq
+        else:
+            k = _SEQ_TOP - seq
         last = stamp[pix]
         held = key[pix] if last >= 0 else clear_key
         if k < held:  # depth.depth_test (equal keys: the first piece of a clipped triangle stays)
@@ -796,19 +792,19 @@ def rasterize(lo_group, hi_group, indices, n_tri, xy, rec, rec_count, pieces, pi
     n_batch, n_chunks = rec_count.shape
     n_vert = px.shape[0]
     n_mesh_rec = n_batch * n_tri
-    # per band of rows: its frame group, and the first band at or below it that group g does
-    # (tables: an integer division per triangle or pixel costs a dense mesh dearly)
     n_bands = ((height - 1) >> band_shift) + 1
-    frame_group = np.empty(max(n_bands, 1), np.int64)
-    next_band = np.empty(max(n_bands, 1), np.int64)
+    band_rows = 1 << band_shift
+    # the scratch, one array (each array type's allocation compiles apart): per band of rows,
+    # its frame group and the first band at or below it that group g does (tables: an integer
+    # division per triangle or pixel costs a dense mesh dearly); a chunk's triangles; the
+    # columns and rows of the fragments of a triangle in a band
+    n_list = band_rows * width
+    scratch = np.empty(2 * n_bands + RASTER_CHUNK * _T_WORDS + 2 * n_list, np.int64)
+    frame_group, next_band = scratch[:n_bands], scratch[n_bands:2 * n_bands]
+    chunk = scratch[2 * n_bands:2 * n_bands + RASTER_CHUNK * _T_WORDS]
+    cols, rows = scratch[scratch.shape[0] - 2 * n_list:scratch.shape[0] - n_list], scratch[scratch.shape[0] - n_list:]
     for band in range(n_bands):
         frame_group[band] = band % touched_start.shape[0]
-    band_rows = (1 << band_shift) - 1
-    tri = np.empty((RASTER_CHUNK, _T_COLUMNS), np.int64)
-    tri_z = np.empty((RASTER_CHUNK, 4), np.float64)
-    cols = np.empty((band_rows + 1) * width, np.int32)  # a band's fragments of one triangle
-    rows = np.empty_like(cols)
-    keys = np.empty(cols.shape[0], np.uint64)
     for g in range(lo_group, hi_group):
         for band in range(n_bands):
             next_band[band] = band + (g - band) % n_groups
@@ -823,30 +819,32 @@ def rasterize(lo_group, hi_group, indices, n_tri, xy, rec, rec_count, pieces, pi
                     s, s_hi = n_mesh_rec + piece_start[b], n_mesh_rec + piece_start[b + 1]
                 while s < s_hi:
                     # the next chunk: triangles that reach this group's rows, set up
-                    m, band_lo, band_hi = 0, n_bands, -1
+                    m, band_lo, band_hi, n_visits = 0, n_bands, -1, 0
                     while s < s_hi and m < RASTER_CHUNK:
                         i0, i1, i2, _, t = _record_of_draw(s, b, n_mesh_rec, n_tri, rec, indices, n_vert, pieces)
                         p0, p1, p2 = xy[i0], xy[i1], xy[i2]
                         x0, x1, y0, y1 = _box(p0, p1, p2, width, height)
+                        row0 = max(y0, next_band[min(y0, height - 1) >> band_shift] << band_shift)  # this group's first row
+                        if row0 > y1:  # (or an empty box)
+                            s += 1
+                            continue
+                        lo, hi = min(band_lo, row0 >> band_shift), max(band_hi, y1 >> band_shift)
+                        visits = n_visits + (y1 >> band_shift) - (row0 >> band_shift) + 1
+                        if (m + 1) * (hi - lo + 1) > CHUNK_WASTE * visits:
+                            break  # (the chunk's bands would mostly miss its triangles: it ends before this one)
+                        band_lo, band_hi, n_visits = lo, hi, visits
                         s += 1
-                        if y0 > y1:
-                            continue
-                        row0 = max(y0, next_band[y0 >> band_shift] << band_shift)  # this group's first row
-                        if row0 > y1:
-                            continue
                         xa, ya = (p0 << 32) >> 32, p0 >> 32
                         xb, yb = (p1 << 32) >> 32, p1 >> 32
                         xc, yc = (p2 << 32) >> 32, p2 >> 32
-                        tri[m, _T_S], tri[m, _T_I0], tri[m, _T_I1], tri[m, _T_I2] = s - 1, i0, i1, i2
-                        tri[m, _T_X0], tri[m, _T_X1], tri[m, _T_Y0], tri[m, _T_Y1] = x0, x1, row0, y1
-                        # edge i runs from corner i+1 to i+2
-                        e = _T_EDGES
-                        tri[m, e], tri[m, e + 1], tri[m, e + 2], tri[m, e + 3] = _edge(xb, yb, xc, yc)
-                        tri[m, e + 4], tri[m, e + 5], tri[m, e + 6], tri[m, e + 7] = _edge(xc, yc, xa, ya)
-                        tri[m, e + 8], tri[m, e + 9], tri[m, e + 10], tri[m, e + 11] = _edge(xa, ya, xb, yb)
-                        tri[m, _T_SEQ] = first_seq[b] + t
-                        tri_z[m, 0], tri_z[m, 1] = np.float64(_doubled_area(xa, ya, xb, yb, xc, yc)), -1.0
-                        band_lo, band_hi = min(band_lo, row0 >> band_shift), max(band_hi, y1 >> band_shift)
+                        w = m * _T_WORDS
+                        chunk[w + _T_S], chunk[w + _T_I0], chunk[w + _T_I1], chunk[w + _T_I2] = s - 1, i0, i1, i2
+                        chunk[w + _T_X0], chunk[w + _T_X1], chunk[w + _T_Y0], chunk[w + _T_Y1] = x0, x1, row0, y1
+                        e = _T_EDGES  # edge i runs from corner i+1 to i+2
+                        chunk[w + e], chunk[w + e + 1], chunk[w + e + 2], chunk[w + e + 3] = _edge(xb, yb, xc, yc)
+                        chunk[w + e + 4], chunk[w + e + 5], chunk[w + e + 6], chunk[w + e + 7] = _edge(xc, yc, xa, ya)
+                        chunk[w + e + 8], chunk[w + e + 9], chunk[w + e + 10], chunk[w + e + 11] = _edge(xa, ya, xb, yb)
+                        chunk[w + _T_AREA], chunk[w + _T_SEQ] = _doubled_area(xa, ya, xb, yb, xc, yc), first_seq[b] + t
                         m += 1
                     # its rows, band by band (this group's: every n_groups-th from band_lo)
                     for band in range(band_lo, band_hi + 1, n_groups):
@@ -854,12 +852,12 @@ def rasterize(lo_group, hi_group, indices, n_tri, xy, rec, rec_count, pieces, pi
                         gf = frame_group[band]
                         touched_at = touched_start[gf] + touched_count[gf]
                         for j in range(m):
-                            r0, r1 = max(tri[j, _T_Y0], row_lo), min(tri[j, _T_Y1], row_lo + band_rows)
+                            w = j * _T_WORDS
+                            r0, r1 = max(chunk[w + _T_Y0], row_lo), min(chunk[w + _T_Y1], row_lo + band_rows - 1)
                             if r0 <= r1:
                                 won_at, touched_at = _raster_rows(
-                                    r0, r1, tri, tri_z, j, b, depth_test, width, n_vert, px, py, pz, mats, extra_depth,
-                                    batch_id, clear_key, key, winner, stamp, won, won_at, touched, touched_at, cols, rows,
-                                    keys)
+                                    r0, r1, chunk, w, b, depth_test, width, n_vert, px, py, pz, mats, extra_depth, batch_id,
+                                    clear_key, key, winner, stamp, won, won_at, touched, touched_at, cols, rows)
                         touched_count[gf] = touched_at - touched_start[gf]
         won_count[g] = won_at - won_start[g]
 
