@@ -756,10 +756,10 @@ def test_strips_of_thin_triangles_taller_than_many_bands(monkeypatch, threads, d
 
     monkeypatch.setattr(numba_backend, "thread_count", lambda: threads)
     monkeypatch.setattr(numba_backend, "SMALL_RASTER", 0)
-    width, height = 160, 70
+    width, height = 192, 70
     rng = np.random.default_rng(3)
-    n_quads = 48
-    steps = rng.choice([1, 1, 2, 3, 5, 9, 11], n_quads) * 256 + rng.choice([0, 0, 0, 128, 77, -3], n_quads)
+    n_quads = 64
+    steps = rng.choice([1, 1, 1, 2, 3, 5, 9], n_quads) * 256 + rng.choice([0, 0, 0, 128, 77, -3], n_quads)
     x = -2 * 256 + 128 + np.concatenate([[0], np.cumsum(steps)])  # fixed point, from past the left edge
     top = rng.integers(-2, 12, n_quads + 1) * 256 + rng.choice([128, 128, 0, 5], n_quads + 1)
     bottom = rng.integers(40, 80, n_quads + 1) * 256 + 128

@@ -830,7 +830,7 @@ def rasterize(lo_group, hi_group, indices, n_tri, xy, rec, rec_count, pieces, pi
                             continue
                         lo, hi = min(band_lo, row0 >> band_shift), max(band_hi, y1 >> band_shift)
                         visits = n_visits + (y1 >> band_shift) - (row0 >> band_shift) + 1
-                        if (m + 1) * (hi - lo + 1) > CHUNK_WASTE * visits:
+                        if m > 0 and (m + 1) * (hi - lo + 1) > CHUNK_WASTE * visits:
                             break  # (the chunk's bands would mostly miss its triangles: it ends before this one)
                         band_lo, band_hi, n_visits = lo, hi, visits
                         s += 1
