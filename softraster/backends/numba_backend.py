@@ -24,8 +24,8 @@ region for many draws:
 5. ``shade_pixels``: the fragment shader, once per pixel the batch won (the shader is pure,
    so shading the final winners equals the reference's shading of every winner), and the
    output stage's encoding (the twin of ``output.encode``) of the colour it writes, into
-   the colour image: a new array each frame, the encoded clear colour (filled on a pool
-   thread while the first batch is set up).
+   the colour image: a new array each frame, the encoded clear colour (filled by the first
+   batch's threads, each its own rows, before they shade them).
 
 Then the rest of the output stage, on the pixels triangles wrote only (``finish_pixels``):
 ``Frame.linear``, ``depth`` and ``primitive`` are made when first read
@@ -158,8 +158,8 @@ class _Frame:
         self.touched_count = np.zeros(n_groups, np.int64)
         self.n_groups = n_groups
         self.won_start_1, self.won_count_1 = np.zeros(1, np.int64), np.zeros(1, np.int64)  # one group: all rows
-        self.zeros = np.zeros(n_groups, np.int64)
-        self.pieces = [None] * n_groups  # (touched, linear, key) of each group's pixels (finish)
+        self.copies = [None] * n_groups  # (touched, linear, key) of each group's pixels (finish)
+        self.copies_start = np.zeros(n_groups, np.int64)  # (each group's copies are arrays of their own)
         self.clear_linear = output.clamp01(scene.clear_color)
         # the image as uint64 words (8 pixels are 3 words, filled with the clear code's)
         self.words = np.empty(-(-3 * w * h // 8), np.uint64)
@@ -180,10 +180,10 @@ class _Frame:
         pb, count = self.pixels, self.touched_count
         for g in range(lo_group, hi_group):
             n = int(count[g])
-            piece = np.empty(n, np.int32), np.empty((n, 3), F32), np.empty(n, np.uint64)
-            K.finish_pixels(g, g + 1, pb.touched, self.won_start, count, self.zeros, pb.linear, pb.key, pb.stamp,
-                            *piece)
-            self.pieces[g] = piece
+            copies = np.empty(n, np.int32), np.empty((n, 3), F32), np.empty(n, np.uint64)
+            K.finish_pixels(g, g + 1, pb.touched, self.won_start, count, self.copies_start, pb.linear, pb.key,
+                            pb.stamp, *copies)
+            self.copies[g] = copies
 
     def to_frame(self, scene: Scene, offsets: np.ndarray) -> Frame:
         """Twin of ``FrameBuffers.to_frame``: the colour image now, the other arrays when first
@@ -192,16 +192,16 @@ class _Frame:
         if not self.filled:  # (no batch drawn)
             self.fill_rows(0, 1, 1, scene)
         color = self.color
-        pieces = [piece for piece in self.pieces if piece is not None]
+        copies = [group for group in self.copies if group is not None]
         _give_back(self.pixels)
         self.pixels = None
         clear_linear, depth_test = self.clear_linear, scene.depth_test
 
         def full(dtype, clear, values_of):
-            """``(H, W, ...)`` the clear value, and ``values_of(linear, key)`` at each piece's pixels."""
+            """``(H, W, ...)``: the clear value, and ``values_of(linear, key)`` of each group's copies."""
             clear = np.asarray(clear, dtype)  # (a scalar, or a pixel's channels)
             out = filled_rows(clear.reshape(-1), h * w)
-            for touched, linear, key in pieces:
+            for touched, linear, key in copies:
                 out[touched] = values_of(linear, key).reshape(-1, out.shape[1])
             return out.reshape((h, w) + clear.shape)
 
@@ -415,16 +415,6 @@ def thread_count() -> int:
     return max(1, int(numba.config.NUMBA_NUM_THREADS))
 
 
-def _executor(n_threads: int) -> ThreadPoolExecutor:
-    """The backend's thread pool, with at least ``n_threads - 1`` threads (the calling thread
-    is the other)."""
-    global _EXECUTOR
-    with _EXECUTOR_LOCK:
-        if _EXECUTOR is None or _EXECUTOR._max_workers < n_threads - 1:
-            _EXECUTOR = ThreadPoolExecutor(max_workers=n_threads - 1, thread_name_prefix="softraster-numba")
-        return _EXECUTOR
-
-
 def _in_threads(n_threads: int, n_items: int, kernel, *args, alongside=None, blocks=None) -> None:
     """``kernel(lo, hi, *args)`` on ranges of ``range(n_items)``, on up to ``n_threads``
     threads at once: the calling thread and a pool's threads take the next of (at most
@@ -445,7 +435,11 @@ def _in_threads(n_threads: int, n_items: int, kernel, *args, alongside=None, blo
             alongside()
         kernel(0, n_items, *args)
         return
-    executor = _executor(n)
+    global _EXECUTOR
+    with _EXECUTOR_LOCK:
+        if _EXECUTOR is None or _EXECUTOR._max_workers < n - 1:
+            _EXECUTOR = ThreadPoolExecutor(max_workers=n - 1, thread_name_prefix="softraster-numba")
+        executor = _EXECUTOR
     n_blocks = min(n_items, BLOCKS_PER_THREAD * n if blocks is None else blocks)
     cuts = [n_items * k // n_blocks for k in range(n_blocks + 1)]
     ranges = iter(range(n_blocks))  # (next() on it is atomic under the GIL)
@@ -763,8 +757,11 @@ def _raster_and_shade(scene, batch, fb, timer, last=False):
 
     t0 = perf_counter()
     _in_threads(n_raster, n_raster, groups)
-    if share is not NO_TIMER:  # (the wait for the other threads: the last stage's)
-        share.seconds["output" if last else "shade"] += perf_counter() - t0 - sum(share.seconds.values())
+    if share is not NO_TIMER:  # the region's time, in the proportions of the calling thread's stages
+        wall, spent = perf_counter() - t0, sum(share.seconds.values())
+        for stage in share.seconds:
+            share.seconds[stage] *= wall / spent if spent else 0.0
+        share.seconds["raster"] += 0.0 if spent else wall  # (the pool's threads took every group)
         timer.add(share)
     batch.set_up = None  # (its scratch side is the next batch's but one)
 
