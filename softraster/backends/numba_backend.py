@@ -152,7 +152,8 @@ class _Frame:
     def __init__(self, scene: Scene, n_groups: int):
         w, h = scene.width, scene.height
         self.pixels = _take_pixels(w * h)
-        self.clear_key = depth.clear_keys(1, scene.depth_test)[0]
+        self.clear_linear, self.clear_words, self.clear_key = _clear_values(scene.clear_color.tobytes(), scene.srgb,
+                                                                           scene.depth_test)
         self.won_start = _group_starts(w, h, n_groups)
         self.won_count = np.zeros(n_groups, np.int64)
         self.touched_count = np.zeros(n_groups, np.int64)
@@ -160,11 +161,9 @@ class _Frame:
         self.won_start_1, self.won_count_1 = np.zeros(1, np.int64), np.zeros(1, np.int64)  # one group: all rows
         self.copies = [None] * n_groups  # (touched, linear, key) of each group's pixels (finish)
         self.copies_start = np.zeros(n_groups, np.int64)  # (each group's copies are arrays of their own)
-        self.clear_linear = output.clamp01(scene.clear_color)
         # the image as uint64 words (8 pixels are 3 words, filled with the clear code's)
         self.words = np.empty(-(-3 * w * h // 8), np.uint64)
         self.color = self.words.view(np.uint8)[:3 * w * h].reshape(w * h, 3)
-        self.clear_words = tuple(np.tile(output.encode(self.clear_linear, scene.srgb), 8).view(np.uint64))
         self.filled = False
 
     def fill_rows(self, lo_group: int, hi_group: int, n_groups: int, scene: Scene) -> None:
@@ -213,6 +212,18 @@ class _Frame:
                      depth=depth_win,
                      primitive=Deferred(lambda: full(np.int64, -1, lambda lin, key: _primitive_of(key, depth_test))),
                      draw_offsets=offsets, renderer=RENDERER)
+
+
+@functools.lru_cache(maxsize=64)
+def _clear_values(clear_color: bytes, srgb: bool, depth_test: bool) -> tuple:
+    """The clear values of a frame whose ``Scene.clear_color`` has these bytes (``(3,)
+    float32``): the linear colour (``output.clamp01``, read-only), its code (``output.encode``)
+    as the 3 words of 8 pixels, and the key of a cleared pixel (``depth.clear_keys``). (Made
+    once: some 60-130 us of NumPy calls a frame.)"""
+    clear_linear = output.clamp01(np.frombuffer(clear_color, F32))
+    clear_linear.flags.writeable = False
+    words = tuple(np.tile(output.encode(clear_linear, srgb), 8).view(np.uint64))
+    return clear_linear, words, depth.clear_keys(1, depth_test)[0]
 
 
 def _primitive_of(key: np.ndarray, depth_test: bool) -> np.ndarray:
