@@ -503,6 +503,25 @@ def test_frames_of_one_size_share_no_pixels():
         assert_same_frame(render_numpy(scene), frame)
 
 
+def test_a_kept_frame_holds_none_of_the_per_pixel_buffers():
+    """A frame the caller keeps (its arrays not yet made) holds its own colour image and the
+    copies of its written pixels, not the per-pixel buffers of the pool (some 36 bytes a
+    pixel): once the pool lets them go, they are freed."""
+    import gc
+    import weakref
+
+    from softraster.backends import numba_backend
+
+    scene = Scene([Draw(figure_scene("fig2-default").draws[0].mesh)], width=48, height=40,
+                  camera=OrbitCamera(0.3, 0.2, 6.0))
+    frame = numba_render(scene)
+    kept = [weakref.ref(pixels) for pixels in numba_backend._POOL]
+    numba_backend._POOL.clear()
+    gc.collect()
+    assert kept and all(ref() is None for ref in kept)
+    assert_same_frame(render_numpy(scene), frame)
+
+
 def test_scratch_kept_between_renders_forgets_the_meshes():
     """The per-vertex buffers kept between renders (a mesh's coordinates among them) hold
     nothing of the last render: a mesh changed in place, or another mesh of as many vertices
