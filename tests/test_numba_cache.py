@@ -137,6 +137,34 @@ def test_the_digest_follows_the_code_of_the_compiler_a_kernel_is_compiled_by():
     assert dependency_digest(_kernel_compiled_by(result=True)) != base  # an edit of a pass it runs
 
 
+INTRINSIC = """
+from numba import njit, types
+from numba.extending import intrinsic
+
+@intrinsic
+def hint(typingctx):
+    def codegen(context, builder, signature, args):
+        builder.function.attributes.add("{attribute}")
+        return context.get_dummy_value()
+    return types.none(), codegen
+
+@njit
+def kernel(x):
+    hint()
+    return x + 1
+"""
+
+
+def test_the_digest_follows_the_code_generator_of_an_intrinsic_the_kernel_calls():
+    def kernel(attribute):
+        namespace = {"__name__": "kernels"}
+        exec(compile(INTRINSIC.format(attribute=attribute), "kernels.py", "exec"), namespace)
+        return namespace["kernel"]
+
+    assert dependency_digest(kernel("alwaysinline")) == dependency_digest(kernel("alwaysinline"))
+    assert dependency_digest(kernel("noinline")) != dependency_digest(kernel("alwaysinline"))
+
+
 CHILD = """
 import json, sys
 import numpy as np

@@ -30,6 +30,7 @@ import types
 import numpy as np
 from numba.core.caching import FunctionCache, IndexDataCacheFile
 from numba.core.dispatcher import Dispatcher
+from numba.core.extending import _Intrinsic
 
 #: global values whose ``repr`` is exact and the same in every process (no memory addresses,
 #: no set order)
@@ -129,6 +130,8 @@ def _feed_value(value, h, seen: set) -> None:
         h.update(f"module:{value.__name__}\n".encode())
     elif isinstance(value, type):
         _feed_class(value, h, seen)
+    elif isinstance(value, _Intrinsic):  # (its typing function, and the code generator in it)
+        _feed_function(value._defn, h, seen)
     else:  # (a Numba type, another object...: its type's name; Numba cannot freeze its state)
         h.update(f"{type(value).__module__}.{type(value).__qualname__}\n".encode())
 

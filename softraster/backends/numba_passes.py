@@ -1,5 +1,6 @@
-"""A Numba compiler for the kernels that inline helpers taking arrays: no reference counting of
-copies that can only ever hold one array.
+"""How the Numba kernels are compiled: a Numba compiler for the kernels that inline helpers
+taking arrays (no reference counting of copies that can only ever hold one array), and
+:func:`inline_into_callers` for a helper that is better compiled once and inlined by LLVM.
 
 Why. Numba inlines a helper marked ``inline="always"`` by binding each of its parameters to
 the caller's argument, ``param = arg``, in Numba's IR. Lowered, the copy of an array costs an
@@ -38,12 +39,14 @@ second where the parfor passes cost seconds, and the lowering it leaves is small
 
 from __future__ import annotations
 
+from numba import types
 from numba.core import ir
 from numba.core.analysis import compute_cfg_from_blocks
 from numba.core.compiler import CompilerBase, DefaultPassBuilder
 from numba.core.compiler_machinery import FunctionPass, register_pass
 from numba.core.ir_utils import build_definitions, replace_vars_stmt
 from numba.core.typed_passes import NopythonRewrites
+from numba.extending import intrinsic
 
 
 @register_pass(mutates_CFG=False, analysis_only=False)
@@ -98,3 +101,26 @@ class NoArrayCopies(CompilerBase):
         pipeline.add_pass_after(ShareInvariantArrays, NopythonRewrites)
         pipeline.finalize()
         return [pipeline]
+
+
+@intrinsic
+def inline_into_callers(typingctx):
+    """Called first in a jitted function (not ``inline="always"``): gives the function LLVM's
+    ``alwaysinline`` attribute, so that LLVM inlines it wherever it is called, before its
+    loop passes (a call left in a loop keeps the loop from being vectorised).
+
+    Why: Numba inlines a helper marked ``inline="always"`` into each call site in its own IR,
+    running the helper's front end and copying its IR once per site (and so for the
+    helpers it inlines in turn): ``shade_pixels``' fragment (``_run_fragment``, with
+    ``fragment_colour`` and its clamps), inlined into the lit and the normals loop, cost
+    about 1.4 s of its 5.2 s compile. Compiled as a function (once for each literal ``lit``,
+    each with its own shader) and inlined by LLVM, the loops are the same machine code (the
+    same instructions, as many of each). Only for a helper without array arguments: an
+    array argument is reference-counted at the callee's entry and exit, in the loop once
+    inlined."""
+
+    def codegen(context, builder, signature, args):
+        builder.function.attributes.add("alwaysinline")
+        return context.get_dummy_value()
+
+    return types.none(), codegen
