@@ -899,7 +899,7 @@ def fragment_colour(q0, q1, q2, v0, v1, v2, lit, light_dir, diffuse, ambient):
 
     ``q0, q1, q2`` float32: the screen weights times the corners' ``1/w``; ``v0, v1, v2``
     UniTuple(float32, 6): the corners' v2fColor and v2fNormal (:func:`_varyings`);
-    ``light_dir``, ``diffuse``, ``ambient`` UniTuple(float32, 3) (or (3,) float32).
+    ``light_dir``, ``diffuse``, ``ambient`` (3,) float32 (or UniTuple(float32, 3)).
     """
     total = (q0 + q1) + q2
     w0, w1, w2 = q0 / total, q1 / total, q2 / total
@@ -925,12 +925,12 @@ SHADE_BLOCK = 64
 def _run_fragment(pix, width, inv_width, a0, b0, c0, a1, b1, c1, a2, b2, c2, area2, iw0, iw1, iw2, v0, v1, v2, lit,
                   light_dir, diffuse, ambient):
     """The clamped colour of pixel ``pix`` (int64) of a triangle (its edges ``a, b, c``, its
-    doubled area, its corners' ``1/w`` and varyings; the light UniTuple(float32, 3)): twin of
-    ``raster.barycentrics``, then :func:`fragment_colour`. Without branches: the pixel's row
-    is ``pix * (1 / width)`` rounded down, corrected by one where the product rounded across
-    an integer. Compiled as a function (once per shader) and inlined by LLVM into its loop
-    of :func:`_shade_run` (:func:`~softraster.backends.numba_passes.inline_into_callers`):
-    Numba's inlining into each loop cost a quarter of ``shade_pixels``' compile."""
+    doubled area, its corners' ``1/w`` and varyings): twin of ``raster.barycentrics``, then
+    :func:`fragment_colour`. Without branches: the pixel's row is ``pix * (1 / width)``
+    rounded down, corrected by one where the product rounded across an integer. Compiled as
+    a function (once per shader) and inlined by LLVM into its loop of :func:`_shade_run`
+    (:func:`~softraster.backends.numba_passes.inline_into_callers`): Numba's inlining into
+    each loop cost a quarter of ``shade_pixels``' compile."""
     inline_into_callers()
     row = np.int64(np.float64(pix) * inv_width)
     rest = pix - row * width
@@ -952,18 +952,16 @@ def _shade_run(won, j, n, width, a0, b0, c0, a1, b1, c1, a2, b2, c2, area2, iw0,
     divisions and the square root dominate; :func:`_run_fragment` is compiled for each
     literal ``lit``, with its shader only). (Unsigned indices: no test for negative ones.)"""
     inv_width = 1.0 / width
-    light = (light_dir[0], light_dir[1], light_dir[2])  # (no array enters the loops)
-    diffuse3, ambient3 = (diffuse[0], diffuse[1], diffuse[2]), (ambient[0], ambient[1], ambient[2])
     if lit:
         for k in range(n):
             out[0, k], out[1, k], out[2, k] = _run_fragment(
                 np.int64(won[np.uint64(j + k)]), width, inv_width, a0, b0, c0, a1, b1, c1, a2, b2, c2, area2, iw0, iw1, iw2, v0,
-                v1, v2, True, light, diffuse3, ambient3)
+                v1, v2, True, light_dir, diffuse, ambient)
     else:
         for k in range(n):
             out[0, k], out[1, k], out[2, k] = _run_fragment(
                 np.int64(won[np.uint64(j + k)]), width, inv_width, a0, b0, c0, a1, b1, c1, a2, b2, c2, area2, iw0, iw1, iw2, v0,
-                v1, v2, False, light, diffuse3, ambient3)
+                v1, v2, False, light_dir, diffuse, ambient)
 
 
 @njit(cache=True, nogil=True, error_model="numpy", pipeline_class=NoArrayCopies)

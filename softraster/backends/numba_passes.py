@@ -115,9 +115,11 @@ def inline_into_callers(typingctx):
     ``fragment_colour`` and its clamps), inlined into the lit and the normals loop, cost
     about 1.4 s of its 5.2 s compile. Compiled as a function (once for each literal ``lit``,
     each with its own shader) and inlined by LLVM, the loops are the same machine code (the
-    same instructions, as many of each). Only for a helper without array arguments: an
-    array argument is reference-counted at the callee's entry and exit, in the loop once
-    inlined."""
+    same instructions, as many of each) and as fast. A function's array arguments are
+    reference-counted at its entry and exit: check in the caller's LLVM IR that Numba's
+    pruning removed the pair (``_run_fragment``'s: the same ``NRT_incref`` / ``NRT_decref``
+    calls as when Numba inlined it). (Its light as tuples instead, loaded once a run, made
+    the shading 2-3 % slower on figure 3.)"""
 
     def codegen(context, builder, signature, args):
         builder.function.attributes.add("alwaysinline")
