@@ -761,16 +761,14 @@ def test_row_spans_are_the_centres_the_edge_tests_cover():
 @pytest.mark.parametrize("threads", [1, 2])
 @pytest.mark.parametrize("depth_test", [True, False])
 def test_strips_of_thin_triangles_taller_than_many_bands(monkeypatch, threads, depth_test):
-    """A strip of triangles many bands of rows tall, more of them side by side than the
-    rasterizer takes at once (``RASTER_CHUNK``: it goes band by band through those), each
-    drawn twice in a row at one depth (the tie: the first stays with the depth test on, the
-    last wins with it off) and crossed by a strip that leans in depth; boxes narrow (each
-    centre tested) and wide (row spans, starting and ending at odd columns), corners on pixel
-    centres (edges through centres: the tie rule decides them), half pixels and odd sub-pixel
-    steps, both windings, on one thread and on two (bands dealt to them): the reference's
-    frame."""
+    """A strip of triangles many bands of rows tall (the rasterizer lists and tests a
+    triangle's fragments band by band), each drawn twice in a row at one depth (the tie: the
+    first stays with the depth test on, the last wins with it off) and crossed by a strip that
+    leans in depth; boxes narrow (each centre tested) and wide (row spans, starting and ending
+    at odd columns), corners on pixel centres (edges through centres: the tie rule decides
+    them), half pixels and odd sub-pixel steps, both windings, on one thread and on two (bands
+    dealt to them): the reference's frame."""
     from softraster.backends import numba_backend
-    from softraster.backends import numba_kernels as K
     from softraster.testing import fixed_to_ndc, flat_scene
 
     monkeypatch.setattr(numba_backend, "thread_count", lambda: threads)
@@ -800,7 +798,6 @@ def test_strips_of_thin_triangles_taller_than_many_bands(monkeypatch, threads, d
         tri = frame.triangle_index()
         copies = tri[(tri >= 0) & (tri < 4 * n_quads)]
         assert copies.size and set(copies % 2) == {0 if depth_test else 1} and (tri >= 4 * n_quads).any()
-        assert 2 * np.unique(copies).size > K.RASTER_CHUNK  # (each copy seen is two records: more than a chunk)
 
 
 def test_wide_triangles_with_edges_through_pixel_centres():

@@ -670,40 +670,23 @@ def _corner_depths(i0, i1, i2, b, n_vert, px, py, pz, mats, extra_depth):
             np.float64(window_depth(i2, b, n_vert, px, py, pz, mats, extra_depth)[0]))
 
 
-#: Triangles :func:`rasterize` takes together, at most: it rasterizes their rows band by band,
-#: each band's triangles in order (each pixel still sees its fragments in submission order).
-#: One whole triangle after the other, the pixels a tall thin triangle writes in each row
-#: (three arrays' cache lines a row) leave the first-level cache before its neighbour's
-#: fragments reach the same lines, and the stores wait on the cache.
-RASTER_CHUNK = 128
-#: A chunk ends before a triangle that would make it visit more than this many times as many
-#: (triangle, band) pairs as hold rows of its triangles (each band tests each triangle):
-#: small triangles far apart in one chunk cost more than the cache saves.
-CHUNK_WASTE = 2
-#: A chunk's triangle in ``rasterize``'s scratch (int64 words): record, corners, box (its
-#: first row this group's), the edges' ``a, b, c, bias`` (:func:`_edge`), doubled area,
-#: sequence number.
-_T_S, _T_I0, _T_I1, _T_I2, _T_X0, _T_X1, _T_Y0, _T_Y1, _T_EDGES, _T_AREA, _T_SEQ = 0, 1, 2, 3, 4, 5, 6, 7, 8, 20, 21
-_T_WORDS = 22
-
-
 @njit(cache=True, inline="always", error_model="numpy")
-def _raster_rows(r0, r1, chunk, w, b, depth_test, width, n_vert, px, py, pz, mats, extra_depth, batch_id, clear_key, key,
-                 winner, stamp, won, won_at, touched, touched_at, cols, rows):
-    """Rows ``r0 .. r1`` of the chunk's triangle at word ``w`` (of draw ``b``): twin of
-    ``raster.rasterize`` (pixel centres, exact int64 edge functions, the tie rule of
+def _raster_rows(r0, r1, x0, x1, edges, area2, depths, s, seq, depth_test, width, batch_id, clear_key, key, winner,
+                 stamp, won, won_at, touched, touched_at, cols, rows):
+    """Rows ``r0 .. r1`` of a triangle (its box's columns ``x0 .. x1``, its edges' ``a, b, c,
+    bias`` from :func:`_edge` (a 12-tuple), doubled area, corners' depths (a 3-tuple), record
+    ``s``, sequence number):
+    twin of ``raster.rasterize`` (pixel centres, exact int64 edge functions, the tie rule of
     :func:`_edge`), ``raster.barycentrics`` and ``raster.depth24`` (float64: ``E / area2``,
     ``((b0 z0 + b1 z1) + b2 z2)``, clip, ``rint``), ``depth.fragment_keys`` and
     ``depth.depth_test``. The fragments are listed first (``cols``, ``rows``: each centre of
     the box, or of a wide box's row span (:func:`_span`), listed and kept if covered, without
-    a branch: a thin triangle's coverage moves from row to row too irregularly to predict),
+    a branch: a small triangle's coverage moves from row to row too irregularly to predict),
     then keyed and tested in order. Pixels won are listed from ``won_at`` (this batch's first
     win) and ``touched_at`` (the frame's); returns where the lists end. (Unsigned indices
-    into the lists: no test for negative ones.)"""
-    x0, x1 = chunk[w + _T_X0], chunk[w + _T_X1]
-    a0, b0, c0, t0 = chunk[w + _T_EDGES], chunk[w + _T_EDGES + 1], chunk[w + _T_EDGES + 2], chunk[w + _T_EDGES + 3]
-    a1, b1, c1, t1 = chunk[w + _T_EDGES + 4], chunk[w + _T_EDGES + 5], chunk[w + _T_EDGES + 6], chunk[w + _T_EDGES + 7]
-    a2, b2, c2, t2 = chunk[w + _T_EDGES + 8], chunk[w + _T_EDGES + 9], chunk[w + _T_EDGES + 10], chunk[w + _T_EDGES + 11]
+    into the fragment lists: no test for negative ones.)"""
+    a0, b0, c0, t0, a1, b1, c1, t1, a2, b2, c2, t2 = edges
+    za, zb, zc = depths
     cx0 = x0 * ONE + HALF
     n = 0
     for row in range(r0, r1 + 1):
@@ -726,12 +709,6 @@ def _raster_rows(r0, r1, chunk, w, b, depth_test, width, n_vert, px, py, pz, mat
             e0 += a0 * ONE
             e1 += a1 * ONE
             e2 += a2 * ONE
-    if n == 0:
-        return won_at, touched_at
-    s, seq, area2 = chunk[w + _T_S], np.uint64(chunk[w + _T_SEQ]), np.float64(chunk[w + _T_AREA])
-    za = zb = zc = 0.0
-    if depth_test:  # (the corners' depths: once a triangle's band has a fragment)
-        za, zb, zc = _corner_depths(chunk[w + _T_I0], chunk[w + _T_I1], chunk[w + _T_I2], b, n_vert, px, py, pz, mats, extra_depth)
     for i in range(n):
         col, row = cols[np.uint64(i)], rows[np.uint64(i)]
         pix = row * width + col
@@ -763,14 +740,13 @@ def _raster_rows(r0, r1, chunk, w, b, depth_test, width, n_vert, px, py, pz, mat
 def rasterize(lo_group, hi_group, indices, n_tri, xy, rec, rec_count, pieces, piece_start, px, py, pz, mats, extra_depth,
               first_seq, depth_test, width, height, band_shift, batch_id, clear_key, key, winner, stamp, won, won_start,
               won_count, touched, touched_start, touched_count):
-    """Coverage, depth and the depth test of a batch's set-up triangles, draw by draw
-    (:func:`_raster_rows`).
+    """Coverage, depth and the depth test of a batch's set-up triangles, draw by draw, band by
+    band of each triangle (:func:`_raster_rows`).
 
     The pixels are ``len(won_start)`` groups of interleaved bands of ``2**band_shift`` rows
     (this call does groups ``lo_group .. hi_group - 1``, which other threads' calls do not
     touch); each group visits the draws in order, and each draw's triangles in order (its
-    pieces of clipped triangles last, as in the reference), :data:`RASTER_CHUNK` at a time,
-    band by band.
+    pieces of clipped triangles last, as in the reference).
 
     ``rec``, ``rec_count`` (B, C): :func:`setup_triangles` output; ``pieces`` (P, 8) int32 and
     ``piece_start`` (B + 1,): draw ``b``'s pieces are rows ``piece_start[b] ..
@@ -796,13 +772,12 @@ def rasterize(lo_group, hi_group, indices, n_tri, xy, rec, rec_count, pieces, pi
     band_rows = 1 << band_shift
     # the scratch, one array (each array type's allocation compiles apart): per band of rows,
     # its frame group and the first band at or below it that group g does (tables: an integer
-    # division per triangle or pixel costs a dense mesh dearly); a chunk's triangles; the
-    # columns and rows of the fragments of a triangle in a band
+    # division per triangle or pixel costs a dense mesh dearly); the columns and rows of a
+    # triangle's fragments in a band
     n_list = band_rows * width
-    scratch = np.empty(2 * n_bands + RASTER_CHUNK * _T_WORDS + 2 * n_list, np.int64)
+    scratch = np.empty(2 * n_bands + 2 * n_list, np.int64)
     frame_group, next_band = scratch[:n_bands], scratch[n_bands:2 * n_bands]
-    chunk = scratch[2 * n_bands:2 * n_bands + RASTER_CHUNK * _T_WORDS]
-    cols, rows = scratch[scratch.shape[0] - 2 * n_list:scratch.shape[0] - n_list], scratch[scratch.shape[0] - n_list:]
+    cols, rows = scratch[2 * n_bands:2 * n_bands + n_list], scratch[2 * n_bands + n_list:]
     for band in range(n_bands):
         frame_group[band] = band % touched_start.shape[0]
     for g in range(lo_group, hi_group):
@@ -813,52 +788,35 @@ def rasterize(lo_group, hi_group, indices, n_tri, xy, rec, rec_count, pieces, pi
             n_items = n_chunks + 1
             for item in range(n_items):
                 if item < n_chunks:  # the draw's mesh triangles, chunk by chunk
-                    s = b * n_tri + (item * n_tri) // n_chunks
-                    s_hi = s + rec_count[b, item]
+                    s_lo = b * n_tri + (item * n_tri) // n_chunks
+                    s_hi = s_lo + rec_count[b, item]
                 else:  # then its pieces
-                    s, s_hi = n_mesh_rec + piece_start[b], n_mesh_rec + piece_start[b + 1]
-                while s < s_hi:
-                    # the next chunk: triangles that reach this group's rows, set up
-                    m, band_lo, band_hi, n_visits = 0, n_bands, -1, 0
-                    while s < s_hi and m < RASTER_CHUNK:
-                        i0, i1, i2, _, t = _record_of_draw(s, b, n_mesh_rec, n_tri, rec, indices, n_vert, pieces)
-                        p0, p1, p2 = xy[i0], xy[i1], xy[i2]
-                        x0, x1, y0, y1 = _box(p0, p1, p2, width, height)
-                        row0 = max(y0, next_band[min(y0, height - 1) >> band_shift] << band_shift)  # this group's first row
-                        if row0 > y1:  # (or an empty box)
-                            s += 1
-                            continue
-                        lo, hi = min(band_lo, row0 >> band_shift), max(band_hi, y1 >> band_shift)
-                        visits = n_visits + (y1 >> band_shift) - (row0 >> band_shift) + 1
-                        if m > 0 and (m + 1) * (hi - lo + 1) > CHUNK_WASTE * visits:
-                            break  # (the chunk's bands would mostly miss its triangles: it ends before this one)
-                        band_lo, band_hi, n_visits = lo, hi, visits
-                        s += 1
-                        xa, ya = (p0 << 32) >> 32, p0 >> 32
-                        xb, yb = (p1 << 32) >> 32, p1 >> 32
-                        xc, yc = (p2 << 32) >> 32, p2 >> 32
-                        w = m * _T_WORDS
-                        chunk[w + _T_S], chunk[w + _T_I0], chunk[w + _T_I1], chunk[w + _T_I2] = s - 1, i0, i1, i2
-                        chunk[w + _T_X0], chunk[w + _T_X1], chunk[w + _T_Y0], chunk[w + _T_Y1] = x0, x1, row0, y1
-                        e = _T_EDGES  # edge i runs from corner i+1 to i+2
-                        chunk[w + e], chunk[w + e + 1], chunk[w + e + 2], chunk[w + e + 3] = _edge(xb, yb, xc, yc)
-                        chunk[w + e + 4], chunk[w + e + 5], chunk[w + e + 6], chunk[w + e + 7] = _edge(xc, yc, xa, ya)
-                        chunk[w + e + 8], chunk[w + e + 9], chunk[w + e + 10], chunk[w + e + 11] = _edge(xa, ya, xb, yb)
-                        chunk[w + _T_AREA], chunk[w + _T_SEQ] = _doubled_area(xa, ya, xb, yb, xc, yc), first_seq[b] + t
-                        m += 1
-                    # its rows, band by band (this group's: every n_groups-th from band_lo)
-                    for band in range(band_lo, band_hi + 1, n_groups):
-                        row_lo = band << band_shift
+                    s_lo, s_hi = n_mesh_rec + piece_start[b], n_mesh_rec + piece_start[b + 1]
+                for s in range(s_lo, s_hi):
+                    i0, i1, i2, _, t = _record_of_draw(s, b, n_mesh_rec, n_tri, rec, indices, n_vert, pieces)
+                    p0, p1, p2 = xy[i0], xy[i1], xy[i2]
+                    x0, x1, y0, y1 = _box(p0, p1, p2, width, height)
+                    row0 = max(y0, next_band[min(y0, height - 1) >> band_shift] << band_shift)  # this group's first row
+                    if row0 > y1:  # (or an empty box)
+                        continue
+                    xa, ya = (p0 << 32) >> 32, p0 >> 32
+                    xb, yb = (p1 << 32) >> 32, p1 >> 32
+                    xc, yc = (p2 << 32) >> 32, p2 >> 32
+                    edges = _edge(xb, yb, xc, yc) + _edge(xc, yc, xa, ya) + _edge(xa, ya, xb, yb)  # edge i: corner i+1 to i+2
+                    area2 = np.float64(_doubled_area(xa, ya, xb, yb, xc, yc))
+                    depths = (0.0, 0.0, 0.0)
+                    if depth_test:
+                        depths = _corner_depths(i0, i1, i2, b, n_vert, px, py, pz, mats, extra_depth)
+                    seq = np.uint64(first_seq[b] + t)
+                    while row0 <= y1:  # this group's bands
+                        band = row0 >> band_shift
                         gf = frame_group[band]
                         touched_at = touched_start[gf] + touched_count[gf]
-                        for j in range(m):
-                            w = j * _T_WORDS
-                            r0, r1 = max(chunk[w + _T_Y0], row_lo), min(chunk[w + _T_Y1], row_lo + band_rows - 1)
-                            if r0 <= r1:
-                                won_at, touched_at = _raster_rows(
-                                    r0, r1, chunk, w, b, depth_test, width, n_vert, px, py, pz, mats, extra_depth, batch_id,
-                                    clear_key, key, winner, stamp, won, won_at, touched, touched_at, cols, rows)
+                        won_at, touched_at = _raster_rows(
+                            row0, min(row0 | (band_rows - 1), y1), x0, x1, edges, area2, depths, s, seq, depth_test,
+                            width, batch_id, clear_key, key, winner, stamp, won, won_at, touched, touched_at, cols, rows)
                         touched_count[gf] = touched_at - touched_start[gf]
+                        row0 = (band + n_groups) << band_shift
         won_count[g] = won_at - won_start[g]
 
 
