@@ -314,6 +314,16 @@ def test_depth_formats_and_clipped_fragments():
         raster.depth24(bary, corner, "float16")
 
 
+@given(d24=st.lists(st.integers(0, depth.DEPTH_MAX), min_size=1, max_size=20),
+       seq=st.lists(st.integers(0, depth.SEQ_LIMIT - 1), min_size=20, max_size=20), depth_test=st.booleans())
+def test_a_key_gives_back_its_submission_index(d24, seq, depth_test):
+    """``seq_from_keys`` inverts ``fragment_keys`` (unorm24) for every depth and index a
+    fragment that can win has, the depth test on and off (the Numba frames' primitives)."""
+    seq = np.array(seq[:len(d24)], np.int64)
+    keys = depth.fragment_keys(np.array(d24, np.int64), seq, depth_test)
+    assert depth.seq_from_keys(keys, depth_test).tolist() == seq.tolist()
+
+
 def test_encoder_roundings_pick_one_of_the_two_closest_codes():
     linear = np.float32([0.5, 0.2, 1.0, 0.0])  # exact codes 127.5, 51.0000008 (float32 0.2), 255, 0
     assert output.encode(linear, False).tolist() == [128, 51, 255, 0]

@@ -691,9 +691,9 @@ def test_clear_colour_image_of_any_size_is_filled_rows():
                                           filled_rows(code, width * height))
 
 
-def test_output_copies_the_listed_pixels_of_each_group():
-    """``finish_pixels``: each group's listed pixels, their linear colour (bit patterns: -0.0
-    stays -0.0) and key, one group after another; their stamps set back to -1, no other."""
+def test_output_copies_the_listed_pixels():
+    """``finish_pixels``: the listed pixels, their linear colour (bit patterns: -0.0 stays
+    -0.0) and key, in list order; their stamps set back to -1, no other."""
     from softraster.backends import numba_kernels as K
 
     n = 50
@@ -701,18 +701,15 @@ def test_output_copies_the_listed_pixels_of_each_group():
     linear = rng.uniform(-1, 1, (n, 3)).astype(F32)
     linear[3, 1] = -0.0
     key = rng.integers(0, 1 << 60, n, dtype=np.uint64)
-    listed = rng.permutation(n).astype(np.int32)  # group g's pixels start at listed[10 g]
-    touched_start, touched_count = np.array([0, 10, 20], np.int64), np.array([4, 0, 9], np.int64)
-    out_start = np.array([0, 4, 4], np.int64)
+    listed = rng.permutation(n).astype(np.int32)[:13]
+    listed[0] = 3
     stamp = np.full(n, 7, np.int32)
     touched, linear_out, key_out = np.empty(13, np.int32), np.empty((13, 3), F32), np.empty(13, np.uint64)
-    K.finish_pixels(0, 3, listed, touched_start, touched_count, out_start, linear, key, stamp, touched, linear_out,
-                    key_out)
-    want = np.concatenate([listed[0:4], listed[20:29]])
-    np.testing.assert_array_equal(touched, want)
-    assert np.array_equal(linear_out.view(np.uint32), linear[want].view(np.uint32))
-    np.testing.assert_array_equal(key_out, key[want])
-    assert (stamp[want] == -1).all() and np.count_nonzero(stamp == 7) == n - 13
+    K.finish_pixels(listed, linear, key, stamp, touched, linear_out, key_out)
+    np.testing.assert_array_equal(touched, listed)
+    assert np.array_equal(linear_out.view(np.uint32), linear[listed].view(np.uint32))
+    np.testing.assert_array_equal(key_out, key[listed])
+    assert (stamp[listed] == -1).all() and np.count_nonzero(stamp == 7) == n - 13
 
 
 def test_importing_softraster_does_not_import_numba():

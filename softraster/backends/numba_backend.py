@@ -103,7 +103,7 @@ class _Pixels:
 
     def __init__(self, n_pixels: int):
         self.n = n_pixels
-        self.key = np.empty(n_pixels, np.uint64)  # (its seq bits are the pixel's primitive: _primitive_of)
+        self.key = np.empty(n_pixels, np.uint64)  # (its seq bits are the pixel's primitive: depth.seq_from_keys)
         self.linear = np.empty((n_pixels, 3), F32)
         self.stamp = np.full(n_pixels, -1, np.int32)  # last batch that won each pixel
         self.winner = np.empty(n_pixels, np.int32)  # record holding each pixel (where stamp = batch)
@@ -157,10 +157,8 @@ class _Frame:
         self.won_start = _group_starts(w, h, n_groups)
         self.won_count = np.zeros(n_groups, np.int64)
         self.touched_count = np.zeros(n_groups, np.int64)
-        self.n_groups = n_groups
         self.won_start_1, self.won_count_1 = np.zeros(1, np.int64), np.zeros(1, np.int64)  # one group: all rows
         self.copies = [None] * n_groups  # (touched, linear, key) of each group's pixels (finish)
-        self.copies_start = np.zeros(n_groups, np.int64)  # (each group's copies are arrays of their own)
         # the image as uint64 words (8 pixels are 3 words, filled with the clear code's)
         self.words = np.empty(-(-3 * w * h // 8), np.uint64)
         self.color = self.words.view(np.uint8)[:3 * w * h].reshape(w * h, 3)
@@ -176,12 +174,11 @@ class _Frame:
         their last batch is shaded: copies of their touched pixels' linear colour and key
         (:func:`~.numba_kernels.finish_pixels`), kept for :meth:`to_frame` (per group: a
         group's count is known once its rows are rasterized, whatever the others')."""
-        pb, count = self.pixels, self.touched_count
+        pb = self.pixels
         for g in range(lo_group, hi_group):
-            n = int(count[g])
+            start, n = int(self.won_start[g]), int(self.touched_count[g])
             copies = np.empty(n, np.int32), np.empty((n, 3), F32), np.empty(n, np.uint64)
-            K.finish_pixels(g, g + 1, pb.touched, self.won_start, count, self.copies_start, pb.linear, pb.key,
-                            pb.stamp, *copies)
+            K.finish_pixels(pb.touched[start:start + n], pb.linear, pb.key, pb.stamp, *copies)
             self.copies[g] = copies
 
     def to_frame(self, scene: Scene, offsets: np.ndarray) -> Frame:
@@ -210,7 +207,7 @@ class _Frame:
             depth_win = Deferred(lambda: np.ones((h, w), F32))
         return Frame(color=color.reshape(h, w, 3), linear=Deferred(lambda: full(F32, clear_linear, lambda lin, key: lin)),
                      depth=depth_win,
-                     primitive=Deferred(lambda: full(np.int64, -1, lambda lin, key: _primitive_of(key, depth_test))),
+                     primitive=Deferred(lambda: full(np.int64, -1, lambda lin, key: depth.seq_from_keys(key, depth_test))),
                      draw_offsets=offsets, renderer=RENDERER)
 
 
@@ -224,14 +221,6 @@ def _clear_values(clear_color: bytes, srgb: bool, depth_test: bool) -> tuple:
     clear_linear.flags.writeable = False
     words = tuple(np.tile(output.encode(clear_linear, srgb), 8).view(np.uint64))
     return clear_linear, words, depth.clear_keys(1, depth_test)[0]
-
-
-def _primitive_of(key: np.ndarray, depth_test: bool) -> np.ndarray:
-    """``(N,) int64`` the submission index ``seq`` in keys of ``depth.fragment_keys`` (of
-    fragments that won, so ``d24 >= 0``): the low ``SEQ_BITS``, or ``SEQ_LIMIT - 1 - key``
-    with the depth test off."""
-    top = np.uint64(depth.SEQ_LIMIT - 1)
-    return ((key & top) if depth_test else (top - key)).astype(np.int64)
 
 
 class _Scratch:
@@ -610,12 +599,14 @@ def _normal_matrices(draws) -> list:
                 draws[i].normal_matrix()  # (raises for the first that fails)
             raise
         normal = np.ascontiguousarray(inv.transpose(0, 2, 1)[:, :3, :3])
-    if len(_NORMALS) + len(todo) > NORMALS_KEPT:
+    keep = len(todo) <= NORMALS_KEPT  # (a frame of more new matrices than that keeps none of them)
+    if keep and len(_NORMALS) + len(todo) > NORMALS_KEPT:
         _NORMALS.clear()
     for (key, ids), m in zip(todo.items(), normal):
         m = np.array(m, F32)
         m.flags.writeable = False
-        _NORMALS[key] = m
+        if keep:
+            _NORMALS[key] = m
         for i in ids:
             out[i] = m
     return out
@@ -688,7 +679,7 @@ def _set_up(scene, batch, batch_id, view, scratch, n_groups, timer, alongside=No
     cull = scene.cull_back_faces
 
     n_pairs = (n_draws + 1) // 2
-    uncut = n_draws == 1 and max(n_vert, n_tri) < 2 * MIN_CHUNK  # (one range of each stage: one thread either way)
+    uncut = n_draws == 1 and _n_chunks(n_vert, 1) == _n_chunks(n_tri, 1) == 1  # (one range of each stage: one thread either way)
     if n_groups == 1 or n_pairs >= BLOCKS_PER_THREAD * n_groups or uncut:  # a work item per two draws: both stages at once
         rec_count, cross_count = np.zeros((n_draws, 1), np.int64), np.zeros((n_draws, 1), np.int64)
         with timer("vertex"):  # (the setup's time too: one loop per pair does both)

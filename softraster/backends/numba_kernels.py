@@ -1081,25 +1081,21 @@ def fill_color(lo_group, hi_group, n_groups, words, p0, p1, p2, width, height, b
 
 
 @njit(cache=True, nogil=True)
-def finish_pixels(lo_group, hi_group, touched, touched_start, touched_count, out_start, linear, key, stamp,
-                  touched_out, linear_out, key_out):
-    """The output stage's copies of the pixels a frame's triangles wrote (their colour codes
-    are written where they are shaded, :func:`shade_pixels`): group ``g``'s pixels
-    ``touched[touched_start[g]:][:touched_count[g]]`` (int32, see :func:`rasterize`), and
-    each one's ``linear`` (H*W, 3) float32 and ``key`` (H*W,) uint64, go to entries
-    ``out_start[g] ...`` of ``touched_out`` (N,) int32, ``linear_out`` (N, 3) and ``key_out``
-    (N,); the pixel's ``stamp`` is set back to -1 (the buffers' state between renders). This
-    call does groups ``lo_group .. hi_group - 1``.
+def finish_pixels(touched, linear, key, stamp, touched_out, linear_out, key_out):
+    """The output stage's copies of the pixels a frame's triangles wrote in one group of rows
+    (their colour codes are written where they are shaded, :func:`shade_pixels`): each pixel
+    of ``touched`` (N,) int32 (see :func:`rasterize`), and its ``linear`` (H*W, 3) float32 and
+    ``key`` (H*W,) uint64, go to entry ``i`` of ``touched_out`` (N,) int32, ``linear_out``
+    (N, 3) and ``key_out`` (N,); the pixel's ``stamp`` is set back to -1 (the buffers' state
+    between renders).
     """
-    for g in range(lo_group, hi_group):
-        src, dst = touched_start[g], out_start[g]
-        for i in range(touched_count[g]):
-            p = touched[src + i]
-            touched_out[dst + i] = p
-            for k in range(3):
-                linear_out[dst + i, k] = linear[p, k]
-            key_out[dst + i] = key[p]
-            stamp[p] = -1
+    for i in range(touched.shape[0]):
+        p = touched[i]
+        touched_out[i] = p
+        for k in range(3):
+            linear_out[i, k] = linear[p, k]
+        key_out[i] = key[p]
+        stamp[p] = -1
 
 
 #: The kernels the backend calls on every render (and :func:`setup_pieces`, when a triangle is

@@ -81,6 +81,12 @@ def depth_from_keys(key_buffer: np.ndarray, depth_format: str = "unorm24") -> np
     return (d.astype(np.float64) / DEPTH_MAX).astype(np.float32)
 
 
+def seq_from_keys(key: np.ndarray, depth_test: bool) -> np.ndarray:
+    """``(N,) int64`` the submission index ``seq`` of :func:`fragment_keys`' keys of fragments
+    that won (unorm24): the low ``SEQ_BITS``, or ``SEQ_LIMIT - 1 - key`` with the depth test off."""
+    top = np.uint64(SEQ_LIMIT - 1)
+    return ((key & top) if depth_test else (top - key)).astype(np.int64)
+
 
 def first_of_equals(pix: np.ndarray, won: np.ndarray) -> np.ndarray:
     """Keep only the first of several winners of one pixel (``(F,) bool`` in and out).
