@@ -16,25 +16,28 @@ The kernels used to get rid of them with ``parallel=True`` on serial loops: noth
 parallelised, but Numba's parfor passes run ``ir_utils.simplify`` (copy propagation, dead
 code removal), which removed the copies, at a compile cost of about 2 s per kernel (array
 analysis, three rounds of copy propagation, parfor lowering). Every parallel sub-option
-turned off (``parallel={'prange': False, ...}``) was as fast and as slow to compile: the
-passes themselves, not any sub-option, did it. Measured on this project's machine (figure 3,
-lit, front; CPU seconds to compile; milliseconds per frame, best of 7):
+turned off (``parallel={'prange': False, ...}``) was about as fast and as slow to compile:
+the passes themselves, not any sub-option, did it. Measured on this project's machine under
+load (each kernel compiled alone in a fresh process, CPU seconds; its time on the recorded
+calls of a figure 2 and a figure 3 frame, against ``parallel=True``'s):
 
-==========================  ==============  =============  =========================
-kernel                      plain njit      parallel=True  :class:`NoArrayCopies`
-==========================  ==============  =============  =========================
-shade_pixels                4.5 s, 6.4 ms   6.5 s, 2.9 ms  4.7 s, 2.9 ms
-colour_range_kernel         3.9 s, 46 ms    6.1 s, 20 ms   4.1 s, 19 ms
-rasterize                   2.7 s, 7.5 ms   4.9 s, 8.2 ms  3.0 s, 7.6 ms
-==========================  ==============  =============  =========================
+===================  ================  ==============  ======================
+kernel               plain njit        parallel=True   :class:`NoArrayCopies`
+===================  ================  ==============  ======================
+shade_pixels         4.4-5.4 s, 2.1x   6.0-6.8 s, 1    4.7-4.9 s, 1.0
+colour_range_kernel  3.9 s, 2.4x       6.1 s, 1        4.1 s, 1.0
+rasterize            2.5-3.5 s, 0.95x  4.4-5.4 s, 1    3.0-3.1 s, 0.95x
+===================  ================  ==============  ======================
+
+(``rasterize`` as rewritten since, a chunk of triangles at a time: 0.88x on figure 3.)
 
 What. :class:`ShareInvariantArrays` removes only those copies, and only where that is exact:
 a variable of a reference-counted type (an array) whose one definition is ``a = b``, where
 ``b`` is itself such a copy or is defined once outside every loop (a kernel's argument, an
 array made before the loops), holds ``b``'s one value whenever it holds one; its uses are
 given ``b`` and the copy is deleted. The machine code computes the same values: only the
-reference counting of arrays that stay alive anyway goes. The pass costs a few tenths of a
-second where the parfor passes cost seconds, and the lowering it leaves is smaller.
+reference counting of arrays that stay alive anyway goes. The pass costs some 0.03 s a
+kernel where the parfor passes cost seconds, and the lowering it leaves is smaller.
 """
 
 from __future__ import annotations
