@@ -65,6 +65,7 @@ import sys
 
 import numpy as np
 from numba import njit, types
+from llvmlite import ir
 from numba.extending import intrinsic
 
 from ..pipeline.depth import SEQ_BITS, SEQ_LIMIT
@@ -170,6 +171,24 @@ def _prefer_512_bit_vectors(typingctx):
         return context.get_dummy_value()
 
     return types.none(), codegen
+
+
+@intrinsic
+def _prefetch_for_writing(typingctx, ary, index):
+    """Asks the CPU to fetch the cache line of ``ary[index]`` (a C-contiguous array, an int64
+    index inside it) for writing (LLVM's ``llvm.prefetch``): a hint, which changes no value
+    and cannot fault."""
+
+    def codegen(context, builder, signature, args):
+        data = context.make_array(signature.args[0])(context, builder, args[0]).data
+        ptr = builder.bitcast(builder.gep(data, [args[1]]), ir.IntType(8).as_pointer())
+        i32 = ir.IntType(32)
+        fn = builder.module.declare_intrinsic("llvm.prefetch", [ptr.type],
+                                              ir.FunctionType(ir.VoidType(), [ptr.type, i32, i32, i32]))
+        builder.call(fn, [ptr, i32(1), i32(3), i32(1)])  # (for writing, kept in every cache level, data)
+        return context.get_dummy_value()
+
+    return types.none(ary, index), codegen
 
 
 @njit(cache=True, inline="always")
@@ -703,6 +722,10 @@ def _raster_rows(r0, r1, x0, x1, edges, area2, depths, s, seq, depth_test, width
             e0 += a0 * ONE * skip
             e1 += a1 * ONE * skip
             e2 += a2 * ONE * skip
+        pix0 = row * width + col_lo  # (the row's lines, fetched while the band's fragments are listed)
+        _prefetch_for_writing(stamp, pix0)
+        _prefetch_for_writing(key, pix0)
+        _prefetch_for_writing(winner, pix0)
         for col in range(col_lo, col_hi + 1):
             cols[np.uint64(n)], rows[np.uint64(n)] = col, row
             n += (e0 >= 0) & (e1 >= 0) & (e2 >= 0)
