@@ -7,7 +7,8 @@ dispatcher spent compiling, with (``incl``) and without (``self``) the other dis
 compile called (helpers that are not inlined compile inside their caller's). Times are the
 compiling thread's CPU time (``time.thread_time``: a compile runs on one thread), which the
 other processes of a loaded machine move much less than the wall time (printed too). ``--passes`` adds
-the compiler passes that took longest (``"numba:run_pass"``, summed over every kernel; LLVM's
+the compiler passes that took longest (``"numba:run_pass"``, summed over every kernel; a pass's
+time includes the passes it runs, as inlining a helper runs the helper's front end; LLVM's
 optimisation and code generation are not passes and show as the rest).
 
 Timings only, no assertions; run it quiet (`uptime`), the figures move with load.
@@ -32,7 +33,7 @@ from numba.core import event
 import softraster as sr
 from softraster.figures import figure_scene
 
-compiles, passes, stack = [], defaultdict(float), []
+compiles, passes, stack, pass_starts = [], defaultdict(float), [], []
 
 class Compiles(event.Listener):
     def on_start(self, ev):
@@ -44,11 +45,11 @@ class Compiles(event.Listener):
             stack[-1][2] += took
         compiles.append({"kernel": name, "phase": phase, "incl": took, "self": took - inner})
 
-class Passes(event.Listener):
+class Passes(event.Listener):  # (passes nest: inlining a helper runs its front end's passes)
     def on_start(self, ev):
-        self.t0 = time.thread_time()
+        pass_starts.append(time.thread_time())
     def on_end(self, ev):
-        passes[ev.data["name"]] += time.thread_time() - self.t0
+        passes[ev.data["name"]] += time.thread_time() - pass_starts.pop()
 
 event.register("numba:compile", Compiles())
 event.register("numba:run_pass", Passes())
