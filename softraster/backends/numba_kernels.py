@@ -693,12 +693,11 @@ def _corner_depths(i0, i1, i2, b, n_vert, px, py, pz, mats, extra_depth):
 def _raster_rows(r0, r1, x0, x1, edges, area2, depths, s, seq, depth_test, width, batch_id, clear_key, key, winner,
                  stamp, won, won_at, touched, touched_at, cols, rows):
     """Rows ``r0 .. r1`` of a triangle (its box's columns ``x0 .. x1``, its edges' ``a, b, c,
-    bias`` from :func:`_edge` (a 12-tuple), doubled area, corners' depths (a 3-tuple), record
-    ``s``, sequence number):
-    twin of ``raster.rasterize`` (pixel centres, exact int64 edge functions, the tie rule of
-    :func:`_edge`), ``raster.barycentrics`` and ``raster.depth24`` (float64: ``E / area2``,
-    ``((b0 z0 + b1 z1) + b2 z2)``, clip, ``rint``), ``depth.fragment_keys`` and
-    ``depth.depth_test``. The fragments are listed first (``cols``, ``rows``: each centre of
+    bias`` from :func:`_edge` as a 12-tuple, doubled area, corners' depths as a 3-tuple,
+    record ``s``, sequence number): twin of ``raster.rasterize`` (pixel centres, exact int64
+    edge functions, the tie rule of :func:`_edge`), ``raster.barycentrics`` and
+    ``raster.depth24`` (float64: ``E / area2``, ``((b0 z0 + b1 z1) + b2 z2)``, clip,
+    ``rint``), ``depth.fragment_keys`` and ``depth.depth_test``. The fragments are listed first (``cols``, ``rows``: each centre of
     the box, or of a wide box's row span (:func:`_span`), listed and kept if covered, without
     a branch: a small triangle's coverage moves from row to row too irregularly to predict),
     then keyed and tested in order. Pixels won are listed from ``won_at`` (this batch's first
