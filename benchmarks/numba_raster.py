@@ -18,6 +18,7 @@ Timings only, no assertions; the 1-minute load average is printed (quote it with
 from __future__ import annotations
 
 import argparse
+import inspect
 import os
 import threading
 import time
@@ -29,8 +30,10 @@ from softraster.backends import numba_kernels as K
 from softraster.figures import FIGURES, figure_scene
 
 #: ``rasterize`` arguments it writes (indices into its argument tuple, ``lo, hi`` first).
-WRITTEN = (21, 22, 23, 24, 26, 27, 29)  # key, winner, stamp, won, won_count, touched, touched_count
-WON_COUNT, WON_START = 26, 25
+_PARAMETERS = list(inspect.signature(K.rasterize.py_func).parameters)
+WRITTEN = tuple(_PARAMETERS.index(name) for name in ("key", "winner", "stamp", "won", "won_count", "touched",
+                                                       "touched_count"))
+WON_COUNT, WON_START = _PARAMETERS.index("won_count"), _PARAMETERS.index("won_start")
 
 
 def captured_call(scene) -> tuple:

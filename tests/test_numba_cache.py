@@ -121,10 +121,15 @@ class Compiler(CompilerBase):
 """
 
 
-def _kernel_compiled_by(name="a", result=False):
-    """A kernel with ``pipeline_class=Compiler``, ``Compiler`` built from source (never compiled)."""
+def _kernel_compiled_by(name="a", result=False, from_base=False):
+    """A kernel with ``pipeline_class=Compiler``, ``Compiler`` built from source (never compiled);
+    ``from_base``: ``Compiler`` only inherits the pipeline, from a class of the same module."""
+    source = COMPILER.format(name=name, result=result)
+    if from_base:
+        source = source.replace("class Compiler(CompilerBase):", "class Base(CompilerBase):")
+        source += "\nclass Compiler(Base):\n    pass\n"
     compiler = {"__name__": "compiler"}
-    exec(compile(COMPILER.format(name=name, result=result), "compiler.py", "exec"), compiler)
+    exec(compile(source, "compiler.py", "exec"), compiler)
     namespace = {"__name__": "kernels", "Compiler": compiler["Compiler"]}
     exec(compile("from numba import njit\n@njit(pipeline_class=Compiler)\ndef kernel(x):\n    return x + 1\n",
                  "kernels.py", "exec"), namespace)
@@ -135,6 +140,11 @@ def test_the_digest_follows_the_code_of_the_compiler_a_kernel_is_compiled_by():
     base = dependency_digest(_kernel_compiled_by())
     assert dependency_digest(_kernel_compiled_by(name="b")) == base  # (a pass's name is no code)
     assert dependency_digest(_kernel_compiled_by(result=True)) != base  # an edit of a pass it runs
+
+
+def test_the_digest_follows_the_compilers_own_base_classes():
+    base = dependency_digest(_kernel_compiled_by(from_base=True))
+    assert dependency_digest(_kernel_compiled_by(result=True, from_base=True)) != base
 
 
 INTRINSIC = """

@@ -59,11 +59,11 @@ def _feed_function(fn, h, seen: set) -> None:
         return
     seen.add(id(fn))
     h.update(f"{fn.__module__}.{fn.__qualname__} {sorted(options.items())!r}\n".encode())
-    if (fn.__module__ or "").partition(".")[0] in _LIBRARIES:
+    if _is_library(fn.__module__):
         return
     for value in options.values():
-        if isinstance(value, type):
-            _feed_class(value, h, seen)
+        if isinstance(value, type):  # (the compiler: the code of its passes)
+            _feed_value(value, h, seen)
     names = _feed_code(fn.__code__, h)
     for value in (fn.__defaults__ or ()) + tuple(c.cell_contents for c in fn.__closure__ or ()):
         _feed_value(value, h, seen)
@@ -90,13 +90,21 @@ def _feed_class(cls: type, h, seen: set) -> None:
     """Feed ``cls`` by name and, unless it is a library's, the code of its methods (and what
     they read)."""
     h.update(f"class:{cls.__module__}.{cls.__qualname__}\n".encode())
-    if id(cls) in seen or cls.__module__.partition(".")[0] in _LIBRARIES:
+    if id(cls) in seen or _is_library(cls.__module__):
         return
     seen.add(id(cls))
+    for base in cls.__mro__[1:]:  # (a base of the project's own: its methods shape the class's)
+        if not _is_library(base.__module__):
+            _feed_class(base, h, seen)
     for _, attr in sorted(vars(cls).items()):
         attr = attr.__func__ if isinstance(attr, (staticmethod, classmethod)) else attr
         if isinstance(attr, types.FunctionType):
             _feed_function(attr, h, seen)
+
+
+def _is_library(module_name) -> bool:
+    """Whether code of ``module_name`` is a library's (:data:`_LIBRARIES`: not followed)."""
+    return (module_name or "").partition(".")[0] in _LIBRARIES
 
 
 def _feed_code(code: types.CodeType, h) -> set:

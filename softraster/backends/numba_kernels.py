@@ -73,7 +73,7 @@ from ..pipeline.raster import DEPTH_MAX
 from ..pipeline import output
 from ..pipeline.setup import HALF, ONE, SUBPIXEL_BITS
 from .numba_cache import key_on_dependencies
-from .numba_passes import NoArrayCopies, inline_into_callers
+from .numba_passes import NoArrayCopies, inline_into_callers, prefer_512_bit_vectors
 
 #: Flags of one vertex (:func:`vertex_flags`): bits 0-5 outside clip plane ``p``
 #: (``clip.clip_planes`` order: near, far, left, right, bottom, top), as ``clip.outcodes``.
@@ -155,25 +155,6 @@ def _chunk(i, n_items, n_chunks):
 
 
 @intrinsic
-def _prefer_512_bit_vectors(typingctx):
-    """Asks LLVM to vectorise the calling function's loops with 512-bit registers where the CPU
-    has them (the function attribute ``"prefer-vector-width"="512"``): for AVX-512 CPUs LLVM
-    prefers 256-bit ones, and the vertex loop runs some 1.4 times faster with 16 lanes than
-    with 8 on this project's machine. The same operations lane by lane: the same bits. A hint
-    only: on other CPUs, or if llvmlite's attribute set changes (it takes LLVM's keyword
-    attributes only; this string attribute is added past that check), nothing changes."""
-
-    def codegen(context, builder, signature, args):
-        try:
-            set.add(builder.function.attributes, '"prefer-vector-width"="512"')
-        except Exception:  # (a hint: never worth failing for)
-            pass
-        return context.get_dummy_value()
-
-    return types.none(), codegen
-
-
-@intrinsic
 def _prefetch_for_writing(typingctx, ary, index):
     """Asks the CPU to fetch the cache line of ``ary[index]`` (a C-contiguous array, an int64
     index inside it) for writing (LLVM's ``llvm.prefetch``): a hint, which changes no value
@@ -218,7 +199,7 @@ def _vertex_range(px, py, pz, m, view, width, height, xy, key):
     y_flip, w32, h32 = _I32(height * ONE), _I32(width), _I32(height)
     half, bits, i0, i1 = _I32(HALF), _I32(SUBPIXEL_BITS), _I32(0), _I32(1)
     xy_halves = xy.view(np.int32)  # (x_fix, y_fix) of vertex v at 2 v, 2 v + 1
-    _prefer_512_bit_vectors()
+    prefer_512_bit_vectors()
     for v in range(px.shape[0]):
         x, y, z = px[v], py[v], pz[v]
         # vertex.transform_positions (w = 1: the last column is added as is)

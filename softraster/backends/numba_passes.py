@@ -1,6 +1,7 @@
 """How the Numba kernels are compiled: a Numba compiler for the kernels that inline helpers
 taking arrays (no reference counting of copies that can only ever hold one array), and
-:func:`inline_into_callers` for a helper that is better compiled once and inlined by LLVM.
+:func:`inline_into_callers` for a helper that is better compiled once and inlined by LLVM,
+and :func:`prefer_512_bit_vectors` for loops that run faster 16 lanes wide.
 
 Why. Numba inlines a helper marked ``inline="always"`` by binding each of its parameters to
 the caller's argument, ``param = arg``, in Numba's IR. Lowered, the copy of an array costs an
@@ -126,6 +127,25 @@ def inline_into_callers(typingctx):
 
     def codegen(context, builder, signature, args):
         builder.function.attributes.add("alwaysinline")
+        return context.get_dummy_value()
+
+    return types.none(), codegen
+
+
+@intrinsic
+def prefer_512_bit_vectors(typingctx):
+    """Asks LLVM to vectorise the calling function's loops with 512-bit registers where the CPU
+    has them (the function attribute ``"prefer-vector-width"="512"``): for AVX-512 CPUs LLVM
+    prefers 256-bit ones, and the vertex loop runs some 1.4 times faster with 16 lanes than
+    with 8 on this project's machine. The same operations lane by lane: the same bits. A hint
+    only: on other CPUs, or if llvmlite's attribute set changes (it takes LLVM's keyword
+    attributes only; this string attribute is added past that check), nothing changes."""
+
+    def codegen(context, builder, signature, args):
+        try:
+            set.add(builder.function.attributes, '"prefer-vector-width"="512"')
+        except Exception:  # (a hint: never worth failing for)
+            pass
         return context.get_dummy_value()
 
     return types.none(), codegen
