@@ -430,63 +430,57 @@ def _covers(p0, p1, p2, cx, cy):
     return a0 * cx + b0 * cy + c0 + t0 >= 0 and a1 * cx + b1 * cy + c1 + t1 >= 0 and a2 * cx + b2 * cy + c2 + t2 >= 0
 
 
-@njit(cache=True, error_model="numpy")
-def _setup_range(idx, n, t_first, v_first, xy, key, px, py, pz, m, view, cull_back_faces, width, height, out, crossing):
-    """:func:`setup_triangles` on ``n`` triangles of one draw, ``t_first ..``.
+@njit(cache=True, error_model="numpy", inline="always")
+def _set_up_one(t, i0, i1, i2, xy, key, px, py, pz, m, view, cull_back_faces, width, height, out, n_out, crossing,
+                n_cross):
+    """The setup of triangle ``t`` (corners ``i0, i1, i2``) of one draw: dropped if its box
+    holds no pixel centre; listed in ``crossing`` if it crosses a plane (:func:`_classify_slow`);
+    else written to ``out[n_out]`` (as ``t``, or ``~t`` when it is a front face) and counted if
+    :func:`_kept` keeps it (the next kept one overwrites a record that is not kept). Returns
+    the new ``n_out, n_cross``. (Inlined into loops compiled by ``NoArrayCopies``: its array
+    arguments cost no reference counting per triangle.)"""
+    if _box_empty(key[i0], key[i1], key[i2]):
+        return n_out, n_cross
+    p0, p1, p2 = xy[i0], xy[i1], xy[i2]
+    if p0 == NOT_OK or p1 == NOT_OK or p2 == NOT_OK:
+        if _classify_slow(i0, i1, i2, 0, px, py, pz, m, view) == _CROSSING:
+            crossing[n_cross] = t
+            n_cross += 1
+        return n_out, n_cross
+    kept, out[n_out] = _kept(t, p0, p1, p2, cull_back_faces, width, height)
+    return n_out + kept, n_cross
+
+
+@njit(cache=True, error_model="numpy", pipeline_class=NoArrayCopies)
+def _setup_range(idx, n, t_first, xy, key, px, py, pz, m, view, cull_back_faces, width, height, out, crossing):
+    """:func:`setup_triangles` on ``n`` triangles of one draw, ``t_first ..``
+    (:func:`_set_up_one` each).
 
     ``idx`` is the index buffer from triangle ``t_first`` on; ``xy`` and ``key`` start at the
-    draw's first vertex, mesh vertex ``v_first``; so every index is non-negative from 0 (no
-    wrap-around tests in the loop). Triangle ``t`` is kept as ``t``, or ``~t`` when it is a
-    front face. Returns the numbers of kept and crossing triangles. (The body is written out
-    in the loop: a call per triangle with array arguments costs more than the triangle.)
+    draw's first vertex (mesh vertex 0), so every index is non-negative from 0 (no
+    wrap-around tests in the loop). Returns the numbers of kept and crossing triangles.
     """
-    n_out = 0
-    n_cross = 0
+    n_out = n_cross = 0
     for k in range(n):
-        i0, i1, i2 = idx[3 * k], idx[3 * k + 1], idx[3 * k + 2]  # primitive assembly
-        if _box_empty(key[i0], key[i1], key[i2]):
-            continue
-        p0, p1, p2 = xy[i0], xy[i1], xy[i2]
-        if p0 == NOT_OK or p1 == NOT_OK or p2 == NOT_OK:
-            if _classify_slow(i0, i1, i2, v_first, px, py, pz, m, view) == _CROSSING:
-                crossing[n_cross] = t_first + k
-                n_cross += 1
-            continue
-        kept, out[n_out] = _kept(t_first + k, p0, p1, p2, cull_back_faces, width, height)  # (the next kept one
-        n_out += kept  # overwrites a record that is not kept)
+        n_out, n_cross = _set_up_one(t_first + k, idx[3 * k], idx[3 * k + 1], idx[3 * k + 2], xy, key, px, py, pz, m,
+                                     view, cull_back_faces, width, height, out, n_out, crossing, n_cross)
     return n_out, n_cross
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", pipeline_class=NoArrayCopies)
 def _setup_pair(idx, n, xy_a, key_a, m_a, out_a, crossing_a, xy_b, key_b, m_b, out_b, crossing_b, px, py, pz, view,
                 cull_back_faces, width, height):
     """:func:`_setup_range` of all the triangles of two draws ``a`` and ``b`` of one mesh, in
     one pass over the index buffer (which the draws share: it is read from memory once for
     both, 7-20 % faster). Returns the numbers of kept and crossing triangles of ``a``, then of
-    ``b``. (The two draws' tests are written out, as in :func:`_setup_range`: a helper that
-    takes the arrays was measured 20 times slower, its array arguments reference-counted per
-    triangle; a loop over the draws, 1.7 times.)"""
+    ``b``."""
     n_out_a = n_cross_a = n_out_b = n_cross_b = 0
     for k in range(n):
         i0, i1, i2 = idx[3 * k], idx[3 * k + 1], idx[3 * k + 2]  # primitive assembly
-        if not _box_empty(key_a[i0], key_a[i1], key_a[i2]):
-            p0, p1, p2 = xy_a[i0], xy_a[i1], xy_a[i2]
-            if p0 == NOT_OK or p1 == NOT_OK or p2 == NOT_OK:
-                if _classify_slow(i0, i1, i2, 0, px, py, pz, m_a, view) == _CROSSING:
-                    crossing_a[n_cross_a] = k
-                    n_cross_a += 1
-            else:
-                kept, out_a[n_out_a] = _kept(k, p0, p1, p2, cull_back_faces, width, height)
-                n_out_a += kept
-        if not _box_empty(key_b[i0], key_b[i1], key_b[i2]):
-            p0, p1, p2 = xy_b[i0], xy_b[i1], xy_b[i2]
-            if p0 == NOT_OK or p1 == NOT_OK or p2 == NOT_OK:
-                if _classify_slow(i0, i1, i2, 0, px, py, pz, m_b, view) == _CROSSING:
-                    crossing_b[n_cross_b] = k
-                    n_cross_b += 1
-            else:
-                kept, out_b[n_out_b] = _kept(k, p0, p1, p2, cull_back_faces, width, height)
-                n_out_b += kept
+        n_out_a, n_cross_a = _set_up_one(k, i0, i1, i2, xy_a, key_a, px, py, pz, m_a, view, cull_back_faces, width,
+                                         height, out_a, n_out_a, crossing_a, n_cross_a)
+        n_out_b, n_cross_b = _set_up_one(k, i0, i1, i2, xy_b, key_b, px, py, pz, m_b, view, cull_back_faces, width,
+                                         height, out_b, n_out_b, crossing_b, n_cross_b)
     return n_out_a, n_cross_a, n_out_b, n_cross_b
 
 
@@ -523,7 +517,7 @@ def setup_triangles(lo_item, hi_item, indices, n_tri, xy, key, px, py, pz, mats,
         lo, hi = _chunk(c, n_tri, n_chunks)
         r = b * n_tri
         base = b * n_vert
-        n_out, n_cross = _setup_range(indices[3 * lo:3 * hi], hi - lo, lo, 0, xy[base:], key[base:], px, py, pz,
+        n_out, n_cross = _setup_range(indices[3 * lo:3 * hi], hi - lo, lo, xy[base:], key[base:], px, py, pz,
                                       mats[b], view, cull_back_faces, width, height, rec[r + lo:r + hi],
                                       crossing[r + lo:r + hi])
         rec_count[b, c] = n_out
@@ -552,7 +546,7 @@ def draw_stages(lo_item, hi_item, indices, n_tri, px, py, pz, mats, view, width,
                 key[vb:], mats[b], rec[tb:tb + n_tri], crossing[tb:tb + n_tri], px, py, pz, view, cull_back_faces,
                 width, height)
         else:  # (t_first an int64 as setup_triangles passes it, not a literal 0: one compile of _setup_range)
-            rec_count[a, 0], crossing_count[a, 0] = _setup_range(indices, n_tri, np.int64(0), 0, xy[va:], key[va:], px,
+            rec_count[a, 0], crossing_count[a, 0] = _setup_range(indices, n_tri, np.int64(0), xy[va:], key[va:], px,
                                                                  py, pz, mats[a], view, cull_back_faces, width, height,
                                                                  rec[ta:ta + n_tri], crossing[ta:ta + n_tri])
 
