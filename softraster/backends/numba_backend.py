@@ -63,7 +63,7 @@ from .. import vmlib
 from ..errors import SingularMatrixError
 from ..frame import Deferred, Frame
 from ..pipeline import clip, depth, output, setup, vertex
-from ..pipeline.render import NO_TIMER, StageTimer, draw_offsets, filled_rows
+from ..pipeline.render import NO_TIMER, StageTimer, draw_offsets, filled_rows, write_rows
 from ..scene import Scene
 from . import numba_kernels as K
 
@@ -198,7 +198,7 @@ class _Frame:
             clear = np.asarray(clear, dtype)  # (a scalar, or a pixel's channels)
             out = filled_rows(clear.reshape(-1), h * w)
             for touched, linear, key in copies:
-                out[touched] = values_of(linear, key).reshape(-1, out.shape[1])
+                write_rows(out, touched, values_of(linear, key).reshape(-1, out.shape[1]))
             return out.reshape((h, w) + clear.shape)
 
         if depth_test:
@@ -524,7 +524,8 @@ def _render_with(scene, progress, timer, offsets, n_groups, fb, scratch):
     pending, reported = None, 0  # the last batch set up, not yet rasterized
     for batch_id, batch in enumerate(_batches(scene, skip, uniforms, offsets, scratch)):
         done = pending
-        pending = _next_batch(scene, batch, batch_id, pending, view, fb, scratch, n_groups, timer)
+        _next_batch(scene, batch, batch_id, pending, view, fb, scratch, n_groups, timer)
+        pending = batch
         if done is not None:
             reported = _report(progress, reported, done.draw_ids[-1] + 1, n_draws)
     if pending is not None:  # the last batch: no set-up left to run beside its raster, so on every thread
@@ -595,7 +596,7 @@ def _normal_matrices(draws) -> list:
         try:
             inv = vmlib.invert_stack([draws[i].model2world for i in first])
         except SingularMatrixError:
-            for i in sorted(first):
+            for i in first:  # (in draw order)
                 draws[i].normal_matrix()  # (raises for the first that fails)
             raise
         normal = np.ascontiguousarray(inv.transpose(0, 2, 1)[:, :3, :3])
@@ -652,8 +653,8 @@ def _next_batch(scene, batch, batch_id, pending, view, fb, scratch, n_groups, ti
     """Set ``batch`` up (:func:`_set_up`), and rasterize and shade ``pending``, the batch set up
     before it (None for the first): at the same time where ``pending`` is rasterized on one
     thread of several (its raster and shade run on one thread while the others transform and
-    set up this batch, into the other side of the scratch), else first. Returns ``batch``,
-    set up. (The raster of one batch still follows that of the batch before it.)"""
+    set up this batch, into the other side of the scratch), else first. (The raster of one
+    batch still follows that of the batch before it.)"""
     alongside = None
     if pending is not None:
         if n_groups > 1 and pending.raster_groups == 1:
@@ -662,7 +663,6 @@ def _next_batch(scene, batch, batch_id, pending, view, fb, scratch, n_groups, ti
         else:
             _raster_and_shade(scene, pending, fb, timer)
     _set_up(scene, batch, batch_id, view, scratch, n_groups, timer, alongside)
-    return batch
 
 
 def _set_up(scene, batch, batch_id, view, scratch, n_groups, timer, alongside=None):
