@@ -421,12 +421,7 @@ def _covers(p0, p1, p2, cx, cy):
     """Whether the triangle of corners ``p0, p1, p2`` (``xy`` words, in the rasterizer's order)
     covers the point ``(cx, cy)`` (fixed point): :func:`rasterize`'s test, ``E + bias >= 0``
     on its three edges (``raster.rasterize`` with the tie rule of :func:`_edge`)."""
-    xa, ya = (p0 << 32) >> 32, p0 >> 32
-    xb, yb = (p1 << 32) >> 32, p1 >> 32
-    xc, yc = (p2 << 32) >> 32, p2 >> 32
-    a0, b0, c0, t0 = _edge(xb, yb, xc, yc)  # edge i runs from corner i+1 to i+2
-    a1, b1, c1, t1 = _edge(xc, yc, xa, ya)
-    a2, b2, c2, t2 = _edge(xa, ya, xb, yb)
+    (a0, b0, c0, t0, a1, b1, c1, t1, a2, b2, c2, t2), _ = _edges_and_area(p0, p1, p2)
     return a0 * cx + b0 * cy + c0 + t0 >= 0 and a1 * cx + b1 * cy + c1 + t1 >= 0 and a2 * cx + b2 * cy + c2 + t2 >= 0
 
 
@@ -632,6 +627,18 @@ def _doubled_area(xa, ya, xb, yb, xc, yc):
 
 
 @njit(cache=True, inline="always")
+def _edges_and_area(p0, p1, p2):
+    """The three edges of the triangle of corners ``p0, p1, p2`` (``xy`` words, in the
+    rasterizer's order) as one tuple of ``(a, b, c, bias)`` (:func:`_edge`; edge ``i`` runs
+    from corner ``i + 1`` to ``i + 2``), and its doubled area (float64)."""
+    xa, ya = (p0 << 32) >> 32, p0 >> 32
+    xb, yb = (p1 << 32) >> 32, p1 >> 32
+    xc, yc = (p2 << 32) >> 32, p2 >> 32
+    edges = _edge(xb, yb, xc, yc) + _edge(xc, yc, xa, ya) + _edge(xa, ya, xb, yb)
+    return edges, np.float64(_doubled_area(xa, ya, xb, yb, xc, yc))
+
+
+@njit(cache=True, inline="always")
 def _record(s, n_mesh_rec, n_tri, rec, indices, n_vert, pieces):
     """Corners (swapped as set up), draw in the batch and triangle index of record ``s``: a
     mesh triangle (``s < B T``, entry ``s`` of ``rec``) or a piece (``pieces[s - B T]``).
@@ -796,11 +803,7 @@ def rasterize(lo_group, hi_group, indices, n_tri, xy, rec, rec_count, pieces, pi
                     row0 = max(y0, next_band[min(y0, height - 1) >> band_shift] << band_shift)  # this group's first row
                     if row0 > y1:  # (or an empty box)
                         continue
-                    xa, ya = (p0 << 32) >> 32, p0 >> 32
-                    xb, yb = (p1 << 32) >> 32, p1 >> 32
-                    xc, yc = (p2 << 32) >> 32, p2 >> 32
-                    edges = _edge(xb, yb, xc, yc) + _edge(xc, yc, xa, ya) + _edge(xa, ya, xb, yb)  # edge i: corner i+1 to i+2
-                    area2 = np.float64(_doubled_area(xa, ya, xb, yb, xc, yc))
+                    edges, area2 = _edges_and_area(p0, p1, p2)
                     depths = (0.0, 0.0, 0.0)
                     if depth_test:
                         depths = _corner_depths(i0, i1, i2, b, n_vert, px, py, pz, mats, extra_depth)
@@ -963,13 +966,7 @@ def shade_pixels(lo_group, hi_group, indices, n_tri, xy, rec, pieces, winner, wo
                 held = s
                 i0, i1, i2, b, _ = _record(s, n_mesh_rec, n_tri, rec, indices, n_vert, pieces)
                 p0, p1, p2 = xy[i0], xy[i1], xy[i2]
-                xa, ya = (p0 << 32) >> 32, p0 >> 32
-                xb, yb = (p1 << 32) >> 32, p1 >> 32
-                xc, yc = (p2 << 32) >> 32, p2 >> 32
-                area2 = np.float64(_doubled_area(xa, ya, xb, yb, xc, yc))
-                a0, b0, c0, _ = _edge(xb, yb, xc, yc)
-                a1, b1, c1, _ = _edge(xc, yc, xa, ya)
-                a2, b2, c2, _ = _edge(xa, ya, xb, yb)
+                (a0, b0, c0, _, a1, b1, c1, _, a2, b2, c2, _), area2 = _edges_and_area(p0, p1, p2)
                 iw0 = window_depth(i0, b, n_vert, px, py, pz, mats, extra_depth)[1]
                 iw1 = window_depth(i1, b, n_vert, px, py, pz, mats, extra_depth)[1]
                 iw2 = window_depth(i2, b, n_vert, px, py, pz, mats, extra_depth)[1]
